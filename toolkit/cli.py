@@ -1,0 +1,87 @@
+"""The ``grasptk`` entry point: a thin dispatcher over ``toolkit.commands.<name>`` modules.
+
+Each command module exposes ``HELP`` (one line), ``configure(parser)`` (adds its arguments) and
+``run(args) -> int``. Modules are imported only when their command runs, so ``grasptk --help``
+stays fast. Errors meant for the user are raised as :class:`toolkit.errors.UserError` and printed
+as one line (exit 2); nothing else is caught, so real bugs keep their traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from toolkit import __version__
+from toolkit.errors import UserError
+
+# command name -> module under toolkit.commands
+COMMANDS: dict[str, str] = {
+    "info": "info",
+    "split": "split",
+    "eval": "eval",
+    "synth": "synth",
+    "convert": "convert",
+    "train": "train",
+    "export": "export",
+    "predict": "predict",
+    "plan": "plan",
+    "bench": "bench",
+    "demo": "demo",
+    "compare": "compare",
+}
+
+
+def _available() -> dict[str, str]:
+    """Commands whose module exists (a command lands with its module)."""
+    out = {}
+    for name, mod in COMMANDS.items():
+        if importlib.util.find_spec(f"toolkit.commands.{mod}") is not None:
+            out[name] = mod
+    return out
+
+
+def build_parser(load: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser; only the ``load`` command's module is imported and configured."""
+    parser = argparse.ArgumentParser(prog="grasptk", description="Robotic-grasp research toolkit.")
+    parser.add_argument("--version", action="version", version=f"grasptk {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, mod in _available().items():
+        if name == load:
+            module = importlib.import_module(f"toolkit.commands.{mod}")
+            p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+            module.configure(p)
+            p.set_defaults(_run=module.run)
+        else:
+            sub.add_parser(name, help=_help_line(mod), add_help=False)
+    return parser
+
+
+def _help_line(mod: str) -> str:
+    """First line of a command module's HELP without importing heavy code (modules keep imports lazy)."""
+    try:
+        return importlib.import_module(f"toolkit.commands.{mod}").HELP
+    except Exception as exc:  # pragma: no cover - a broken module must not break --help
+        return f"(unavailable: {exc})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(load=command)
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 0 if not argv or argv[0] in ("-h", "--help") else 2
+    try:
+        return int(args._run(args) or 0)
+    except UserError as exc:
+        print(f"grasptk {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # pragma: no cover
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

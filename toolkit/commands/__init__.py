@@ -1,0 +1,1 @@
+"""One module per ``grasptk`` subcommand: ``HELP``, ``configure(parser)``, ``run(args) -> int``."""
