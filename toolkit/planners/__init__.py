@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 
 from toolkit.errors import UserError
-from toolkit.planners.base import PlanResult, Planner
+from toolkit.planners.base import Planner, PlanResult
 
 __all__ = ["PLANNERS", "PlanResult", "Planner", "get_planner"]
 

@@ -1,0 +1,272 @@
+"""The Cornell rectangle metric: the one implementation every reported number comes from.
+
+A predicted grasp is **correct** when some ground-truth rectangle of its image has an angle
+difference (modulo pi) of at most ``angle_threshold_deg`` (default 30; exactly 30 passes) *and*
+an IoU strictly greater than ``iou_threshold`` (default 0.25; exactly 0.25 fails). An image is a
+success when its top-1 grasp is correct; ``top_k`` > 1 also reports "any of the top k".
+
+* ``iou_mode="exact"`` (default): polygon IoU (:func:`toolkit.geometry.iou_exact`).
+* ``iou_mode="raster"``: the reference implementation's pixel-filled IoU after rounding corners
+  to integers (:func:`toolkit.geometry.iou_raster`), for comparability with GG-CNN/GR-ConvNet
+  tables.
+* ``protocol="full"`` (default): predictions and ground truth in full-image pixels.
+* ``protocol="crop"``: the reference evaluation's window of ``crop_size_px`` (224) centred on the
+  mean of the image's ground-truth corners, clamped inside the image (as GG-CNN/GR-ConvNet crop
+  their input). Both sets move into crop coordinates; predictions whose centre falls outside the
+  window are discarded (a crop-based network can never output them); raster IoU then drops pixels
+  left of or above the window, as the reference does for negative coordinates.
+
+Images with no prediction count as failures and are listed in ``missing_predictions``. Images with
+no (valid) ground-truth rectangle cannot be scored: they are excluded and listed in
+``no_ground_truth``.
+
+The per-image best IoU is the largest IoU of the scored grasp over ground truths that pass the
+angle test (0 when none passes); its angle difference is that of the best-IoU ground truth, or the
+smallest angle difference over all ground truths when none passes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from toolkit.geometry import Grasp2D, GraspArray, angle_diff, corners_to_rect, iou_exact, iou_raster
+
+IOU_MODES = ("exact", "raster")
+PROTOCOLS = ("full", "crop")
+IMAGE_W, IMAGE_H = 640, 480
+
+
+@dataclass(frozen=True)
+class MetricConfig:
+    """Thresholds and mode of the Cornell metric (defaults are the literature's)."""
+
+    iou_threshold: float = 0.25
+    angle_threshold_deg: float = 30.0
+    iou_mode: str = "exact"
+    top_k: int = 1
+    protocol: str = "full"
+    crop_size_px: int = 224
+    image_width_px: int = IMAGE_W
+    image_height_px: int = IMAGE_H
+
+    def __post_init__(self) -> None:
+        if self.iou_mode not in IOU_MODES:
+            raise ValueError(f"iou_mode must be one of {IOU_MODES}, got {self.iou_mode!r}")
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
+        if self.top_k < 1:
+            raise ValueError(f"top_k must be >= 1, got {self.top_k}")
+        if not 0.0 <= self.iou_threshold < 1.0:
+            raise ValueError(f"iou_threshold must be in [0, 1), got {self.iou_threshold}")
+        if not 0.0 <= self.angle_threshold_deg <= 90.0:
+            raise ValueError(f"angle_threshold_deg must be in [0, 90], got {self.angle_threshold_deg}")
+
+
+@dataclass(frozen=True)
+class ImageVerdict:
+    """The metric's verdict on one image (top-1 grasp unless stated)."""
+
+    success: bool
+    success_top_k: bool
+    best_iou: float
+    angle_diff_deg: float | None
+    matched_gt: int | None
+    n_predictions: int
+    n_ground_truth: int
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class MetricsResult:
+    """Scores over a set of images; :meth:`to_json` is the ``metrics.json`` core."""
+
+    config: MetricConfig
+    verdicts: dict[str, ImageVerdict]
+    missing_predictions: list[str] = field(default_factory=list)
+    no_ground_truth: list[str] = field(default_factory=list)
+
+    @property
+    def n_images(self) -> int:
+        return len(self.verdicts)
+
+    @property
+    def n_success(self) -> int:
+        return sum(v.success for v in self.verdicts.values())
+
+    @property
+    def accuracy(self) -> float:
+        return self.n_success / self.n_images if self.n_images else 0.0
+
+    @property
+    def accuracy_top_k(self) -> float:
+        n = self.n_images
+        return sum(v.success_top_k for v in self.verdicts.values()) / n if n else 0.0
+
+    def to_json(self) -> dict:
+        """``{"accuracy", "n_images", "per_image", "iou_mode", ...}`` (DESIGN.md keys first)."""
+        return {
+            "accuracy": self.accuracy,
+            "n_images": self.n_images,
+            "n_success": self.n_success,
+            "per_image": {k: v.success for k, v in self.verdicts.items()},
+            "iou_mode": self.config.iou_mode,
+            "protocol": self.config.protocol,
+            "top_k": self.config.top_k,
+            f"accuracy_top{self.config.top_k}": self.accuracy_top_k,
+            "iou_threshold": self.config.iou_threshold,
+            "angle_threshold_deg": self.config.angle_threshold_deg,
+            "missing_predictions": list(self.missing_predictions),
+            "no_ground_truth": list(self.no_ground_truth),
+            "per_image_detail": {k: asdict(v) for k, v in self.verdicts.items()},
+        }
+
+
+def _as_grasp_array(preds) -> GraspArray:
+    if isinstance(preds, GraspArray):
+        return preds
+    return GraspArray.from_grasps(list(preds))
+
+
+def crop_origins(centres_xy: np.ndarray, config: MetricConfig) -> np.ndarray:
+    """Top-left ``(x, y)`` of reference crop windows centred on ``(N, 2)`` points, clamped inside
+    the image (GG-CNN/GR-ConvNet crop convention). Returns ``(N, 2)``."""
+    c = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+    half = config.crop_size_px // 2
+    x0 = np.clip(np.round(c[:, 0]) - half, 0, max(config.image_width_px - config.crop_size_px, 0))
+    y0 = np.clip(np.round(c[:, 1]) - half, 0, max(config.image_height_px - config.crop_size_px, 0))
+    return np.column_stack([x0, y0])
+
+
+def crop_origin(gt_corners: np.ndarray, config: MetricConfig) -> np.ndarray:
+    """Crop window origin ``(2,)`` for one image's ``(N, 4, 2)`` ground truth (mean corner centre)."""
+    return crop_origins(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2).mean(axis=0), config)[0]
+
+
+def _ragged_arange(counts: np.ndarray) -> np.ndarray:
+    """``[0..c0-1, 0..c1-1, ...]`` for ``counts`` ``(N,)`` (vectorised)."""
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    starts = np.cumsum(counts) - counts
+    return np.arange(total) - np.repeat(starts, counts)
+
+
+def evaluate(
+    predictions: Mapping[str, GraspArray | Sequence[Grasp2D]],
+    ground_truth: Mapping[str, np.ndarray],
+    config: MetricConfig | None = None,
+    image_ids: Sequence[str] | None = None,
+) -> MetricsResult:
+    """Score predictions against ground truth with the Cornell metric.
+
+    All images are scored in one vectorised pass: every (ranked prediction, ground truth) pair of
+    every image is flattened, pairs failing the angle test skip the IoU computation.
+
+    Args:
+        predictions: image id -> grasps (ranked by ``score``, highest first; ties keep order).
+        ground_truth: image id -> ``(N, 4, 2)`` positive rectangle corners (Cornell order).
+        config: thresholds and modes.
+        image_ids: the images to score (default: every image in ``ground_truth``). Predictions
+            for other images are ignored.
+
+    Returns:
+        MetricsResult with a verdict per scored image.
+    """
+    config = config or MetricConfig()
+    ids = list(ground_truth) if image_ids is None else list(image_ids)
+    angle_thr = math.radians(config.angle_threshold_deg)
+
+    scored, missing, no_gt = [], [], []
+    gt_list, pred_list = [], []
+    for image in ids:
+        gt = ground_truth.get(image)
+        g = np.asarray(gt, dtype=np.float64).reshape(-1, 4, 2) if gt is not None else np.zeros((0, 4, 2))
+        if len(g) == 0:
+            no_gt.append(image)
+            continue
+        raw = predictions.get(image)
+        preds = _as_grasp_array(raw if raw is not None else [])
+        if len(preds) == 0:
+            missing.append(image)
+        scored.append(image)
+        gt_list.append(g)
+        pred_list.append(preds.data)
+
+    n_img = len(scored)
+    n_gt = np.array([len(g) for g in gt_list], dtype=np.int64)
+    n_pred = np.array([len(p) for p in pred_list], dtype=np.int64)
+    G = np.concatenate(gt_list) if n_img else np.zeros((0, 4, 2))
+    P = np.concatenate(pred_list) if n_img else np.zeros((0, 6))
+    g_img = np.repeat(np.arange(n_img), n_gt)
+    p_img = np.repeat(np.arange(n_img), n_pred)
+    g_start = np.cumsum(n_gt) - n_gt
+    g_angle = corners_to_rect(G)[:, 2] if len(G) else np.zeros(0)
+
+    # rank predictions per image by score (stable), in the protocol's frame
+    order = np.lexsort((-P[:, 5], p_img)) if len(P) else np.zeros(0, dtype=np.int64)
+    P, p_img = P[order], p_img[order]
+    P_corners = GraspArray(P).corners() if len(P) else np.zeros((0, 4, 2))
+    if config.protocol == "crop" and n_img:
+        means = np.add.reduceat(G.reshape(-1, 8), g_start, axis=0).reshape(-1, 4, 2).mean(axis=1) / n_gt[:, None]
+        origin = crop_origins(means, config)
+        G = G - origin[g_img][:, None]
+        P_corners = P_corners - origin[p_img][:, None]
+        centres = P_corners.mean(axis=1)
+        inside = np.all((centres >= 0) & (centres < config.crop_size_px), axis=1)
+        P, p_img, P_corners = P[inside], p_img[inside], P_corners[inside]
+    rank = _ragged_arange(np.bincount(p_img, minlength=n_img)) if len(P) else np.zeros(0, dtype=np.int64)
+    keep = rank < config.top_k
+    P, p_img, P_corners, rank = P[keep], p_img[keep], P_corners[keep], rank[keep]
+
+    # every kept prediction against every ground truth of its image
+    reps = n_gt[p_img]
+    pair_pred = np.repeat(np.arange(len(P)), reps)
+    pair_gt = np.repeat(g_start[p_img], reps) + _ragged_arange(reps)
+    pair_img = p_img[pair_pred]
+    pair_rank = rank[pair_pred]
+    diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
+    # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
+    angle_ok = diff <= angle_thr + 1e-9
+    iou = np.zeros(len(pair_pred))
+    if np.any(angle_ok):
+        fn = iou_exact if config.iou_mode == "exact" else iou_raster
+        iou[angle_ok] = fn(P_corners[pair_pred[angle_ok]], G[pair_gt[angle_ok]])
+    correct = angle_ok & (iou > config.iou_threshold)
+
+    # per-image reductions over the top-1 pairs and over all kept pairs
+    top1 = pair_rank == 0
+    has_pairs = np.bincount(pair_img, minlength=n_img) > 0
+    success = np.zeros(n_img, bool)
+    np.logical_or.at(success, pair_img[top1 & correct], True)
+    success_k = np.zeros(n_img, bool)
+    np.logical_or.at(success_k, pair_img[correct], True)
+    verdicts: dict[str, ImageVerdict] = {}
+    sel = np.flatnonzero(top1)
+    # best IoU among angle-passing pairs; else smallest angle difference
+    key_iou = np.where(angle_ok[sel], iou[sel], -1.0)
+    o = np.lexsort((-key_iou, pair_img[sel]))
+    first = np.ones(len(o), bool)
+    first[1:] = pair_img[sel][o][1:] != pair_img[sel][o][:-1]
+    best_pair = dict(zip(pair_img[sel][o][first].tolist(), sel[o][first].tolist()))
+    o2 = np.lexsort((diff[sel], pair_img[sel]))
+    first2 = np.ones(len(o2), bool)
+    first2[1:] = pair_img[sel][o2][1:] != pair_img[sel][o2][:-1]
+    min_diff_pair = dict(zip(pair_img[sel][o2][first2].tolist(), sel[o2][first2].tolist()))
+    for i, image in enumerate(scored):
+        if not has_pairs[i]:
+            reason = "no prediction" if n_pred[i] == 0 else "no prediction inside the crop window"
+            verdicts[image] = ImageVerdict(False, False, 0.0, None, None, int(n_pred[i]), int(n_gt[i]), reason)
+            continue
+        j = best_pair[i]
+        if angle_ok[j]:
+            best_iou, best_diff, matched = float(iou[j]), float(diff[j]), int(pair_gt[j] - g_start[i])
+        else:
+            j = min_diff_pair[i]
+            best_iou, best_diff, matched = 0.0, float(diff[j]), None
+        verdicts[image] = ImageVerdict(bool(success[i]), bool(success_k[i]), best_iou, math.degrees(best_diff),
+                                       matched, int(n_pred[i]), int(n_gt[i]), None)
+    return MetricsResult(config, verdicts, missing, no_gt)
