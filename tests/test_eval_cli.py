@@ -1,0 +1,156 @@
+"""`grasptk eval` and `grasptk info` end to end on the real Cornell sample."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from toolkit.cli import main
+from toolkit.geometry import GraspArray
+
+
+def write_predictions_from_gt(root, path, shift_px=0.0, first_only=True):
+    from toolkit.cornell import CornellDataset
+
+    ds = CornellDataset(root)
+    lines = []
+    for i in ds.ids:
+        pos = ds.scene(i).positives()
+        data = pos.data.copy()
+        data[:, 0] += shift_px
+        grasps = list(GraspArray(data[:1] if first_only else data))
+        lines.append(json.dumps({"image": i, "grasps": [g.to_dict() for g in grasps]}))
+    path.write_text("\n".join(lines) + "\n")
+    return ds
+
+
+def test_eval_own_ground_truth_scores_one(cornell_sample, tmp_path, capsys):
+    preds = tmp_path / "gt.jsonl"
+    ds = write_predictions_from_gt(cornell_sample, preds)
+    out = tmp_path / "ev"
+    assert main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["accuracy"] == 1.0
+    assert m["n_images"] == len(ds.ids) == 30
+    assert set(m["per_image"]) == set(ds.ids) and all(m["per_image"].values())
+    assert m["iou_mode"] == "exact"
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64" in html and "data:image/jpeg;base64" in html
+    # raster mode and the crop protocol agree on own ground truth
+    out2 = tmp_path / "ev2"
+    assert main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--out", str(out2),
+                 "--iou", "raster", "--protocol", "crop"]) == 0
+    m2 = json.loads((out2 / "metrics.json").read_text())
+    assert m2["accuracy"] == 1.0 and m2["iou_mode"] == "raster" and m2["protocol"] == "crop"
+
+
+def test_eval_shifted_rectangles_score_zero(cornell_sample, tmp_path):
+    preds = tmp_path / "shifted.jsonl"
+    write_predictions_from_gt(cornell_sample, preds, shift_px=150.0)
+    out = tmp_path / "ev"
+    assert main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["accuracy"] == 0.0 and not any(m["per_image"].values())
+
+
+def test_eval_missing_images_fail_and_are_listed(cornell_sample, tmp_path):
+    preds = tmp_path / "gt.jsonl"
+    write_predictions_from_gt(cornell_sample, preds)
+    lines = preds.read_text().splitlines()[:10]
+    preds.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "ev"
+    assert main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["accuracy"] == pytest.approx(10 / 30)
+    assert len(m["missing_predictions"]) == 20
+
+
+@pytest.mark.parametrize(
+    "line, needle",
+    [
+        ("not json", "not JSON"),
+        ('{"image": "pcd9999", "grasps": []}', "not in the dataset"),
+        ('{"image": "pcd0100", "grasps": [{"x": 1, "y": 2, "angle_rad": 0, "width": 3}]}', '"height"'),
+        ('{"image": "pcd0100", "grasps": [{"x": NaN, "y": 2, "angle_rad": 0, "width": 3, "height": 1}]}', "finite"),
+        ('{"image": "pcd0100"}', "grasps"),
+    ],
+)
+def test_eval_bad_predictions_exit_2_naming_the_line(cornell_sample, tmp_path, capsys, line, needle):
+    preds = tmp_path / "bad.jsonl"
+    preds.write_text('{"image": "pcd0101", "grasps": []}\n' + line + "\n")
+    code = main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{preds}:2" in err and needle in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o" / "metrics.json").exists()
+
+
+def test_eval_with_split_scores_only_the_part(cornell_sample, tmp_path):
+    preds = tmp_path / "gt.jsonl"
+    write_predictions_from_gt(cornell_sample, preds)
+    split = tmp_path / "split.json"
+    assert main(["split", str(cornell_sample), "--kind", "image", "--folds", "5", "--seed", "0", "--out", str(split)]) == 0
+    out = tmp_path / "ev"
+    assert main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--split", str(split),
+                 "--fold", "1", "--part", "test", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    from toolkit.cornell.splits import load_split
+
+    assert sorted(m["per_image"]) == sorted(load_split(split).part(1, "test"))
+    assert m["accuracy"] == 1.0
+
+
+def test_info_counts_on_sample(cornell_sample, capsys):
+    assert main(["info", str(cornell_sample), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["scenes"] == 30
+    assert info["missing"]["cloud"] == 30
+    texts = [p.read_text() for p in sorted((cornell_sample / "01").glob("pcd*cpos.txt"))]
+    n_lines = sum(len([ln for ln in t.splitlines() if ln.strip()]) for t in texts)
+    assert info["positive"] + info["dropped_nan"] == n_lines // 4
+
+
+def test_info_lists_problems_and_strict_exits_2(cornell_sample, tmp_path, capsys):
+    root = tmp_path / "root"
+    shutil.copytree(cornell_sample / "01", root / "01")
+    (root / "01" / "pcd0101cpos.txt").write_text("1 2\n3 4\n5 6\n")  # 3 lines: not a rectangle
+    (root / "01" / "pcd0102r.png").write_bytes(b"not a png")
+    assert main(["info", str(root), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    files = {p["file"] for p in info["problems"]}
+    assert any(f.endswith("pcd0101cpos.txt") for f in files)
+    assert any(f.endswith("pcd0102r.png") for f in files)
+    assert main(["info", str(root), "--strict"]) == 2
+
+
+def test_cli_help_lists_commands_and_unknown_command_exits_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for cmd in ("info", "eval", "split", "bench"):
+        assert cmd in out
+    with pytest.raises(SystemExit) as exc:
+        main(["eval", "--help"])
+    assert exc.value.code == 0
+    assert "--predictions" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exc:
+        main(["frobnicate"])
+    assert exc.value.code == 2
+
+
+def test_no_problem_when_scene_has_no_depth(cornell_sample, tmp_path):
+    root = tmp_path / "r"
+    (root / "01").mkdir(parents=True)
+    for f in ("pcd0100r.png", "pcd0100cpos.txt"):
+        shutil.copy(cornell_sample / "01" / f, root / "01" / f)
+    from toolkit.cornell import CornellDataset
+
+    s = CornellDataset(root).scene("pcd0100")
+    assert s.depth() is None and s.cloud() is None and s.background_rgb() is None
+    assert s.negatives() is not None and len(s.negatives()) == 0
+    assert np.asarray(s.positive_corners()).shape[1:] == (4, 2)
