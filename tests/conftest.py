@@ -52,6 +52,8 @@ SYNTH_SEED = 7
 def synth_root(tmp_path_factory) -> Path:
     """A seeded synthetic set (``SYNTH_SCENES`` scenes, seed ``SYNTH_SEED``), made once per session."""
     synth = pytest.importorskip("toolkit.synth", reason="synthetic generator not available")
+    if not hasattr(synth, "generate_dataset"):
+        pytest.skip("toolkit.synth.generate_dataset not available")
     out = tmp_path_factory.mktemp("synth") / "cornell"
     synth.generate_dataset(out, n_scenes=SYNTH_SCENES, seed=SYNTH_SEED)
     return out

@@ -11,7 +11,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -91,8 +90,8 @@ def _curves_png(curves_by_label: Mapping[str, dict], config: MetricConfig) -> st
         axes[1].plot(x, y, marker="o", label=label)
     axes[0].axvline(config.iou_threshold, color="grey", ls="--", lw=0.8)
     axes[1].axvline(config.angle_threshold_deg, color="grey", ls="--", lw=0.8)
-    axes[0].set(xlabel="IoU threshold (angle <= %g deg)" % config.angle_threshold_deg, ylabel="accuracy", ylim=(0, 1.02))
-    axes[1].set(xlabel="angle threshold, deg (IoU > %g)" % config.iou_threshold, ylabel="accuracy", ylim=(0, 1.02))
+    axes[0].set(xlabel=f"IoU threshold (angle <= {config.angle_threshold_deg:g} deg)", ylabel="accuracy", ylim=(0, 1.02))
+    axes[1].set(xlabel=f"angle threshold, deg (IoU > {config.iou_threshold:g})", ylabel="accuracy", ylim=(0, 1.02))
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=8, loc="lower right")
@@ -214,5 +213,73 @@ def write_scoring_report(out_dir: Path, result: MetricsResult, predictions: Mapp
     return atomic_write_text(Path(out_dir) / "report.html", page)
 
 
-def finite_or_none(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else x
+def write_evaluation_report(out_dir: Path, metrics: dict, run_results, gt, load_rgb, n_cards: int = 6) -> Path:
+    """``report.html`` for planner evaluation runs (see :mod:`toolkit.evaluation`).
+
+    Args:
+        out_dir: folder to write into.
+        metrics: the metrics dict of :func:`toolkit.evaluation.evaluate_planners`.
+        run_results: the RunResult objects (plans per fold) behind ``metrics["runs"]``.
+        gt: image id -> ``(N, 4, 2)`` ground truth.
+        load_rgb: image id -> RGB image.
+    """
+    from toolkit.evaluation import predictions_of
+
+    header = ["planner", "source", "protocol", "IoU", "accuracy", "std", "folds", "images", "median ms/scene"]
+    rows = [[r["planner"], r["source"], r["protocol"], r["iou"], f"{100 * r['accuracy']:.1f} %",
+             f"{100 * r['std']:.1f}", r["folds"], r["images"], "-" if r["median_ms"] is None else f"{r['median_ms']:.1f}"]
+            for r in metrics["summary"]]
+    sections: list[tuple[str, str]] = []
+    if metrics.get("skipped"):
+        sections.append(("Skipped runs", _table(["run", "reason"], [[s["run"], s["reason"]] for s in metrics["skipped"]])))
+    curves, first_cfg = {}, None
+    for rr, run in zip(run_results, metrics["runs"]):
+        key, mode = next(iter(run["modes"].items()))
+        cfg = MetricConfig(protocol=mode["protocol"], iou_mode=mode["iou_mode"])
+        first_cfg = first_cfg or cfg
+        plans = {i: r for f in rr.folds.values() for i, r in f["plans"].items()}
+        ids = list(plans)
+        curves[run["run"]] = threshold_curves(predictions_of(plans), {i: gt(i) for i in ids}, cfg, ids)
+    if curves:
+        sections.append(("Accuracy against the thresholds (first protocol/IoU mode, folds pooled)",
+                         f'<img src="data:image/png;base64,{_curves_png(curves, first_cfg)}">'))
+    fold_rows = []
+    for run in metrics["runs"]:
+        for key, mode in run["modes"].items():
+            for k, f in mode["folds"].items():
+                fold_rows.append([run["run"], key, k, f["n_images"], f"{100 * f['accuracy']:.1f} %"])
+    sections.append(("Per fold", _table(["run", "protocol/IoU", "fold", "images", "accuracy"], fold_rows, left=2)))
+    lat_rows = []
+    for run in metrics["runs"]:
+        for stage, v in run["latency"].items():
+            lat_rows.append([run["run"], stage, "-" if v["median_ms"] is None else f"{v['median_ms']:.1f}",
+                             "-" if v["p95_ms"] is None else f"{v['p95_ms']:.1f}", v["n"]])
+    sections.append(("Latency per stage (ms per scene)", _table(["run", "stage", "median", "p95", "scenes"], lat_rows, left=2)))
+    branch_rows, object_rows = [], []
+    for run in metrics["runs"]:
+        key, mode = next(iter(run["modes"].items()))
+        for b, v in mode["per_branch"].items():
+            branch_rows.append([run["run"], b, v["images"], f"{100 * v['accuracy']:.1f} %"])
+        for o, v in mode["per_object"].items():
+            object_rows.append([run["run"], o, v["category"], v["images"], f"{100 * v['accuracy']:.1f} %"])
+    if branch_rows:
+        sections.append(("Success per planner branch / grasp kind", _table(["run", "branch", "images", "accuracy"], branch_rows, left=2)))
+    for rr, run in zip(run_results, metrics["runs"]):
+        key, mode = next(iter(run["modes"].items()))
+        cfg = MetricConfig(protocol=mode["protocol"], iou_mode=mode["iou_mode"])
+        plans = {i: r for f in rr.folds.values() for i, r in f["plans"].items()}
+        preds = predictions_of(plans)
+        res = evaluate(preds, {i: gt(i) for i in plans}, cfg, image_ids=list(plans))
+        cards = gallery_cards(res, preds, load_rgb, gt, n_best=n_cards // 2, n_worst=n_cards)
+        groups = failure_reasons(res, {i: r.reason for i, r in plans.items() if r.reason})
+        frows = [[why, len(v), ", ".join(v[:10]) + (" ..." if len(v) > 10 else "")] for why, v in groups.items()]
+        sections.append((f"{run['run']}: worst and best scenes ({key})",
+                         '<p class="muted">green: ground truth; blue: top-1 correct; red: top-1 wrong; thick edge: '
+                         'closing direction.</p>' f'<div class="gallery">{"".join(cards)}</div>'
+                         + (_table(["failure reason", "images", "examples"], frows) if frows else "")))
+    if object_rows:
+        sections.append(("Per object", _table(["run", "object", "category", "images", "accuracy"], object_rows, left=3)))
+    facts = {"dataset": metrics["cornell"], "split": f"{metrics.get('split_kind')} folds {metrics['folds']} part {metrics['part']}",
+             "metric": "Cornell: top-1, IoU > 0.25 strict, angle <= 30 deg", "toolkit": metrics["toolkit_version"]}
+    page = render_html("grasptk planner evaluation", rows, header, sections, facts)
+    return atomic_write_text(Path(out_dir) / "report.html", page)

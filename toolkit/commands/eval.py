@@ -1,12 +1,25 @@
-"""``grasptk eval``: score a predictions file against a Cornell-layout root with the Cornell metric.
+"""``grasptk eval``: the Cornell metric, on a predictions file or on planners run in one go.
+
+Scoring a predictions file::
 
     grasptk eval --predictions P.jsonl --cornell ROOT [--split S --fold k --part test]
                  [--iou exact|raster] [--top-k K] [--protocol full|crop] --out DIR
 
-Writes ``DIR/metrics.json`` (DESIGN.md keys: accuracy, n_images, per_image, iou_mode, ... plus
+writes ``DIR/metrics.json`` (DESIGN.md keys: accuracy, n_images, per_image, iou_mode, ... plus
 per-image detail, the resolved options and the inputs) and ``DIR/report.html``. A predictions file
 naming an image the dataset lacks, a line that is not JSON, or a grasp missing a field or holding a
 non-finite number exits 2 naming the file and line.
+
+Planning and scoring over cross-validation folds::
+
+    grasptk eval --planner features,sbconvnet [--source features=labeller ...] --cornell ROOT
+                 [--split S] [--folds all|K] [--protocol full|crop|both] [--iou exact|raster|both]
+                 [--set key=value ...] --out eval/NAME/
+
+plans each fold's test scenes with every planner/source, saves the predictions, scores every
+protocol x IoU mode, and writes ``metrics.json`` (per fold, mean and std over folds, per object,
+per branch, latency per stage), ``summary.md`` and ``report.html``. Without ``--split`` an
+object-wise 5-fold split (seed 0) of the root is made and saved as ``DIR/split.json``.
 """
 
 from __future__ import annotations
@@ -45,10 +58,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", help="split file (grasptk split); default: every image of the root")
     parser.add_argument("--fold", type=int, help="fold of the split (default 0)")
     parser.add_argument("--part", choices=["train", "val", "test", "all"], help="part of the fold (default test)")
-    parser.add_argument("--iou", choices=["exact", "raster"], help="IoU mode (default exact)")
+    parser.add_argument("--iou", choices=["exact", "raster", "both"], help="IoU mode (default exact; both: with --planner)")
     parser.add_argument("--top-k", type=int, dest="top_k", help="also report any-of-top-k (default 1)")
-    parser.add_argument("--protocol", choices=["full", "crop"], help="full image (default) or the reference 224 px crop")
+    parser.add_argument("--protocol", choices=["full", "crop", "both"],
+                        help="full image (default) or the reference 224 px crop (both: with --planner)")
     parser.add_argument("--out", help="output folder (metrics.json, report.html)")
+    g = parser.add_argument_group("planning and scoring in one go")
+    g.add_argument("--planner", help="comma-separated planners to run (features, sbconvnet, primitives, cutting_plane)")
+    g.add_argument("--source", action="append", default=[], metavar="PLANNER=SOURCE",
+                   help="a source for one planner (repeatable; several give several runs), e.g. features=model:m.onnx")
+    g.add_argument("--folds", default="all", help="'all' or one fold index (default all)")
+    g.add_argument("--workers", type=int, default=1, help="processes for planning (default 1)")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     add_config_args(parser)
 
 
@@ -77,13 +98,64 @@ def scored_ids(dataset, split_path: str, fold: int, part: str) -> list[str]:
     return ids
 
 
+def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[str]:
+    v = value or default
+    return list(allowed) if v == "both" else [v]
+
+
+def run_planners(args: argparse.Namespace) -> int:
+    """``--planner`` mode: plan and score over folds (see the module docstring)."""
+    from toolkit.cornell import CornellDataset
+    from toolkit.cornell.splits import load_split, make_object_split, save_split
+    from toolkit.evaluation import evaluate_planners, parse_run_specs
+
+    if not args.cornell or not args.out:
+        raise UserError("--cornell and --out are required")
+    specs = parse_run_specs(args.planner, args.source)
+    out = Path(args.out)
+    if args.split:
+        split = load_split(args.split)
+    else:
+        ds = CornellDataset(args.cornell)
+        split = make_object_split(ds, folds=5, seed=0)
+        save_split(split, out / "split.json")
+    n_folds = len(split.folds)
+    if args.folds == "all":
+        folds = list(range(n_folds))
+    else:
+        try:
+            folds = [int(args.folds)]
+        except ValueError:
+            raise UserError(f"--folds must be 'all' or a fold index, got {args.folds!r}") from None
+        if not 0 <= folds[0] < n_folds:
+            raise UserError(f"--folds {folds[0]}: the split has folds 0..{n_folds - 1}")
+    protocols = _modes(args.protocol, ("full", "crop"), "full")
+    ious = _modes(args.iou, ("exact", "raster"), "exact")
+    metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
+                                overrides=args.overrides, workers=args.workers, progress=args.progress,
+                                part=args.part or "test", top_k=args.top_k or 1)
+    from toolkit.commands.bench import format_table
+
+    print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")
+    for s in metrics["skipped"]:
+        print(f"skipped {s['run']}: {s['reason']}")
+    print(f"wrote {out / 'metrics.json'}, {out / 'summary.md'} and {out / 'report.html'}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.planner:
+        if args.predictions:
+            raise UserError("give either --predictions (score a file) or --planner (plan and score), not both")
+        return run_planners(args)
     from toolkit.cornell import CornellDataset
     from toolkit.metrics import MetricConfig, evaluate
     from toolkit.predictions import read_predictions
     from toolkit.report import write_scoring_report
 
     opts = options_from_args(args)
+    if "both" in (opts.iou, opts.protocol):
+        raise UserError("'both' is for --planner runs; score a predictions file once per mode")
     try:
         cfg = MetricConfig(iou_threshold=opts.iou_threshold, angle_threshold_deg=opts.angle_threshold_deg,
                            iou_mode=opts.iou, top_k=opts.top_k, protocol=opts.protocol, crop_size_px=opts.crop_size_px)

@@ -1,0 +1,83 @@
+"""Whole-dataset checks: counts, missing files and every malformed file (``grasptk info``)."""
+
+from __future__ import annotations
+
+from toolkit.cornell.reader import (
+    CornellDataset,
+    read_depth,
+    read_pcd_header,
+    read_rects,
+    read_rgb,
+)
+from toolkit.errors import InputFileError
+
+MISSING_KEYS = ("rgb", "depth", "cloud", "cpos", "cneg", "background", "z")
+
+
+def _problem(err: InputFileError) -> dict:
+    reason = f"line {err.line}: {err.reason}" if err.line is not None else err.reason
+    return {"file": err.path, "reason": reason}
+
+
+def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:
+    """Count a dataset's labels and list every file that does not parse or decode.
+
+    Checks per scene: ``cpos``/``cneg`` are parsed fully; ``r.png`` and the background image
+    are decoded with OpenCV and ``d.tiff`` with tifffile (skipped when ``decode_images`` is
+    False); for ``.txt`` point clouds only the header is checked (a full parse costs ~0.1 s per
+    cloud), so a cloud truncated after a good header is not reported here. ``z.txt`` and the
+    background mapping are parsed; their bad lines are problems too.
+
+    Args:
+        ds: the dataset.
+        decode_images: decode images and depth files (the slow part: a few ms each).
+
+    Returns:
+        ``{"scenes": n, "positive": n, "negative": n, "dropped_nan": n, "empty_files": n,
+        "missing": {"rgb", "depth", "cloud", "cpos", "cneg", "background", "z": n},
+        "problems": [{"file": str, "reason": str}], "warnings": [str]}``. ``missing[k]`` counts
+        scenes without that file; ``missing["z"]`` counts scenes without an object entry
+        (all scenes when there is no ``z.txt``); ``empty_files`` counts label files with no
+        rectangle lines. Positive/negative counts exclude dropped NaN rectangles.
+    """
+    counts = {"positive": 0, "negative": 0, "dropped_nan": 0, "empty_files": 0}
+    missing = dict.fromkeys(MISSING_KEYS, 0)
+    problems: list[dict] = []
+    checked: set = set()  # backgrounds are shared by many scenes: check each file once
+    objects = ds.objects  # parses z.txt; its bad lines land in ds.problems
+    for image_id in ds.ids:
+        files = ds.files(image_id)
+        for key in MISSING_KEYS[:-1]:
+            missing[key] += getattr(files, key) is None
+        missing["z"] += objects is None or image_id not in objects
+        for kind, count_key in (("cpos", "positive"), ("cneg", "negative")):
+            path = getattr(files, kind)
+            if path is None:
+                continue
+            try:
+                r = read_rects(path)
+            except InputFileError as err:
+                problems.append(_problem(err))
+                continue
+            counts[count_key] += len(r)
+            counts["dropped_nan"] += r.dropped_nan
+            counts["empty_files"] += r.empty
+        checks = [(files.cloud, read_pcd_header)]
+        if decode_images:
+            checks += [(files.rgb, read_rgb), (files.depth, read_depth), (files.background, read_rgb)]
+        for path, check in checks:
+            if path is None or path in checked:
+                continue
+            checked.add(path)
+            try:
+                check(path)
+            except InputFileError as err:
+                problems.append(_problem(err))
+    seen = set()
+    for err in ds.problems:
+        p = _problem(err)
+        if (p["file"], p["reason"]) not in seen:
+            seen.add((p["file"], p["reason"]))
+            problems.append(p)
+    return {"scenes": len(ds), **counts, "missing": missing, "problems": problems,
+            "warnings": list(dict.fromkeys(ds.warnings))}

@@ -1,0 +1,307 @@
+"""Planner evaluation over cross-validation folds: plan, score, aggregate, report.
+
+``grasptk eval --planner A,B --cornell ROOT --split S --folds all`` and the demo call
+:func:`evaluate_planners`. For every planner/source pair ("run") and every fold it plans the fold's
+test scenes, saves the predictions (``<out>/predictions/<run>/fold<k>.jsonl``), and scores them
+with :mod:`toolkit.metrics` in every requested protocol and IoU mode. Figures are reported per
+fold and as mean and standard deviation over folds (sample std, ddof=1; 0 for one fold).
+
+``metrics.json``: the DESIGN.md keys at the top level (``accuracy``, ``n_images``, ``per_image``,
+``iou_mode``) describe the *first* run in its first protocol/IoU mode, pooled over the evaluated
+folds; ``runs`` holds every run with per-fold, aggregated, per-object, per-branch and latency
+figures, and ``skipped`` every run that could not be made, with the reason.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from toolkit import __version__
+from toolkit.errors import UserError
+from toolkit.geometry import GraspArray
+from toolkit.io import atomic_write_json, atomic_write_text
+from toolkit.metrics import MetricConfig, evaluate
+from toolkit.predictions import format_prediction_line, write_predictions
+
+REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "plan"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One planner with one source; ``label`` names it in tables (``features/labeller``)."""
+
+    planner: str
+    source: str | None = None
+    extra: tuple[str, ...] = ()  # extra --set overrides for this run only
+
+    @property
+    def label(self) -> str:
+        if not self.source:
+            return self.planner
+        src = self.source
+        if src.startswith(("model:", "detector:")):
+            kind, path = src.split(":", 1)
+            src = f"{kind}:{Path(path).parent.parent.name if Path(path).name in ('model.onnx', 'best.pt') else Path(path).stem}"
+        return f"{self.planner}/{src}"
+
+
+@dataclass
+class RunResult:
+    spec: RunSpec
+    folds: dict[int, dict[str, Any]] = field(default_factory=dict)  # fold -> {"ids", "plans"}
+
+
+def parse_run_specs(planners: str, sources: Sequence[str] | None = None) -> list[RunSpec]:
+    """``"features,sbconvnet"`` and ``["features=labeller", "sbconvnet=model:x.onnx"]`` -> specs.
+
+    A planner with several ``--source`` entries gives one run per source; a planner without one
+    runs with its default source.
+    """
+    from toolkit.planners import PLANNERS
+
+    names = [n.strip() for n in planners.split(",") if n.strip()]
+    if not names:
+        raise UserError("--planner needs at least one planner name")
+    bad = [n for n in names if n not in PLANNERS]
+    if bad:
+        raise UserError(f"unknown planner {bad[0]!r}; valid: {', '.join(PLANNERS)}")
+    by_planner: dict[str, list[str]] = {}
+    for s in sources or []:
+        if "=" not in s:
+            raise UserError(f"--source {s!r}: expected PLANNER=SOURCE (e.g. features=labeller)")
+        p, src = s.split("=", 1)
+        by_planner.setdefault(p.strip(), []).append(src.strip())
+    unknown = set(by_planner) - set(names)
+    if unknown:
+        raise UserError(f"--source names planner(s) not in --planner: {', '.join(sorted(unknown))}")
+    specs = []
+    for n in names:
+        for src in by_planner.get(n, [None]):
+            specs.append(RunSpec(n, src))
+    return specs
+
+
+def _missing_model(source: str | None) -> str | None:
+    """Reason a model-backed source cannot run (its file is missing), else None."""
+    if source and source.startswith(("model:", "detector:")):
+        path = Path(source.split(":", 1)[1])
+        if not path.exists():
+            return f"model not found: {path}"
+    return None
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def latency_summary(plans: dict[str, Any]) -> dict[str, dict[str, float | None]]:
+    """Per stage: median and p95 over scenes of ``timing_ms`` (ms)."""
+    stages: dict[str, list[float]] = {}
+    for r in plans.values():
+        for k, v in r.timing_ms.items():
+            stages.setdefault(k, []).append(float(v))
+    return {k: {"median_ms": _percentile(v, 50), "p95_ms": _percentile(v, 95), "n": len(v)} for k, v in stages.items()}
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    if not values:
+        return 0.0, 0.0
+    m = float(np.mean(values))
+    s = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    return m, s
+
+
+def predictions_of(plans: dict[str, Any]) -> dict[str, GraspArray]:
+    return {i: GraspArray.from_grasps(r.grasps) for i, r in plans.items()}
+
+
+def branch_rates(plans: dict[str, Any], verdicts: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Success rate per planner branch of the top-1 grasp (planners that report ``branch``)."""
+    out: dict[str, list[bool]] = {}
+    for i, r in plans.items():
+        if not r.grasps or i not in verdicts:
+            continue
+        order = np.argsort([-g.score for g in r.grasps], kind="stable")
+        extra = r.extras[int(order[0])] if len(r.extras) > int(order[0]) else {}
+        b = extra.get("branch") or extra.get("kind") or extra.get("grasp_type")
+        if b:
+            out.setdefault(str(b), []).append(bool(verdicts[i].success))
+    return {b: {"images": len(v), "accuracy": float(np.mean(v))} for b, v in sorted(out.items())}
+
+
+def object_breakdown(verdicts: dict[str, Any], objects: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """Accuracy per object id (with its category) when ``z.txt`` gives object ids."""
+    if not objects:
+        return {}
+    groups: dict[str, list[bool]] = {}
+    cats: dict[str, str] = {}
+    for i, v in verdicts.items():
+        o = objects.get(i)
+        if o is None:
+            continue
+        key = str(o.object_id)
+        cats[key] = o.category
+        groups.setdefault(key, []).append(bool(v.success))
+    return {k: {"category": cats[k], "images": len(v), "accuracy": float(np.mean(v))}
+            for k, v in sorted(groups.items(), key=lambda kv: int(kv[0]) if kv[0].isdigit() else 0)}
+
+
+def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: Sequence[int], out_dir: str | Path,
+                      protocols: Sequence[str] = ("full",), iou_modes: Sequence[str] = ("exact",),
+                      overrides: Sequence[str] = (), workers: int = 1, progress: bool = True,
+                      part: str = "test", top_k: int = 1, metric_overrides: dict | None = None) -> dict[str, Any]:
+    """Plan and score ``specs`` on ``folds`` of ``split``; write predictions, metrics.json,
+    summary.md and report.html under ``out_dir``; return the metrics dict."""
+    from toolkit.cornell import CornellDataset
+    from toolkit.planners.run import plan_scenes, planner_config
+
+    root = Path(root)
+    out = Path(out_dir)
+    ds = CornellDataset(root)
+    gt_cache: dict[str, np.ndarray] = {}
+
+    def gt(i):
+        if i not in gt_cache:
+            gt_cache[i] = ds.scene(i).positive_corners()
+        return gt_cache[i]
+
+    combos = [(p, m) for p in protocols for m in iou_modes]
+    runs_json, skipped, run_results = [], [], []
+    for spec in specs:
+        reason = _missing_model(spec.source)
+        cfg = None
+        if reason is None:
+            try:
+                cfg_file = REPO_CONFIGS / f"{spec.planner}.yaml"
+                values = {"source": spec.source} if spec.source else {}
+                cfg = planner_config(spec.planner, str(cfg_file) if cfg_file.exists() else None,
+                                     list(overrides) + list(spec.extra), values)
+            except UserError as exc:
+                reason = str(exc)
+        if reason is not None:
+            skipped.append({"run": spec.label, "planner": spec.planner, "source": spec.source, "reason": reason})
+            continue
+        rr = RunResult(spec)
+        for k in folds:
+            ids = split.part(k, part)
+            if not ids:
+                raise UserError(f"fold {k} part {part!r} of the split is empty")
+            t0 = time.perf_counter()
+            plans = plan_scenes(spec.planner, root, ids, cfg, workers=workers, progress=progress,
+                                desc=f"{spec.label} fold {k}")
+            wall = time.perf_counter() - t0
+            lines = [format_prediction_line(i, r.grasps, r.extras, **({"reason": r.reason} if r.reason else {}),
+                                            timing_ms=r.timing_ms) for i, r in plans.items()]
+            pred_path = out / "predictions" / spec.label.replace("/", "__").replace(":", "-") / f"fold{k}.jsonl"
+            write_predictions(pred_path, lines)
+            rr.folds[k] = {"ids": ids, "plans": plans, "wall_s": wall, "predictions_file": str(pred_path)}
+        run_results.append(rr)
+        runs_json.append(_score_run(rr, combos, gt, ds.objects, top_k, metric_overrides or {}))
+    metrics = _assemble(runs_json, skipped, root, split, folds, part, combos)
+    atomic_write_json(out / "metrics.json", metrics)
+    atomic_write_text(out / "summary.md", summary_markdown(metrics))
+    from toolkit.report import write_evaluation_report
+
+    write_evaluation_report(out, metrics, run_results, gt, lambda i: ds.scene(i).rgb())
+    return metrics
+
+
+def _metric_config(protocol: str, iou_mode: str, top_k: int, extra: dict) -> MetricConfig:
+    return MetricConfig(protocol=protocol, iou_mode=iou_mode, top_k=top_k, **extra)
+
+
+def _score_run(rr: RunResult, combos, gt, objects, top_k: int, metric_extra: dict) -> dict[str, Any]:
+    spec = rr.spec
+    run: dict[str, Any] = {"run": spec.label, "planner": spec.planner, "source": spec.source, "modes": {}}
+    all_plans = {i: r for f in rr.folds.values() for i, r in f["plans"].items()}
+    for protocol, iou_mode in combos:
+        cfg = _metric_config(protocol, iou_mode, top_k, metric_extra)
+        per_fold, pooled_verdicts = {}, {}
+        for k, f in rr.folds.items():
+            res = evaluate(predictions_of(f["plans"]), {i: gt(i) for i in f["ids"]}, cfg, image_ids=f["ids"])
+            per_fold[str(k)] = {"accuracy": res.accuracy, "n_images": res.n_images, "n_success": res.n_success,
+                                f"accuracy_top{top_k}": res.accuracy_top_k, "per_image": res.to_json()["per_image"],
+                                "missing_predictions": res.missing_predictions,
+                                "predictions_file": f["predictions_file"]}
+            pooled_verdicts.update(res.verdicts)
+        accs = [v["accuracy"] for v in per_fold.values()]
+        m, s = mean_std(accs)
+        n = sum(v["n_images"] for v in per_fold.values())
+        run["modes"][f"{protocol}/{iou_mode}"] = {
+            "protocol": protocol, "iou_mode": iou_mode, "accuracy_mean": m, "accuracy_std": s,
+            "n_images": n, "pooled_accuracy": float(np.mean([v.success for v in pooled_verdicts.values()])) if pooled_verdicts else 0.0,
+            "folds": per_fold,
+            "per_object": object_breakdown(pooled_verdicts, objects),
+            "per_branch": branch_rates(all_plans, pooled_verdicts),
+        }
+    run["latency"] = latency_summary(all_plans)
+    reasons: dict[str, int] = {}
+    for r in all_plans.values():
+        if not r.grasps:
+            reasons[r.reason or "no grasp"] = reasons.get(r.reason or "no grasp", 0) + 1
+    run["unplanned"] = dict(sorted(reasons.items(), key=lambda kv: -kv[1]))
+    return run
+
+
+def _assemble(runs, skipped, root, split, folds, part, combos) -> dict[str, Any]:
+    head: dict[str, Any] = {"accuracy": 0.0, "n_images": 0, "per_image": {}, "iou_mode": combos[0][1],
+                            "protocol": combos[0][0]}
+    if runs:
+        first = runs[0]["modes"][f"{combos[0][0]}/{combos[0][1]}"]
+        per_image = {}
+        for f in first["folds"].values():
+            per_image.update(f["per_image"])
+        head.update({"accuracy": first["pooled_accuracy"], "n_images": len(per_image), "per_image": per_image,
+                     "run": runs[0]["run"]})
+    head.update({
+        "cornell": str(Path(root).resolve()), "split_kind": getattr(split, "kind", None), "folds": list(folds),
+        "part": part, "runs": runs, "skipped": skipped, "toolkit_version": __version__,
+        "summary": summary_rows({"runs": runs}),
+    })
+    return head
+
+
+def summary_rows(metrics: dict) -> list[dict[str, Any]]:
+    """One row per run x protocol x IoU mode: accuracy mean/std, images, median total latency."""
+    rows = []
+    for run in metrics["runs"]:
+        lat = run.get("latency", {}).get("total", {}).get("median_ms")
+        for mode in run["modes"].values():
+            rows.append({"planner": run["planner"], "source": run["source"] or "default",
+                         "protocol": mode["protocol"], "iou": mode["iou_mode"],
+                         "accuracy": mode["accuracy_mean"], "std": mode["accuracy_std"],
+                         "folds": len(mode["folds"]), "images": mode["n_images"],
+                         "median_ms": lat})
+    return rows
+
+
+def summary_markdown(metrics: dict) -> str:
+    """The summary table in Markdown (for a paper or a pull request) plus skipped runs."""
+    lines = ["| planner | source | protocol | IoU | accuracy (mean ± std over folds) | folds | images | median ms/scene |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in metrics["summary"]:
+        lat = "-" if r["median_ms"] is None else f"{r['median_ms']:.1f}"
+        lines.append(f"| {r['planner']} | {r['source']} | {r['protocol']} | {r['iou']} | "
+                     f"{100 * r['accuracy']:.1f} % ± {100 * r['std']:.1f} | {r['folds']} | {r['images']} | {lat} |")
+    for s in metrics.get("skipped", []):
+        lines.append(f"\nSkipped {s['run']}: {s['reason']}")
+    lines.append(f"\nCornell metric: top-1, IoU > 0.25, angle <= 30 deg; split {metrics.get('split_kind')}, "
+                 f"folds {metrics.get('folds')}, part {metrics.get('part')}.")
+    return "\n".join(lines) + "\n"
+
+
+def rescore_predictions_file(path: str | Path, root: str | Path, ids: Sequence[str], config: MetricConfig) -> dict[str, bool]:
+    """Re-score a saved predictions file (used to check metrics.json against its inputs)."""
+    from toolkit.cornell import CornellDataset
+    from toolkit.predictions import read_predictions
+
+    ds = CornellDataset(root)
+    preds = read_predictions(path, known_ids=ds.ids)
+    res = evaluate(preds, {i: ds.scene(i).positive_corners() for i in ids}, config, image_ids=ids)
+    return {k: v.success for k, v in res.verdicts.items()}
