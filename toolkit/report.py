@@ -46,6 +46,20 @@ def overlay(rgb: np.ndarray, gt_corners: np.ndarray, pred_corners: np.ndarray | 
     return img
 
 
+def crop_to_content(rgb: np.ndarray, corners: np.ndarray, margin_px: int = 50, min_side_px: int = 200) -> np.ndarray:
+    """The part of ``rgb`` around ``(N, 4, 2)`` rectangles (plus a margin), so thumbnails show the grasp."""
+    h, w = rgb.shape[:2]
+    pts = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+    if not len(pts):
+        return rgb
+    lo = np.floor(pts.min(axis=0)) - margin_px
+    hi = np.ceil(pts.max(axis=0)) + margin_px
+    centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, min_side_px / 2)
+    x0, y0 = (int(np.clip(v, 0, m)) for v, m in zip(centre - half, (w - 1, h - 1)))
+    x1, y1 = (int(np.clip(v, 1, m)) for v, m in zip(centre + half, (w, h)))
+    return rgb[y0:max(y1, y0 + 1), x0:max(x1, x0 + 1)]
+
+
 def _png_b64(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
@@ -144,10 +158,13 @@ def gallery_cards(result: MetricsResult, predictions: Mapping[str, GraspArray], 
             if preds is not None and len(preds):
                 order = np.argsort(-preds.data[:, 5], kind="stable")
                 pc = preds.corners()[order]
-            img = overlay(rgb, load_gt(image), pc, v.success)
+            gtc = load_gt(image)
+            img = overlay(rgb, gtc, pc, v.success)
+            shown = np.concatenate([np.asarray(gtc).reshape(-1, 4, 2), pc[:1]]) if pc is not None else gtc
+            img = crop_to_content(img, shown)
             ang = "-" if v.angle_diff_deg is None else f"{v.angle_diff_deg:.0f}&deg;"
             status = '<span class="ok">ok</span>' if v.success else f'<span class="bad">{html.escape(v.reason or "fail")}</span>'
-            cards.append(f'<div class="card"><img src="data:image/jpeg;base64,{_jpeg_b64(img)}" width="320">'
+            cards.append(f'<div class="card"><img src="data:image/jpeg;base64,{_jpeg_b64(img, 280)}" height="220">'
                          f"{html.escape(image)} ({title}) IoU {v.best_iou:.2f}, &Delta;angle {ang}, {status}</div>")
     return cards
 
@@ -189,9 +206,11 @@ def write_scoring_report(out_dir: Path, result: MetricsResult, predictions: Mapp
     ids = list(result.verdicts)
     curves = threshold_curves(predictions, ground_truth, result.config, ids)
     cfg = result.config
-    summary = [[label, cfg.protocol, cfg.iou_mode, result.n_images, result.n_success, result.accuracy,
-                result.accuracy_top_k]]
-    header = ["run", "protocol", "IoU mode", "images", "successes", "accuracy (top-1)", f"accuracy (top-{cfg.top_k})"]
+    summary = [[label, cfg.protocol, cfg.iou_mode, result.n_images, result.n_success, result.accuracy]]
+    header = ["run", "protocol", "IoU mode", "images", "successes", "accuracy (top-1)"]
+    if cfg.top_k > 1:
+        summary[0].append(result.accuracy_top_k)
+        header.append(f"accuracy (any of top-{cfg.top_k})")
     sections = [("Accuracy against the thresholds",
                  f'<img src="data:image/png;base64,{_curves_png({label: curves}, cfg)}">')]
     cards = gallery_cards(result, predictions, load_rgb, lambda i: ground_truth[i])
