@@ -27,7 +27,7 @@ from toolkit.errors import UserError
 from toolkit.geometry import GraspArray
 from toolkit.io import atomic_write_json, atomic_write_text
 from toolkit.metrics import MetricConfig, evaluate
-from toolkit.predictions import format_prediction_line, write_predictions
+from toolkit.predictions import record_line, write_predictions
 
 REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "plan"
 
@@ -196,8 +196,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
             plans = plan_scenes(spec.planner, root, ids, cfg, workers=workers, progress=progress,
                                 desc=f"{spec.label} fold {k}")
             wall = time.perf_counter() - t0
-            lines = [format_prediction_line(i, r.grasps, r.extras, **({"reason": r.reason} if r.reason else {}),
-                                            timing_ms=r.timing_ms) for i, r in plans.items()]
+            lines = [record_line(r.to_record(i)) for i, r in plans.items()]
             pred_path = out / "predictions" / spec.label.replace("/", "__").replace(":", "-") / f"fold{k}.jsonl"
             write_predictions(pred_path, lines)
             rr.folds[k] = {"ids": ids, "plans": plans, "wall_s": wall, "predictions_file": str(pred_path)}

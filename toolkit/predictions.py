@@ -13,9 +13,12 @@ import json
 import math
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from toolkit.errors import InputFileError
-from toolkit.geometry import Grasp2D, GraspArray
+from toolkit.geometry import GraspArray
 from toolkit.io import atomic_write_text
 
 GRASP_FIELDS = ("x", "y", "angle_rad", "width", "height")
@@ -94,17 +97,24 @@ def read_predictions(path: str | Path, known_ids: Iterable[str] | None = None) -
     return out
 
 
-def format_prediction_line(image: str, grasps: Iterable[Grasp2D], extras: Iterable[dict] | None = None,
-                           **fields) -> str:
-    """One predictions line; ``extras`` (one dict per grasp) and ``fields`` are merged in."""
-    gl = []
-    extras = list(extras or [])
-    for i, g in enumerate(grasps):
-        d = g.to_dict()
-        if i < len(extras):
-            d.update(extras[i])
-        gl.append(d)
-    return json.dumps({"image": image, "grasps": gl, **fields}, allow_nan=False)
+def jsonable(v: Any) -> Any:
+    """numpy scalars/arrays -> Python values; non-finite floats -> None (JSON has no NaN)."""
+    if isinstance(v, dict):
+        return {str(k): jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return jsonable(v.tolist())
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def record_line(record: dict) -> str:
+    """One predictions line from a record such as :meth:`PlanResult.to_record` returns."""
+    return json.dumps(jsonable(record), allow_nan=False)
 
 
 def write_predictions(path: str | Path, lines: Iterable[str]) -> Path:

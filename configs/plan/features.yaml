@@ -1,0 +1,25 @@
+# features planner (feature-detection-grasping paper, Alg. 1-3); keys = FeaturesConfig fields.
+# grasptk plan --planner features --cornell ROOT --config configs/plan/features.yaml --out p.jsonl
+source: labeller            # labeller (geometric edges/corners from the mask) | model:PATH
+conf: 0.25                  # detection confidence for model sources
+edge_class: edge
+corner_class: corner
+# gripper and camera (eq. 9: d_max = m * f / d px; eq. 15: pixels -> cm)
+gripper_max_opening_m: 0.10 # m: the paper's gripper opens 10 cm
+focal_px: 585.0             # f: Kinect-class camera (Cornell)
+camera_distance_m: 0.70     # d: camera to table
+# parallel-edge search (eqs. 7-8): moving threshold 10 -> 45 deg, alignment >= 60 deg
+angle_start_deg: 10.0
+angle_step_deg: 5.0
+angle_max_deg: 45.0
+align_min_deg: 60.0
+align_on: centres           # eqs. 8-9 on: centres (the paper: line joining edge centres) | contacts
+small_area_px: 3000.0       # "small A" of the single-edge stick case
+rotation_step_deg: 5.0      # rotational search step
+rotational_fallback: true   # rotational search when every edge branch fails
+concave_ratio: 0.3          # shapely.concave_hull ratio for the abstract shape
+area_ratio_ok: [0.4, 1.2]   # A_e / A_g range for "features represent the object"
+margin_px: 10.0             # opening = contact distance + margin
+jaw_px: 20.0                # jaw size (rectangle height)
+max_grasps: 5
+min_mask_area_px: 50.0

@@ -1,0 +1,376 @@
+"""The features planner (feature-detection-grasping paper) on synthetic shapes with known answers.
+
+Masks are drawn with cv2; edge/corner features are built by hand (centre = edge midpoint, ``w`` =
+edge length along ``angle_rad``), so each test isolates one branch of Alg. 1-3.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from toolkit.geometry import OrientedBox, angle_diff
+from toolkit.planners import common, get_planner
+from toolkit.planners.features import (
+    FeaturesConfig,
+    FeaturesPlanner,
+    abstract_shape,
+    d_max_px,
+    detect_features,
+    plan_features,
+    pose_cm,
+)
+
+H, W = 480, 640
+
+
+def edge(p, q, thickness=4.0):
+    """An edge feature from segment p -> q."""
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    d = q - p
+    c = (p + q) / 2
+    return OrientedBox(c[0], c[1], float(np.hypot(*d)), thickness, math.atan2(d[1], d[0]), 0, 1.0, "edge")
+
+
+def corner(p, size=16.0):
+    return OrientedBox(p[0], p[1], size, size, 0.0, 1, 1.0, "corner")
+
+
+def poly_mask(points) -> np.ndarray:
+    m = np.zeros((H, W), np.uint8)
+    cv2.fillPoly(m, [np.round(np.asarray(points, float) - 0.5).astype(np.int32)], 1)
+    return m.astype(bool)
+
+
+def polygon_features(points, with_corners=True):
+    pts = np.asarray(points, float)
+    feats = [edge(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts))]
+    if with_corners:
+        feats += [corner(p) for p in pts]
+    return feats
+
+
+def box_points(cx, cy, w, h, angle_deg=0.0):
+    return cv2.boxPoints(((cx, cy), (w, h), angle_deg))
+
+
+def closing_axis(g) -> np.ndarray:
+    return np.array([math.cos(g.angle_rad), math.sin(g.angle_rad)])
+
+
+# --------------------------------------------------------------------------------------------
+# formulas
+
+
+def test_d_max_is_m_f_over_d():
+    cfg = FeaturesConfig(gripper_max_opening_m=0.1, focal_px=600.0, camera_distance_m=0.5)
+    assert d_max_px(cfg) == pytest.approx(120.0)
+
+
+def test_pose_cm_eqs_12_to_15():
+    # contacts 40 px apart vertically, midpoint 40 px above the image centre; d/f = 60 cm / 600 px
+    pose = pose_cm((300, 180), (340, 220), (640, 480), focal_px=600.0, distance_m=0.6)
+    assert pose["x_obj_px"] == pytest.approx(320.0) and pose["y_obj_px"] == pytest.approx(200.0)
+    assert pose["x_gripper_px"] == pytest.approx(0.0) and pose["y_gripper_px"] == pytest.approx(40.0)
+    assert pose["y_cm"] == pytest.approx(4.0) and pose["x_cm"] == pytest.approx(0.0)
+    assert pose["theta_obj_deg"] == pytest.approx(45.0)  # arctan(dx / dy) = arctan(1)
+    assert pose["opening_cm"] == pytest.approx(math.hypot(40, 40) * 0.1)
+    horizontal = pose_cm((300, 240), (340, 240), (640, 480), 600.0, 0.6)
+    assert horizontal["theta_obj_deg"] == pytest.approx(90.0)
+
+
+def test_abstract_shape_of_a_square_of_centres():
+    feats = [corner((100, 100)), corner((200, 100)), corner((200, 200)), corner((100, 200))]
+    a = abstract_shape(feats, ratio=1.0)
+    assert a.area_px == pytest.approx(10000.0)
+    np.testing.assert_allclose(a.centroid, [150, 150])
+    assert abstract_shape(feats[:2]) is None  # fewer than 3 features: step bypassed
+
+
+# --------------------------------------------------------------------------------------------
+# parallel edges
+
+
+def test_long_box_is_grasped_across_its_narrow_width_not_its_length():
+    pts = box_points(320, 240, 200, 60)  # 200 wide (x), 60 tall (y); d_max ~ 83.6 px
+    r = plan_features(poly_mask(pts), polygon_features(pts), FeaturesConfig())
+    assert r.extras[0]["branch"] == "parallel_edges"
+    g = r.grasps[0]
+    assert angle_diff(g.angle_rad, math.pi / 2) < 1e-6  # closing along y, across the 60 px side
+    assert g.width == pytest.approx(60 + FeaturesConfig().margin_px, abs=1e-6)
+    assert (g.x, g.y) == pytest.approx((320, 240), abs=1e-6)
+    # the 200 px pair is beyond reach, so no ranked grasp closes along x
+    assert all(angle_diff(x.angle_rad, 0.0) > math.radians(45) for x in r.grasps)
+
+
+def test_box_wider_than_reach_in_both_directions_is_not_grasped():
+    pts = box_points(320, 240, 150, 150)
+    r = plan_features(poly_mask(pts), polygon_features(pts), FeaturesConfig())
+    assert r.grasps == [] and "reach" in r.reason
+
+
+def test_rotated_box_closing_direction_follows_the_box():
+    pts = box_points(300, 250, 180, 50, 30.0)  # long side at 30 degrees
+    r = plan_features(poly_mask(pts), polygon_features(pts), FeaturesConfig())
+    g = r.grasps[0]
+    assert r.extras[0]["branch"] == "parallel_edges"
+    assert math.degrees(angle_diff(g.angle_rad, math.radians(120))) < 1.0
+    assert g.width == pytest.approx(50 + 10, abs=1.0)
+
+
+def test_shape_without_parallel_edges_is_grasped_after_the_threshold_loosens():
+    # narrow isosceles triangle: its two long sides differ by ~19.85 degrees
+    pts = [(320, 100), (355, 300), (285, 300)]
+    feats = polygon_features(pts)
+    r = plan_features(poly_mask(pts), feats, FeaturesConfig())
+    assert r.extras[0]["branch"] == "parallel_edges"
+    assert r.info["parallel_threshold_deg"] == pytest.approx(20.0)  # 10 -> 15 -> 20
+    strict = plan_features(poly_mask(pts), feats, FeaturesConfig(angle_max_deg=15.0))
+    assert strict.extras[0]["branch"] != "parallel_edges"
+
+
+def test_misaligned_parallel_pair_is_rejected():
+    # two horizontal edges offset along their length (Fig. 8c): centre line at ~17 degrees
+    mask = poly_mask(box_points(350, 215, 200, 30))
+    feats = [edge((250, 200), (350, 200)), edge((350, 230), (450, 230))]
+    r = plan_features(mask, feats, FeaturesConfig(rotational_fallback=False))
+    assert r.grasps and r.extras[0]["branch"] == "longest_edge_projection"
+
+
+def test_optimisation_projects_the_shorter_centre_onto_the_longer_edge():
+    mask = poly_mask(box_points(320, 220, 120, 40))
+    feats = [edge((290, 200), (310, 200)), edge((270, 240), (370, 240))]  # short above, long below
+    r = plan_features(mask, feats, FeaturesConfig())
+    c = np.array(r.extras[0]["contacts"])
+    np.testing.assert_allclose(c, [[300, 200], [300, 240]], atol=1e-9)  # K straight below
+    assert angle_diff(r.grasps[0].angle_rad, math.pi / 2) < 1e-9
+
+
+# --------------------------------------------------------------------------------------------
+# longest-edge projection and single edge
+
+
+def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
+    # right triangle: legs 60 (x) and 80 (y), hypotenuse 100
+    o = np.array([200.0, 150.0])
+    pts = [o, o + (60, 0), o + (0, 80)]
+    feats = polygon_features(pts, with_corners=False)
+    cfg = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=500.0,
+                         camera_distance_m=1.0)  # d_max 50 px
+    r = plan_features(poly_mask(pts), feats, cfg)
+    assert r.extras[0]["branch"] == "longest_edge_projection"
+    c = np.array(r.extras[0]["contacts"])
+    # hypotenuse midpoint (230, 190) projected along its inward normal to the leg x = 200
+    np.testing.assert_allclose(c[0], o + (30, 40), atol=1e-9)
+    assert np.linalg.norm(c[1] - c[0]) == pytest.approx(37.5, abs=1.5)
+    tight = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=330.0,
+                           camera_distance_m=1.0)  # d_max 33: hypotenuse fails, 80 px leg next
+    r2 = plan_features(poly_mask(pts), feats, tight)
+    c2 = np.array(r2.extras[0]["contacts"])
+    np.testing.assert_allclose(c2[0], o + (0, 40), atol=1e-9)
+    assert np.linalg.norm(c2[1] - c2[0]) == pytest.approx(30.0, abs=1.5)
+
+
+def test_stick_with_one_edge_uses_single_edge():
+    pts = box_points(320, 240, 120, 10, -20.0)
+    stick_dir = math.radians(-20.0)
+    u = np.array([math.cos(stick_dir), math.sin(stick_dir)])
+    top = np.array([320, 240]) - 5 * np.array([-u[1], u[0]])
+    r = plan_features(poly_mask(pts), [edge(top - 55 * u, top + 55 * u)], FeaturesConfig())
+    assert r.extras[0]["branch"] == "single_edge"
+    g = r.grasps[0]
+    assert math.degrees(angle_diff(g.angle_rad, stick_dir + math.pi / 2)) < 1e-6
+    assert np.linalg.norm(np.array([g.x, g.y]) - (320, 240)) < 1.5  # centred on the stick
+    assert g.width == pytest.approx(10 + 10, abs=2.0)
+
+
+# --------------------------------------------------------------------------------------------
+# rotational search
+
+
+def test_disc_is_grasped_through_its_centre():
+    m = np.zeros((H, W), np.uint8)
+    cv2.circle(m, (300, 200), 35, 1, -1)
+    r = plan_features(m.astype(bool), [], FeaturesConfig())
+    assert r.extras[0]["branch"] == "rotational_search"
+    g = r.grasps[0]
+    assert np.linalg.norm(np.array([g.x, g.y]) - (300.5, 200.5)) < 1.0  # pixel centres
+    assert g.width == pytest.approx(71 + 10, abs=3.0)  # diameter 71 px, +-1 px per end on the grid
+
+
+def _mug():
+    """Vertical elliptic body (semi-axes 40 x 90) with a short handle tab on its right."""
+    m = np.zeros((H, W), np.uint8)
+    cv2.ellipse(m, (320, 240), (40, 90), 0, 0, 360, 1, -1)
+    cv2.rectangle(m, (355, 215), (367, 265), 1, -1)  # handle: x 355..367, y 215..265
+    return m.astype(bool)
+
+
+def test_mug_handle_corner_is_avoided():
+    mask = _mug()
+    handle_box = OrientedBox(362, 240, 16, 56, 0.0, 1, 1.0, "corner")
+    cfg = FeaturesConfig(rotation_step_deg=2.0, gripper_max_opening_m=0.15)
+    free = plan_features(mask, [], cfg)
+    boxes = handle_box.corners()[None]
+    chord = np.array(free.extras[0]["contacts"])
+    # without the corner the shortest chord runs through the handle ...
+    assert common.segments_hit_boxes(chord[:1], chord[1:], boxes)[0, 0]
+    avoided = plan_features(mask, [handle_box], cfg)
+    assert avoided.extras[0]["branch"] == "rotational_search"
+    for e in avoided.extras:  # ... with it, no ranked chord touches the handle box
+        c = np.array(e["contacts"])
+        assert not common.segments_hit_boxes(c[:1], c[1:], boxes)[0, 0]
+    assert avoided.info["rotational"]["discarded_by_corners"] > 0
+
+
+def test_segments_hit_boxes_table():
+    box = OrientedBox(10, 10, 4, 4, 0.0).corners()[None]
+    a = np.array([[0, 10], [0, 0], [0, 13], [11, 11]], float)
+    b = np.array([[20, 10], [20, 0], [20, 9], [11.5, 11.5]], float)
+    assert common.segments_hit_boxes(a, b, box)[:, 0].tolist() == [True, False, True, True]
+
+
+# --------------------------------------------------------------------------------------------
+# failures and fallbacks
+
+
+def test_empty_mask_without_features_gives_a_reason():
+    r = plan_features(np.zeros((H, W), bool), [], FeaturesConfig())
+    assert r.grasps == [] and r.reason
+    r2 = plan_features(None, [], FeaturesConfig())
+    assert r2.grasps == [] and "segmentation" in r2.reason
+
+
+def test_failed_segmentation_falls_back_to_the_abstract_shape():
+    pts = box_points(320, 240, 160, 50)
+    r = plan_features(None, polygon_features(pts), FeaturesConfig())
+    assert r.info["centroid_source"] == "abstract_shape"
+    assert r.grasps and r.extras[0]["branch"] == "parallel_edges"
+    assert angle_diff(r.grasps[0].angle_rad, math.pi / 2) < 1e-6
+
+
+def test_shape_comparison_is_recorded():
+    pts = box_points(320, 240, 160, 50)
+    r = plan_features(poly_mask(pts), polygon_features(pts), FeaturesConfig(concave_ratio=1.0))
+    assert 0.9 < r.info["shape"]["area_ratio"] <= 1.05  # corner centres span the whole box
+    assert r.info["shape"]["features_representative"]
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError):
+        FeaturesConfig(source="nope")
+    with pytest.raises(ValueError):
+        FeaturesConfig(angle_step_deg=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# sources and the per-scene pipeline
+
+
+class _FakeScene:
+    def __init__(self, rgb):
+        self._rgb = rgb
+
+    def rgb(self):
+        return self._rgb
+
+    def depth(self):
+        return None
+
+
+def test_model_source_uses_the_loaded_predictor(monkeypatch):
+    import types
+
+    pts = box_points(320, 240, 160, 50)
+    calls = []
+
+    class FakePredictor:
+        def predict(self, image_rgb, conf=0.25):
+            calls.append(conf)
+            return polygon_features(pts)
+
+    fake_models = types.SimpleNamespace(load=lambda path: FakePredictor())
+    monkeypatch.setitem(__import__("sys").modules, "toolkit.models", fake_models)
+    common.clear_predictor_cache()
+    rgb = np.full((H, W, 3), 255, np.uint8)
+    feats = detect_features("model:/x/edges.onnx", None, rgb, conf=0.4)
+    assert len(feats) == 8 and calls == [0.4]
+
+    mask = poly_mask(pts)
+    seg = types.SimpleNamespace(segment_scene=lambda scene, config=None: types.SimpleNamespace(
+        mask=mask, source="fake", info={}))
+    monkeypatch.setitem(__import__("sys").modules, "toolkit.segment", seg)
+    r = FeaturesPlanner().plan_scene(_FakeScene(rgb), FeaturesConfig(source="model:/x/edges.onnx"))
+    assert r.grasps and r.extras[0]["branch"] == "parallel_edges"
+    assert set(r.timing_ms) == {"segmentation", "detection", "planning"}
+    common.clear_predictor_cache()
+
+
+def test_labeller_source_on_a_drawn_box():
+    pytest.importorskip("toolkit.labels.edges")
+    mask = poly_mask(box_points(320, 240, 140, 40))
+    feats = detect_features("labeller", mask, None)
+    assert any(f.class_name == "edge" for f in feats)
+    r = plan_features(mask, feats, FeaturesConfig())
+    assert r.grasps and angle_diff(r.grasps[0].angle_rad, math.pi / 2) < math.radians(5)
+
+
+def test_registry_resolves_the_planner():
+    cls = get_planner("features")
+    assert cls is FeaturesPlanner and cls.Config is FeaturesConfig and cls.name == "features"
+
+
+def test_pipeline_falls_back_to_the_abstract_shape_when_segmentation_fails(monkeypatch):
+    import sys
+    import types
+
+    pts = box_points(320, 240, 160, 50)
+
+    class FakePredictor:
+        def predict(self, image_rgb, conf=0.25):
+            return polygon_features(pts)
+
+    monkeypatch.setitem(sys.modules, "toolkit.models",
+                        types.SimpleNamespace(load=lambda path: FakePredictor()))
+    monkeypatch.setitem(sys.modules, "toolkit.segment", types.SimpleNamespace(
+        segment_scene=lambda scene, config=None: types.SimpleNamespace(mask=None, source="none",
+                                                                       info={})))
+    common.clear_predictor_cache()
+    rgb = np.full((H, W, 3), 255, np.uint8)
+    r = FeaturesPlanner().plan_scene(_FakeScene(rgb), FeaturesConfig(source="model:m.onnx"))
+    common.clear_predictor_cache()
+    assert r.info["centroid_source"] == "abstract_shape" and r.grasps
+    labeller = FeaturesPlanner().plan_scene(_FakeScene(rgb), FeaturesConfig())
+    assert labeller.grasps == [] and labeller.reason  # no mask, so no labeller features either
+
+
+def test_alignment_on_contacts_accepts_partial_edges_that_face_each_other():
+    # a 30 px wide bar; the left side is detected only on its lower half, so the two centres are
+    # offset by 25 px along the bar (centre line at ~50 degrees to the edges: fails eq. 8)
+    mask = poly_mask(box_points(320, 240, 30, 120))
+    feats = [edge((305, 240), (305, 300)), edge((335, 180), (335, 300))]
+    centres = plan_features(mask, feats, FeaturesConfig())
+    assert centres.extras[0]["branch"] != "parallel_edges"
+    contacts = plan_features(mask, feats, FeaturesConfig(align_on="contacts"))
+    assert contacts.extras[0]["branch"] == "parallel_edges"
+    np.testing.assert_allclose(contacts.extras[0]["contacts"], [[305, 270], [335, 270]], atol=1e-9)
+
+
+def test_random_masks_and_features_never_crash():
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        m = np.zeros((H, W), np.uint8)
+        pts = rng.uniform([100, 100], [540, 380], size=(int(rng.integers(3, 8)), 2))
+        cv2.fillPoly(m, [pts.astype(np.int32)], 1)
+        feats = [OrientedBox(*rng.uniform([100, 100, 0, 0], [540, 380, 80, 10]),
+                             float(rng.uniform(-3, 3)), int(rng.integers(0, 2)), 1.0,
+                             str(rng.choice(["edge", "corner"]))) for _ in range(int(rng.integers(0, 9)))]
+        mask = m.astype(bool) if rng.random() > 0.1 else None
+        r = plan_features(mask, feats, FeaturesConfig())
+        assert r.grasps or r.reason
+        for g, e in zip(r.grasps, r.extras):
+            assert np.all(np.isfinite(e["contacts"])) and e["branch"] in (
+                "parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")

@@ -1,0 +1,288 @@
+"""The sbconvnet planner (SB-ConvNet post-processing) on synthetic shapes with known answers."""
+
+from __future__ import annotations
+
+import math
+import sys
+import types
+
+import cv2
+import numpy as np
+import pytest
+
+from toolkit.geometry import Grasp2D, angle_diff
+from toolkit.planners import common, get_planner
+from toolkit.planners.sbconvnet import (
+    SBConvNetConfig,
+    SBConvNetPlanner,
+    fingertip_offset_px,
+    geometric_base,
+    grabcut_mask,
+    hand_fingers,
+    plan_sbconvnet,
+)
+
+H, W = 480, 640
+
+
+def rect_mask(x0, y0, x1, y1) -> np.ndarray:
+    """Pixels x0..x1-1, y0..y1-1 (so the object spans [x0, x1) x [y0, y1) in coordinates)."""
+    m = np.zeros((H, W), bool)
+    m[y0:y1, x0:x1] = True
+    return m
+
+
+def disc_mask(cx, cy, r) -> np.ndarray:
+    m = np.zeros((H, W), np.uint8)
+    cv2.circle(m, (cx, cy), r, 1, -1)
+    return m.astype(bool)
+
+
+def test_eq1_fingertip_offset():
+    cfg = SBConvNetConfig(k0_px=20.0, z0_mm=600.0)
+    assert fingertip_offset_px(cfg, 600.0) == pytest.approx(20.0)
+    assert fingertip_offset_px(cfg, 1200.0) == pytest.approx(19.0)
+
+
+def test_hand_layouts():
+    pos, dirs, _ = hand_fingers("parallel", 100.0, 20.0, 0.0)
+    np.testing.assert_allclose(pos, [[50, 0], [-50, 0]])
+    np.testing.assert_allclose(dirs, [[-1, 0], [1, 0]], atol=1e-12)
+    pos, dirs, ang = hand_fingers("three_finger", 100.0, 20.0, math.radians(90))
+    np.testing.assert_allclose(pos, [[50, 0], [-50, 20], [-50, -20]])
+    # at 90 degrees fingers 2 and 3 close towards each other across the axis
+    np.testing.assert_allclose(dirs, [[-1, 0], [0, -1], [0, 1]], atol=1e-12)
+
+
+def test_centre_is_balanced_between_the_extreme_points():
+    mask = rect_mask(300, 180, 340, 300)  # 40 wide, 120 tall; x-centre 320
+    base = Grasp2D(330.0, 240.0, 0.0, 50.0, 20.0, 0.9)  # off-centre along its closing axis
+    r = plan_sbconvnet(None, mask, base, None, SBConvNetConfig())
+    g = r.grasps[0]
+    assert g.x == pytest.approx(320.0, abs=0.6) and g.y == pytest.approx(240.0, abs=0.6)
+    assert angle_diff(g.angle_rad, 0.0) < 1e-9
+    assert g.width == pytest.approx(40 + 10, abs=1.5)  # contacts on both sides + margin
+    assert g.score == pytest.approx(0.9)
+    c = [p for p in r.extras[0]["contacts"] if p is not None]
+    assert min(p[0] for p in c) == pytest.approx(300.0, abs=1.0)
+    assert max(p[0] for p in c) == pytest.approx(340.0, abs=1.0)
+
+
+def test_centre_moves_away_from_a_close_edge_for_finger_room():
+    mask = rect_mask(300, 180, 340, 300)
+    cfg = SBConvNetConfig(finger_room_px=20.0)
+    r = plan_sbconvnet(None, mask, Grasp2D(320.0, 295.0, 0.0, 50.0, 20.0), None, cfg)
+    assert r.grasps[0].y == pytest.approx(280.0, abs=1.0)  # 5 px from the edge -> 20 px
+    assert r.info["y_shift_px"] == pytest.approx(-15.0, abs=1.0)
+
+
+def test_small_object_is_centred_between_up_and_down_points():
+    mask = rect_mask(310, 230, 330, 250)  # 20 x 20, less than 2 x finger room
+    r = plan_sbconvnet(None, mask, Grasp2D(322.0, 234.0, 0.0, 30.0, 20.0), None, SBConvNetConfig())
+    g = r.grasps[0]
+    assert (g.x, g.y) == pytest.approx((320.0, 240.0), abs=0.6)
+
+
+def test_shift_is_capped_to_keep_the_network_choice():
+    mask = rect_mask(300, 100, 340, 400)
+    cfg = SBConvNetConfig(finger_room_px=100.0, max_shift_px=10.0)
+    r = plan_sbconvnet(None, mask, Grasp2D(320.0, 390.0, 0.0, 50.0, 20.0), None, cfg)
+    assert r.grasps[0].y == pytest.approx(380.0, abs=1.0)
+
+
+def test_pivot_angle_follows_the_outline_normals():
+    cfg = SBConvNetConfig(hand="three_finger", finger_room_px=0.0)
+    base = Grasp2D(320.0, 240.0, 0.0, 60.0, 20.0)
+    flat = plan_sbconvnet(None, rect_mask(290, 150, 350, 330), base, None, cfg)
+    assert flat.extras[0]["pivot_deg"] == 0.0  # flat faces: normals parallel to the axis
+    k = fingertip_offset_px(cfg)  # fingers 2/3 sit k px off the axis
+    pivots = {}
+    for r_px in (30, 60, 120):
+        res = plan_sbconvnet(None, disc_mask(320, 240, r_px), base, None, cfg)
+        pivots[r_px] = res.extras[0]["pivot_deg"]
+        # fingertips start k px outside the disc and k px off the axis; the closing line through
+        # the centre meets the outline along its normal: theta = atan(k / (r + k))
+        expected = math.degrees(math.atan(k / (r_px + k)))
+        assert abs(pivots[r_px] - expected) <= 10.0 + 1e-9
+    assert pivots[30] > pivots[60] >= pivots[120]  # tighter curvature -> larger pivot
+
+
+def test_parallel_hand_has_two_contacts_and_no_pivot():
+    r = plan_sbconvnet(None, rect_mask(300, 180, 340, 300), Grasp2D(320.0, 240.0, 0.0, 50.0, 20.0),
+                       None, SBConvNetConfig(hand="parallel"))
+    e = r.extras[0]
+    assert e["hand"] == "parallel" and e["pivot_deg"] == 0.0 and len(e["contacts"]) == 2
+    assert e["initial_opening_px"] == pytest.approx(40 + 2 * fingertip_offset_px(SBConvNetConfig()),
+                                                    abs=1.5)
+
+
+@pytest.mark.parametrize(
+    ("width", "object_m", "expected"),
+    [(30, None, "lateral"), (80, 0.95, "tripod"), (80, 0.85, "power")],
+)
+def test_grasp_type_from_width_and_depth_height(width, object_m, expected):
+    x0 = 320 - width // 2
+    mask = rect_mask(x0, 200, x0 + width, 280)
+    depth = None
+    if object_m is not None:
+        depth = np.full((H, W), 1.0, np.float32)  # table 1 m away
+        depth[mask] = object_m  # object top 5 cm or 15 cm above it
+    r = plan_sbconvnet(None, mask, Grasp2D(320.0, 240.0, 0.0, width + 10.0, 20.0), depth,
+                       SBConvNetConfig(power_height_m=0.10))
+    assert r.extras[0]["grasp_type"] == expected
+    if object_m is not None:
+        assert r.info["object_height_m"] == pytest.approx(1.0 - object_m, abs=1e-5)
+
+
+def test_grasp_type_without_depth_uses_the_documented_extent_rule():
+    base = Grasp2D(320.0, 240.0, 0.0, 90.0, 20.0)
+    long = plan_sbconvnet(None, rect_mask(280, 100, 360, 380), base, None, SBConvNetConfig())
+    short = plan_sbconvnet(None, rect_mask(280, 200, 360, 280), base, None, SBConvNetConfig())
+    assert long.extras[0]["grasp_type"] == "power" and short.extras[0]["grasp_type"] == "tripod"
+    assert long.info["grasp_type_rule"] == "extent_proxy"
+
+
+def test_empty_mask_gives_a_reason():
+    r = plan_sbconvnet(None, np.zeros((H, W), bool), Grasp2D(320, 240, 0, 40, 20), None, None)
+    assert r.grasps == [] and r.reason
+
+
+def test_geometric_base_closes_along_the_minor_axis():
+    pts = cv2.boxPoints(((320, 240), (160, 40), 30.0))
+    m = np.zeros((H, W), np.uint8)
+    cv2.fillPoly(m, [np.round(pts).astype(np.int32)], 1)
+    g = geometric_base(m.astype(bool), SBConvNetConfig())
+    assert math.degrees(angle_diff(g.angle_rad, math.radians(120))) < 2.0
+    assert g.width == pytest.approx(40 + 10, abs=3.0)
+
+
+def test_grabcut_recovers_a_dark_box_on_a_light_table():
+    rng = np.random.default_rng(0)
+    rgb = np.clip(rng.normal(225, 6, (H, W, 3)), 0, 255).astype(np.uint8)
+    truth = rect_mask(280, 200, 360, 260)
+    rgb[truth] = (60, 40, 150)
+    m = grabcut_mask(rgb, (250, 170, 390, 290), iters=3)
+    iou = (m & truth).sum() / (m | truth).sum()
+    assert iou > 0.9
+
+
+class _FakeScene:
+    def __init__(self, rgb, depth=None):
+        self._rgb, self._depth = rgb, depth
+
+    def rgb(self):
+        return self._rgb
+
+    def depth(self):
+        return self._depth
+
+
+def _scene_and_seg(monkeypatch):
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    truth = rect_mask(300, 180, 340, 300)
+    rgb[truth] = (40, 60, 160)
+    seg = types.SimpleNamespace(segment_scene=lambda scene, config=None: types.SimpleNamespace(
+        mask=truth, source="fake", info={}))
+    monkeypatch.setitem(sys.modules, "toolkit.segment", seg)
+    return _FakeScene(rgb), truth
+
+
+@pytest.mark.parametrize("segmentation", ["grabcut", "scene"])
+def test_plan_scene_geometric_source(monkeypatch, segmentation):
+    scene, _ = _scene_and_seg(monkeypatch)
+    r = SBConvNetPlanner().plan_scene(scene, SBConvNetConfig(segmentation=segmentation))
+    g = r.grasps[0]
+    assert angle_diff(g.angle_rad, 0.0) < math.radians(3)  # across the 40 px side
+    assert (g.x, g.y) == pytest.approx((320.0, 240.0), abs=2.0)
+    assert set(r.timing_ms) == {"segmentation", "detection", "planning"}
+    assert r.extras[0]["grasp_type"] in ("lateral", "tripod", "power")
+
+
+def test_plan_scene_model_source_and_detector(monkeypatch):
+    scene, _ = _scene_and_seg(monkeypatch)
+    from toolkit.geometry import OrientedBox
+
+    class FakePredictor:
+        def predict_grasps(self, image_rgb, conf=0.25):
+            return [Grasp2D(326.0, 250.0, 0.05, 45.0, 20.0, 0.8), Grasp2D(320.0, 200.0, 0.0, 45.0, 20.0, 0.3)]
+
+        def predict(self, image_rgb, conf=0.25):
+            return [OrientedBox(320, 240, 60, 140, 0.0, 0, 0.9, "box")]
+
+    monkeypatch.setitem(sys.modules, "toolkit.models",
+                        types.SimpleNamespace(load=lambda path: FakePredictor()))
+    common.clear_predictor_cache()
+    cfg = SBConvNetConfig(source="model:/m/grasp.onnx", detector="detector:/m/household.onnx")
+    r = SBConvNetPlanner().plan_scene(scene, cfg)
+    common.clear_predictor_cache()
+    assert len(r.grasps) == 2 and r.grasps[0].score == pytest.approx(0.8)
+    assert r.grasps[0].x == pytest.approx(320.0, abs=1.5)  # recentred between the sides
+    assert r.info["detector_box"] == pytest.approx([290, 170, 350, 310])
+
+
+def test_plan_scene_without_object_gives_a_reason(monkeypatch):
+    seg = types.SimpleNamespace(segment_scene=lambda scene, config=None: types.SimpleNamespace(
+        mask=np.zeros((H, W), bool), source="fake", info={}))
+    monkeypatch.setitem(sys.modules, "toolkit.segment", seg)
+    r = SBConvNetPlanner().plan_scene(_FakeScene(np.full((H, W, 3), 200, np.uint8)), None)
+    assert r.grasps == [] and r.reason
+
+
+def test_registry_and_config_validation():
+    assert get_planner("sbconvnet") is SBConvNetPlanner
+    with pytest.raises(ValueError):
+        SBConvNetConfig(hand="five_finger")
+    with pytest.raises(ValueError):
+        SBConvNetConfig(source="labeller")
+
+
+def test_line_extent_outer_vs_run_on_a_ring():
+    m = np.zeros((H, W), np.uint8)
+    cv2.circle(m, (320, 240), 50, 1, 10)  # ring: radii ~45..55
+    shape = common.mask_shape(m.astype(bool))
+    u = np.array([[1.0, 0.0]])
+    outer = common.line_extents(shape, (320.5, 240.5), u)[0]
+    assert outer == pytest.approx([-55.5, 55.5], abs=1.0)
+    assert np.all(np.isnan(common.line_extents(shape, (320.5, 240.5), u, run=True)[0]))
+    on_ring = common.line_extents(shape, (370.5, 240.5), u, run=True)[0]  # right wall
+    assert on_ring[1] - on_ring[0] == pytest.approx(11.0, abs=1.5)
+    snapped = common.nearest_inside(shape, (360.0, 240.5))
+    assert common.inside(shape.mask, snapped[None])[0]
+    assert snapped == pytest.approx([365.5, 240.5], abs=1.0)  # the inner wall at radius 45
+
+
+def test_run_extent_grasps_one_wall_of_a_ring():
+    m = np.zeros((H, W), np.uint8)
+    cv2.circle(m, (320, 240), 50, 1, 10)
+    base = Grasp2D(365.0, 240.0, 0.0, 30.0, 20.0)
+    run = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="run"))
+    outer = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer"))
+    assert run.grasps[0].width == pytest.approx(11 + 10, abs=2.5)  # the wall only
+    assert outer.grasps[0].width > 100  # the whole ring
+
+
+@pytest.mark.parametrize(("name", "cls"), [("features", "FeaturesConfig"),
+                                           ("sbconvnet", "SBConvNetConfig")])
+def test_shipped_configs_match_the_defaults(name, cls):
+    import importlib
+    from pathlib import Path
+
+    from toolkit.config import from_dict, load_yaml
+
+    path = Path(__file__).resolve().parents[1] / "configs" / "plan" / f"{name}.yaml"
+    config_cls = getattr(importlib.import_module(f"toolkit.planners.{name}"), cls)
+    assert from_dict(config_cls, load_yaml(path)) == config_cls()
+
+
+def test_random_masks_and_bases_never_crash():
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        m = np.zeros((H, W), np.uint8)
+        pts = rng.uniform([100, 100], [540, 380], size=(int(rng.integers(3, 8)), 2))
+        cv2.fillPoly(m, [pts.astype(np.int32)], 1)
+        base = Grasp2D(*rng.uniform([0, 0, -2, 1, 1], [640, 480, 2, 120, 40]))
+        hand = str(rng.choice(["parallel", "three_finger"]))
+        r = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(hand=hand))
+        assert r.grasps or r.reason
+        for g in r.grasps:
+            assert np.isfinite([g.x, g.y, g.width]).all() and g.width > 0

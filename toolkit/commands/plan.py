@@ -1,0 +1,235 @@
+"""``grasptk plan``: run a registered grasp planner on Cornell scenes or on one point cloud.
+
+Cornell mode writes a predictions file (JSON Lines, one line per scene, best grasp first, planner
+extras beside each grasp; a scene the planner cannot handle gets ``"grasps": []`` and a
+``"reason"``) and the resolved config next to it (``<stem>.config.json``)::
+
+    grasptk plan --planner features --cornell ROOT [--source labeller|model:PATH]
+                 [--split FILE|image|object|legacy --fold K --part test|val|train|all]
+                 [--config F] [--set key=value ...] --out predictions.jsonl
+                 [--overlays DIR] [--top-k K] [--workers N]
+
+Without ``--split`` every scene under ROOT is planned. ``--split`` takes a split file written by
+``grasptk split`` or a split kind (made on the fly with 5 folds, seed 0). ``--source`` and
+``--detector`` set the planner config fields of the same names (2D planners).
+
+Cloud mode calls the planner's ``plan_cloud_file(path, config) -> dict`` and writes the dict as
+JSON::
+
+    grasptk plan --planner primitives --cloud FILE --out grasps.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.config import add_config_args, resolve, to_dict
+from toolkit.errors import UserError
+from toolkit.io import atomic_write_image, atomic_write_json
+from toolkit.predictions import jsonable, write_predictions
+
+HELP = "run a grasp planner on Cornell scenes (predictions.jsonl) or on a point cloud (--cloud)"
+
+SPLIT_KINDS = ("image", "object", "legacy")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from toolkit.planners import PLANNERS
+
+    parser.add_argument("--planner", required=True, help=f"one of: {', '.join(PLANNERS)}")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--cornell", metavar="ROOT", help="Cornell-layout root (folders 01..10 or flat)")
+    where.add_argument("--cloud", metavar="FILE", help="one point cloud (3D planners)")
+    parser.add_argument("--source", default=None,
+                        help="2D planners' input: labeller|model:PATH (features), "
+                             "geometric|model:PATH (sbconvnet)")
+    parser.add_argument("--detector", default=None, metavar="PATH",
+                        help="household detector seeding GrabCut (sbconvnet)")
+    parser.add_argument("--split", default=None, metavar="S",
+                        help=f"split file or kind ({', '.join(SPLIT_KINDS)}); default: every scene")
+    parser.add_argument("--fold", type=int, default=0, help="fold of the split (default 0)")
+    parser.add_argument("--part", default="test", choices=("train", "val", "test", "all"),
+                        help="part of the fold (default test)")
+    parser.add_argument("--out", required=True, help="predictions.jsonl (Cornell) or grasps.json (cloud)")
+    parser.add_argument("--overlays", default=None, metavar="DIR", help="draw the top grasps into DIR")
+    parser.add_argument("--top-k", dest="top_k", type=int, default=None,
+                        help="grasps written per scene (default: all the planner ranks)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--limit", type=int, default=None, help="plan only the first N scenes")
+    add_config_args(parser)
+
+
+# --------------------------------------------------------------------------------------------
+# config and scene selection
+
+
+def resolve_planner_config(cls: type, args: argparse.Namespace):
+    """The planner's ``Config`` from defaults < --config < --source/--detector < --set."""
+    fields = {f.name for f in dataclasses.fields(cls.Config)}
+    cli = {"source": getattr(args, "source", None), "detector": getattr(args, "detector", None)}
+    for key, value in cli.items():
+        if value is not None and key not in fields:
+            raise UserError(f"--{key} does not apply to planner {cls.name!r} (its options: "
+                            f"{', '.join(sorted(fields))})")
+    return resolve(cls.Config, args, {k: v for k, v in cli.items() if k in fields})
+
+
+def select_ids(ds, split: str | None, fold: int, part: str) -> list[str]:
+    """Scene ids to plan: all of ``ds`` or a part of a split (file or kind)."""
+    if split is None:
+        return list(ds.ids)
+    from toolkit.cornell import splits as splits_mod
+
+    if split in SPLIT_KINDS and not Path(split).exists():
+        sp = splits_mod.make_split(ds, split)
+    else:
+        sp = splits_mod.load_split(split)
+    ids = sp.part(fold, part)
+    known = set(ds.ids)
+    missing = [i for i in ids if i not in known]
+    if missing:
+        raise UserError(f"{split}: {len(missing)} split id(s) not under the Cornell root, e.g. {missing[0]}")
+    return ids
+
+
+# --------------------------------------------------------------------------------------------
+# planning
+
+
+def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: int | None = None,
+                 workers: int = 1) -> list[dict]:
+    """Predictions records (JSON-ready) for ``ids``, in order.
+
+    The scene loop is :func:`toolkit.planners.run.plan_scenes` (shared with ``eval`` and the demo):
+    a scene that raises gets an empty grasp list and the error as its ``reason``.
+    """
+    from toolkit.planners.run import plan_scenes
+
+    results = plan_scenes(planner_name, root, ids, config, workers=workers,
+                          progress=sys.stderr.isatty())
+    return [jsonable(results[i].to_record(i, top_k)) for i in ids]
+
+
+# --------------------------------------------------------------------------------------------
+# overlays
+
+
+def draw_overlay(rgb: np.ndarray, record: dict, top_k: int = 3) -> np.ndarray:
+    """BGR image with the record's top grasps: best in green, the rest in blue, contacts as dots."""
+    import cv2
+
+    from toolkit.geometry import Grasp2D
+
+    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
+    grasps = record.get("grasps", [])[:top_k]
+    for rank in range(len(grasps) - 1, -1, -1):
+        g = grasps[rank]
+        corners = Grasp2D.from_dict(g).corners()
+        colour = (0, 200, 0) if rank == 0 else (255, 120, 0)
+        pts = np.round(corners).astype(np.int32)
+        cv2.polylines(img, [pts], True, colour, 2 if rank == 0 else 1, cv2.LINE_AA)
+        cv2.line(img, tuple(pts[0]), tuple(pts[1]), (0, 0, 255), 1, cv2.LINE_AA)  # closing edge
+        for c in g.get("contacts") or []:
+            if c is not None:
+                cv2.circle(img, (int(round(c[0])), int(round(c[1]))), 3, (0, 255, 255), -1)
+    label = record.get("reason") or (grasps[0].get("branch") or grasps[0].get("grasp_type") or ""
+                                     if grasps else "")
+    cv2.putText(img, f"{record['image']} {label}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+# --------------------------------------------------------------------------------------------
+# the command
+
+
+def _config_path(out: Path) -> Path:
+    stem = out.name[: -len(out.suffix)] if out.suffix else out.name
+    return out.with_name(f"{stem}.config.json")
+
+
+def _run_cloud(cls, cfg, args) -> int:
+    from toolkit import __version__
+
+    planner = cls()
+    if not hasattr(planner, "plan_cloud_file"):
+        raise UserError(f"planner {cls.name!r} does not plan point clouds (use --cornell)")
+    cloud = Path(args.cloud)
+    if not cloud.is_file():
+        raise UserError(f"{cloud}: point cloud file not found")
+    result = planner.plan_cloud_file(cloud, cfg)
+    out = Path(args.out)
+    atomic_write_json(out, jsonable(result))
+    atomic_write_json(_config_path(out), {"planner": cls.name, "cloud": str(cloud),
+                                          "config": to_dict(cfg), "toolkit_version": __version__})
+    print(f"wrote {out}")
+    return 0
+
+
+def _summary(records: list[dict]) -> list[str]:
+    n = len(records)
+    empty = [r for r in records if not r["grasps"]]
+    lines = [f"planned {n} scene(s): {n - len(empty)} with grasps, {len(empty)} without"]
+    reasons = Counter(r.get("reason", "") for r in empty)
+    lines += [f"  {count} x {reason}" for reason, count in reasons.most_common(5)]
+    stages: dict[str, list[float]] = {}
+    for r in records:
+        for k, v in (r.get("timing_ms") or {}).items():
+            if v is not None:
+                stages.setdefault(k, []).append(float(v))
+    if stages:
+        lines.append("median ms: " + ", ".join(f"{k} {statistics.median(v):.1f}"
+                                                for k, v in stages.items()))
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    from toolkit import __version__
+    from toolkit.planners import get_planner
+
+    cls = get_planner(args.planner)
+    cfg = resolve_planner_config(cls, args)
+    if args.workers < 1:
+        raise UserError("--workers must be >= 1")
+    if args.top_k is not None and args.top_k < 1:
+        raise UserError("--top-k must be >= 1")
+    if args.cloud:
+        return _run_cloud(cls, cfg, args)
+
+    from toolkit.cornell import CornellDataset
+
+    ds = CornellDataset(args.cornell)
+    ids = select_ids(ds, args.split, args.fold, args.part)
+    if args.limit is not None:
+        ids = ids[: max(0, args.limit)]
+    if not ids:
+        raise UserError(f"{args.cornell}: no scenes selected")
+    records = plan_records(cls.name, str(args.cornell), ids, cfg, args.top_k, args.workers)
+    out = Path(args.out)
+    write_predictions(out, [json.dumps(r, allow_nan=False) for r in records])
+    atomic_write_json(_config_path(out), {
+        "planner": cls.name, "config": to_dict(cfg), "cornell": str(args.cornell),
+        "split": args.split, "fold": args.fold if args.split else None,
+        "part": args.part if args.split else "all", "top_k": args.top_k, "n_scenes": len(ids),
+        "toolkit_version": __version__})
+    if args.overlays:
+        odir = Path(args.overlays)
+        for image_id, rec in zip(ids, records):
+            try:
+                rgb = ds.scene(image_id).rgb()
+            except Exception as exc:  # noqa: BLE001 - an unreadable image skips its overlay
+                print(f"overlay {image_id}: {exc}", file=sys.stderr)
+                continue
+            atomic_write_image(odir / f"{image_id}.png", draw_overlay(rgb, rec, args.top_k or 3))
+    for line in _summary(records):
+        print(line)
+    print(f"wrote {out}")
+    return 0

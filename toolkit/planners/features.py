@@ -1,0 +1,484 @@
+"""The edge/corner feature planner (feature-detection-grasping.txt, Sections 2.1-2.9, Alg. 1-3).
+
+Inputs per scene: the object mask (segmentation: perimeter P_g, area A_g and the area centroid,
+the object's centre of gravity; the paper's mean of the perimeter points is recorded as
+``info["perimeter_centroid"]``) and oriented
+feature boxes, class ``edge`` (``w`` = edge length along ``angle_rad``, centre = edge midpoint)
+or ``corner``, from a source: ``labeller`` (:func:`toolkit.labels.edges.extract_features` on
+the mask, no training) or ``model:PATH`` (a trained edge/corner OBB model via
+:func:`toolkit.models.load`).
+
+Algorithm (:func:`plan_features`), in the paper's order:
+
+1. **Abstract shape** (eq. 3, Alg. 1): the concave hull of all feature centres (needs >= 3
+   features) gives P_e, A_e and (x_ce, y_ce); it is compared with the segmented shape (area ratio,
+   centroid offset, recorded in ``info["shape"]``). When segmentation failed, the hull (filled)
+   stands in for the object and its centroid for the centroid.
+2. **Parallel edges** (eqs. 6-9, Alg. 2): edges sorted by distance from the centroid; pairs
+   ``(i, j > i)`` tried in that order under a moving angle threshold (``angle_start_deg`` by
+   ``angle_step_deg`` up to ``angle_max_deg``): angle difference <= threshold, alignment check
+   (the line joining the two edge centres makes an acute angle >= ``align_min_deg`` with edge
+   ``i``, i.e. the edges face each other rather than being offset along their length), and the
+   reach check: centre distance <= ``d_max = m * f / d`` px (``align_on: contacts`` measures
+   both on the optimised contact line instead). The chosen pair is **optimised**: the shorter
+   edge's centre is projected perpendicularly onto the longer edge's line (point K, kept within
+   the longer edge); contacts = (shorter centre, K).
+3. **Single edge** (Alg. 3 line 1): one edge and a small area (``small_area_px``, a stick): grasp
+   at the edge, closing across it; the contacts are where the line through the edge centre,
+   perpendicular to it, enters and leaves the mask.
+4. **Longest-edge projection** (eq. 10, Alg. 2 lines 24-31): edges by length, descending; the
+   edge midpoint is projected at 90 degrees into the object to the first perimeter crossing K;
+   the first edge with ``|K - centre| <= d_max`` wins.
+5. **Rotational search** (eq. 11, Alg. 3): lines through the centroid every
+   ``rotation_step_deg``; each line's chord A'B' spans the mask (outer extent); chords crossing a
+   corner box are discarded where any chord does not; chords longer than ``d_max`` are discarded;
+   the shortest wins. Used when there are no edges (and, with ``rotational_fallback``, when
+   every edge branch failed).
+
+Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + ``margin_px``, jaw
+``jaw_px``) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
+``theta_obj = arctan((x2 - x1) / (y2 - y1))`` moved to the gripper frame at the image centre,
+y up, then scaled by ``d / f`` to centimetres). Candidates are ranked: the paper's choice first,
+then the next suitable ones of the same branch in search order.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from toolkit.errors import UserError
+from toolkit.geometry import Grasp2D, OrientedBox, angle_diff
+from toolkit.planners import common
+from toolkit.planners.base import PlanResult
+
+__all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape", "d_max_px",
+           "pose_cm"]
+
+BRANCHES = ("parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
+
+
+@dataclass(frozen=True)
+class FeaturesConfig:
+    """Options of the features planner (``configs/plan/features.yaml``).
+
+    Attributes:
+        source: ``labeller`` or ``model:PATH`` (edge/corner OBB model or bundle).
+        conf: confidence threshold for model detections.
+        edge_class / corner_class: class names of the two feature kinds.
+        gripper_max_opening_m: m, the gripper's physical maximum opening (eq. 9).
+        focal_px: f, camera focal length in pixels (eqs. 9, 15).
+        camera_distance_m: d, camera distance from the workspace (eqs. 9, 15).
+        angle_start_deg / angle_step_deg / angle_max_deg: the moving parallel threshold.
+        align_min_deg: theta_diff_min of eq. 8.
+        align_on: the line eqs. 8-9 are measured on: ``centres`` (the line joining the two edge
+            centres, as the paper writes them) or ``contacts`` (the optimised contact line from
+            the shorter edge's centre to its projection K: partial edges whose centres are offset
+            along an object's side still face each other; a pair that does not overlap gets an
+            oblique line because K is kept on the longer edge).
+        small_area_px: A below this counts as "small" for the single-edge stick case.
+        rotation_step_deg: angular step of the rotational search.
+        rotational_fallback: run the rotational search when every edge branch failed.
+        concave_ratio: shapely ``concave_hull`` ratio (0 = most concave, 1 = convex hull).
+        margin_px: added to the contact distance to give the opening.
+        jaw_px: jaw size (grasp rectangle height) in pixels.
+        max_grasps: ranked candidates kept per scene.
+        min_mask_area_px: a smaller mask counts as a failed segmentation.
+        area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
+    """
+
+    source: str = "labeller"
+    conf: float = 0.25
+    edge_class: str = "edge"
+    corner_class: str = "corner"
+    gripper_max_opening_m: float = 0.10
+    focal_px: float = 585.0
+    camera_distance_m: float = 0.70
+    angle_start_deg: float = 10.0
+    angle_step_deg: float = 5.0
+    angle_max_deg: float = 45.0
+    align_min_deg: float = 60.0
+    align_on: str = "centres"
+    small_area_px: float = 3000.0
+    rotation_step_deg: float = 5.0
+    rotational_fallback: bool = True
+    concave_ratio: float = 0.3
+    margin_px: float = 10.0
+    jaw_px: float = 20.0
+    max_grasps: int = 5
+    min_mask_area_px: float = 50.0
+    area_ratio_ok: tuple[float, float] = (0.4, 1.2)
+
+    def __post_init__(self) -> None:
+        if not (self.source == "labeller" or self.source.startswith("model:")):
+            raise ValueError(f"source must be 'labeller' or 'model:PATH', got {self.source!r}")
+        if self.angle_step_deg <= 0 or self.angle_max_deg < self.angle_start_deg:
+            raise ValueError("need angle_step_deg > 0 and angle_max_deg >= angle_start_deg")
+        if min(self.focal_px, self.camera_distance_m, self.gripper_max_opening_m) <= 0:
+            raise ValueError("focal_px, camera_distance_m and gripper_max_opening_m must be > 0")
+        if self.align_on not in ("centres", "contacts"):
+            raise ValueError(f"align_on must be centres or contacts, got {self.align_on!r}")
+        if not 0 < self.rotation_step_deg <= 90:
+            raise ValueError("rotation_step_deg must be in (0, 90]")
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+
+
+def d_max_px(config: FeaturesConfig) -> float:
+    """Eq. 9: the gripper's maximum opening in pixels, ``m * f / d``."""
+    return config.gripper_max_opening_m * config.focal_px / config.camera_distance_m
+
+
+def pose_cm(p1, p2, image_wh: tuple[int, int], focal_px: float, distance_m: float) -> dict:
+    """Eqs. 12-15: the grasp pose in the gripper frame (image centre, y up), centimetres.
+
+    Args:
+        p1, p2: ``(2,)`` contact points (x, y) in pixels.
+        image_wh: image width and height in pixels.
+        focal_px: f in pixels.
+        distance_m: d, camera-to-object distance in metres.
+
+    Returns:
+        ``x_obj_px, y_obj_px`` (eq. 12), ``theta_obj_deg`` (eq. 13, arctan(dx / dy) in
+        (-90, 90]), ``x_gripper_px, y_gripper_px`` (eq. 14), ``x_cm, y_cm`` (eq. 15),
+        ``opening_cm`` (contact distance scaled the same way) and ``depth_cm``.
+    """
+    x1, y1 = float(p1[0]), float(p1[1])
+    x2, y2 = float(p2[0]), float(p2[1])
+    x_obj, y_obj = (x1 + x2) / 2.0, (y1 + y2) / 2.0
+    dx, dy = x2 - x1, y2 - y1
+    theta = math.pi / 2.0 if dy == 0 else math.atan(dx / dy)
+    w, h = image_wh
+    xg, yg = x_obj - 0.5 * w, 0.5 * h - y_obj
+    d_cm = distance_m * 100.0
+    scale = d_cm / focal_px
+    return {"x_obj_px": x_obj, "y_obj_px": y_obj, "theta_obj_deg": math.degrees(theta),
+            "x_gripper_px": xg, "y_gripper_px": yg, "x_cm": xg * scale, "y_cm": yg * scale,
+            "opening_cm": math.hypot(dx, dy) * scale, "depth_cm": d_cm}
+
+
+@dataclass(frozen=True)
+class AbstractShape:
+    """The concave hull of the feature centres (P_e, A_e, centroid) as a polygon ``(K, 2)``."""
+
+    polygon: np.ndarray
+    area_px: float
+    centroid: np.ndarray
+    perimeter_px: float
+
+
+def abstract_shape(features: list[OrientedBox], ratio: float = 0.3) -> AbstractShape | None:
+    """Eq. 3: the concave hull of all feature centres; None with < 3 features or no area."""
+    import shapely
+
+    if len(features) < 3:
+        return None
+    pts = np.array([[f.cx, f.cy] for f in features], dtype=np.float64)
+    hull = shapely.concave_hull(shapely.multipoints(pts), ratio=ratio)
+    if hull.geom_type != "Polygon" or hull.area <= 0:
+        return None
+    c = hull.centroid
+    poly = np.asarray(hull.exterior.coords, dtype=np.float64)[:-1]
+    return AbstractShape(poly, float(hull.area), np.array([c.x, c.y]), float(hull.length))
+
+
+def _split_features(features, config: FeaturesConfig):
+    edges, corners = [], []
+    for f in features:
+        name = (f.class_name or "").lower()
+        if name == config.edge_class or (not name and f.class_id == 0):
+            edges.append(f)
+        elif name == config.corner_class or (not name and f.class_id == 1):
+            corners.append(f)
+    return edges, corners
+
+
+def _unit(a: float) -> np.ndarray:
+    return common.unit(a)
+
+
+def _perp(a: float) -> np.ndarray:
+    return common.unit(a + math.pi / 2.0)
+
+
+# --------------------------------------------------------------------------------------------
+# the branches: each returns a list of (p1, p2) contact pairs, best first
+
+
+def _parallel_pairs(edges, centroid, config: FeaturesConfig, d_max: float) -> list[tuple]:
+    """Alg. 2 lines 2-22 with the optimisation of Fig. 9.
+
+    Returns:
+        ``(p1, p2, threshold_deg)`` in search order: contacts and the moving threshold at which
+        the pair qualified.
+    """
+    n = len(edges)
+    if n < 2:
+        return []
+    centres = np.array([[e.cx, e.cy] for e in edges])
+    order = np.argsort(np.linalg.norm(centres - centroid, axis=1), kind="stable")
+    c = centres[order]
+    ang = np.array([edges[k].angle_rad for k in order])
+    length = np.array([edges[k].w for k in order])
+    ii, jj = np.triu_indices(n, k=1)
+    dtheta = np.degrees(angle_diff(ang[ii], ang[jj]))
+    p1, p2 = optimise_contacts(c[ii], ang[ii], length[ii], c[jj], ang[jj], length[jj])
+    if config.align_on == "centres":  # eqs. 8-9 on the line joining the two centres
+        diff = c[jj] - c[ii]
+    else:  # on the optimised contact line (shorter centre -> its projection K)
+        diff = p2 - p1
+    dist = np.linalg.norm(diff, axis=1)
+    line = np.arctan2(diff[:, 1], diff[:, 0])
+    align = np.degrees(angle_diff(line, ang[ii]))
+    ok = (dtheta <= config.angle_max_deg + 1e-9) & (align >= config.align_min_deg) & (dist <= d_max)
+    # the threshold level at which each pair first qualifies (moving threshold)
+    level = np.ceil(np.maximum(dtheta - config.angle_start_deg, 0.0) / config.angle_step_deg - 1e-9)
+    idx = np.nonzero(ok)[0]
+    idx = idx[np.lexsort((jj[idx], ii[idx], level[idx]))]
+    thresholds = config.angle_start_deg + level[idx] * config.angle_step_deg
+    return [(p1[k], p2[k], float(t)) for k, t in zip(idx, thresholds)]
+
+
+def optimise_contacts(c_i, ang_i, len_i, c_j, ang_j, len_j):
+    """Fig. 9 for arrays of edge pairs: project the shorter edge's centre onto the longer edge.
+
+    The line through the shorter edge's centre, perpendicular to it, meets the line of the
+    longer edge at K (kept within the longer edge's length); the contacts are the shorter
+    edge's centre and K.
+
+    Args:
+        c_i, c_j: ``(P, 2)`` edge centres; ``ang_i, ang_j``: ``(P,)`` edge angles (rad);
+        ``len_i, len_j``: ``(P,)`` edge lengths.
+
+    Returns:
+        ``(p1, p2)``, each ``(P, 2)``: shorter edge's centre and K.
+    """
+    swap = len_i > len_j
+    a = np.where(swap[:, None], c_j, c_i)
+    b = np.where(swap[:, None], c_i, c_j)
+    ang_a = np.where(swap, ang_j, ang_i)
+    ang_b = np.where(swap, ang_i, ang_j)
+    len_b = np.where(swap, len_i, len_j)
+    na = np.column_stack([-np.sin(ang_a), np.cos(ang_a)])
+    ub = np.column_stack([np.cos(ang_b), np.sin(ang_b)])
+    # solve a + s na = b + r ub for r (Cramer's rule); parallel lines keep K = b
+    d = b - a
+    det = na[:, 0] * -ub[:, 1] - (-ub[:, 0]) * na[:, 1]
+    r = (na[:, 0] * d[:, 1] - na[:, 1] * d[:, 0]) / np.where(np.abs(det) < 1e-9, 1.0, det)
+    r = np.where(np.abs(det) < 1e-9, 0.0, r)
+    r = np.clip(r, -len_b / 2.0, len_b / 2.0)
+    return a, b + r[:, None] * ub
+
+
+def _inward_normal(shape: common.MaskShape, edge: OrientedBox, centroid) -> np.ndarray:
+    """The edge normal pointing into the object (mask test beside the centre, else centroid side)."""
+    c = np.array([edge.cx, edge.cy])
+    n = _perp(edge.angle_rad)
+    probe = max(2.0, edge.h / 2.0 + 1.0)
+    ins = common.inside(shape.mask, np.stack([c + probe * n, c - probe * n]))
+    if ins[0] != ins[1]:
+        return n if ins[0] else -n
+    return n if np.dot(n, np.asarray(centroid) - c) >= 0 else -n
+
+
+def _longest_edge_projection(edges, shape, centroid, d_max: float) -> list[tuple]:
+    """Alg. 2 lines 24-31 / eq. 10: edge midpoint projected across to the far perimeter."""
+    out = []
+    for e in sorted(edges, key=lambda x: -x.w):
+        c = np.array([e.cx, e.cy])
+        n = _inward_normal(shape, e, centroid)
+        k = common.ray_first_exit(shape, c - 2.0 * n, n)
+        if k is None:
+            continue
+        if np.linalg.norm(k - c) <= d_max:
+            out.append((c, k))
+    return out
+
+
+def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Alg. 3 line 2: grasp at the edge's position, closing across its orientation."""
+    c = np.array([edge.cx, edge.cy])
+    n = _perp(edge.angle_rad)
+    if shape is not None:
+        ext = common.line_extents(shape, c, n[None])[0]
+        if np.all(np.isfinite(ext)):
+            return c + ext[0] * n, c + ext[1] * n
+    half = max(edge.h, 1.0) / 2.0
+    return c - half * n, c + half * n
+
+
+def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float):
+    """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
+
+    Returns:
+        ``(pairs best first, info)``; info says whether corners had to be ignored.
+    """
+    step = math.radians(config.rotation_step_deg)
+    theta = np.arange(0.0, math.pi - 1e-9, step)
+    u = np.column_stack([np.cos(theta), np.sin(theta)])
+    ext = common.line_extents(shape, centroid, u)
+    valid = np.all(np.isfinite(ext), axis=1)
+    a = centroid[None] + ext[:, :1] * u
+    b = centroid[None] + ext[:, 1:] * u
+    length = ext[:, 1] - ext[:, 0]
+    info: dict[str, Any] = {"n_lines": int(len(theta))}
+    if corners:
+        boxes = np.stack([c.corners() for c in corners])
+        crosses = common.segments_hit_boxes(a, b, boxes).any(axis=1)
+        if np.any(valid & ~crosses):
+            info["discarded_by_corners"] = int(np.sum(valid & crosses))
+            valid &= ~crosses
+        else:
+            info["corners_unavoidable"] = True
+    reach = valid & (length <= d_max)
+    if not reach.any():
+        info["shortest_chord_px"] = float(np.nanmin(np.where(valid, length, np.nan))) if valid.any() else None
+        return [], info
+    idx = np.nonzero(reach)[0]
+    idx = idx[np.argsort(length[idx], kind="stable")]
+    return [(a[k], b[k]) for k in idx], info
+
+
+# --------------------------------------------------------------------------------------------
+# the core
+
+
+def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
+                  config: FeaturesConfig | None = None,
+                  image_wh: tuple[int, int] | None = None) -> PlanResult:
+    """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
+
+    Args:
+        mask: ``(H, W)`` bool object mask, or None / empty when segmentation failed.
+        features: oriented ``edge`` / ``corner`` boxes in pixels.
+        config: planner options (defaults if None).
+        image_wh: image (width, height) for eq. 14; defaults to the mask's, else 640 x 480.
+
+    Returns:
+        A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
+        ``pose_cm``; empty grasps with ``reason`` when nothing is graspable.
+    """
+    cfg = config or FeaturesConfig()
+    if image_wh is None:
+        image_wh = (int(mask.shape[1]), int(mask.shape[0])) if mask is not None else (640, 480)
+    edges, corners = _split_features(features, cfg)
+    dmax = d_max_px(cfg)
+    info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "d_max_px": dmax}
+
+    # Alg. 1: abstract shape vs segmented shape
+    shape = common.mask_shape(mask, cfg.min_mask_area_px) if mask is not None else None
+    abstract = abstract_shape(edges + corners, cfg.concave_ratio)
+    if abstract is not None:
+        info["abstract_area_px"] = abstract.area_px
+        info["abstract_centroid"] = abstract.centroid.tolist()
+    if shape is not None:
+        centroid = shape.centroid
+        info["centroid_source"] = "segmentation"
+        if abstract is not None:
+            ratio = abstract.area_px / shape.area_px
+            off = float(np.linalg.norm(abstract.centroid - shape.centroid))
+            info["shape"] = {"area_ratio": ratio, "centroid_offset_px": off,
+                             "features_representative": bool(
+                                 cfg.area_ratio_ok[0] <= ratio <= cfg.area_ratio_ok[1]
+                                 and off <= 0.25 * math.sqrt(shape.area_px))}
+    elif abstract is not None:
+        import cv2
+
+        w, h = image_wh
+        raster = np.zeros((h, w), np.uint8)
+        cv2.fillPoly(raster, [np.round(abstract.polygon - 0.5).astype(np.int32)], 1)
+        shape = common.mask_shape(raster.astype(bool), 1.0)
+        centroid = abstract.centroid
+        info["centroid_source"] = "abstract_shape"
+    else:
+        return PlanResult([], [], reason="segmentation failed and fewer than 3 features for an "
+                          "abstract shape", info=info)
+    if shape is None:
+        return PlanResult([], [], reason="no object area", info=info)
+    info["area_px"] = shape.area_px
+    info["centroid"] = [float(centroid[0]), float(centroid[1])]
+    info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
+
+    branch, pairs = None, []
+    parallel = _parallel_pairs(edges, centroid, cfg, dmax)
+    if parallel:
+        branch = "parallel_edges"
+        pairs = [(p1, p2) for p1, p2, _ in parallel]
+        info["parallel_threshold_deg"] = parallel[0][2]
+    elif len(edges) == 1 and shape.area_px <= cfg.small_area_px:
+        branch, pairs = "single_edge", [_single_edge(edges[0], shape)]
+    elif edges:
+        pairs = _longest_edge_projection(edges, shape, centroid, dmax)
+        branch = "longest_edge_projection" if pairs else None
+    if not pairs and (not edges or cfg.rotational_fallback):
+        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+        info["rotational"] = rinfo
+        branch = "rotational_search" if pairs else None
+    if not pairs:
+        return PlanResult([], [], reason=f"no grasp within the gripper's reach (d_max "
+                          f"{dmax:.1f} px)", info=info)
+
+    grasps, extras = [], []
+    for rank, (p1, p2) in enumerate(pairs[: cfg.max_grasps]):
+        g = Grasp2D.from_contacts(p1, p2, height=cfg.jaw_px, margin_px=cfg.margin_px,
+                                  score=1.0 / (1.0 + rank))
+        grasps.append(g)
+        extras.append({"contacts": [[float(p1[0]), float(p1[1])], [float(p2[0]), float(p2[1])]],
+                       "branch": branch,
+                       "pose_cm": pose_cm(p1, p2, image_wh, cfg.focal_px, cfg.camera_distance_m)})
+    info["branch"] = branch
+    return PlanResult(grasps, extras, info=info)
+
+
+# --------------------------------------------------------------------------------------------
+# feature sources and the per-scene pipeline
+
+
+def detect_features(source: str, mask: np.ndarray | None, rgb: np.ndarray | None,
+                    conf: float = 0.25) -> list[OrientedBox]:
+    """Edge/corner boxes from ``labeller`` (geometric, from the mask) or ``model:PATH``."""
+    path = common.parse_model_source(source, ("model",))
+    if path is not None:
+        if rgb is None:
+            raise UserError("model source needs the scene's RGB image")
+        return list(common.load_predictor(path).predict(rgb, conf=conf))
+    if source != "labeller":
+        raise UserError(f"unknown feature source {source!r}; valid: labeller, model:PATH")
+    if mask is None or not np.any(mask):
+        return []
+    import importlib
+
+    edges_mod = importlib.import_module("toolkit.labels.edges")
+    return list(edges_mod.extract_features(np.asarray(mask, dtype=bool)))
+
+
+class FeaturesPlanner:
+    """Registry entry ``features``: segmentation + feature source + :func:`plan_features`."""
+
+    name: ClassVar[str] = "features"
+    Config = FeaturesConfig
+
+    def plan_scene(self, scene, config: FeaturesConfig | None = None) -> PlanResult:
+        """Plan one Cornell-layout scene; timing per stage (segmentation, detection, planning)."""
+        cfg = config or FeaturesConfig()
+        timing: dict[str, float] = {}
+        t0 = time.perf_counter()
+        rgb = scene.rgb()
+        mask, seg_source, seg_info = common.segment_scene(scene)
+        t1 = time.perf_counter()
+        timing["segmentation"] = (t1 - t0) * 1e3
+        features = detect_features(cfg.source, mask, rgb, cfg.conf)
+        t2 = time.perf_counter()
+        timing["detection"] = (t2 - t1) * 1e3
+        result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]))
+        timing["planning"] = (time.perf_counter() - t2) * 1e3
+        info = dict(result.info, segmentation=seg_source, source=cfg.source)
+        if seg_info.get("error"):
+            info["segmentation_error"] = seg_info["error"]
+        return PlanResult(result.grasps, result.extras, result.reason, timing, info)

@@ -1,0 +1,486 @@
+"""SB-ConvNet: search-based post-processing of a grasp rectangle for multi-finger hands
+(sb-convnet-multifinger.txt, Sections III-IV).
+
+Per scene (:class:`SBConvNetPlanner`): a **base rectangle** from a source, ``geometric`` (training
+free: closing along the segmented object's minor axis through its centroid) or ``model:PATH``
+(a grasp model via :func:`toolkit.models.load`, ``predict_grasps``); a **GrabCut** object mask
+seeded by a household-detector box (``detector``) or else by the base rectangle, expanded
+(``segmentation: scene`` uses the scene segmentation instead); then :func:`plan_sbconvnet`:
+
+1. **Centre tuning** (Sec. IV-A, Fig. 6), in the rectangle's frame (u = closing direction,
+   v = across it): x - the centre moves to the middle of the object's extreme points on the line
+   through it along u (balanced contact pressure; ``extent: outer`` takes the first and last
+   object pixel on the line, ``run`` the stretch of object the centre lies on, for rings and
+   other non-convex shapes); y - the distances to the object's extreme
+   points along v ("up"/"down") must both be at least ``finger_room_px`` (room for every finger):
+   the centre shifts away from a too-close edge, or to the middle of the two when the object is
+   too small for both; shifts are capped by ``max_shift_px`` so the network's choice is kept.
+   The x balance is repeated on the final line.
+2. **Fingertip projection** (Sec. IV-B, eq. 1): fingertips sit ``k_u`` pixels outside the object's
+   extreme points along u and fingers 2/3 ``k_v`` pixels either side of the axis, with
+   ``k_u = k_v = k0 - (Z_c / Z_0 - 1)``; the initial opening is the extent plus ``2 k_u``.
+   Hands: ``parallel`` (two opposing jaws) and ``three_finger`` (the paper's SDH: finger 1 fixed,
+   closing along -u; fingers 2 and 3 on the other side, turned by -/+ theta_p).
+3. **Contacts and normals**: each finger closes along its direction until it meets the mask; the
+   outline normal there comes from the contour's local tangent.
+4. **Pivot search** (eqs. 2-3): theta_p = 0, 10, ..., 90 degrees; cost = sum over fingers of the
+   angle between the finger direction and the inward surface normal (a finger that misses the
+   object costs pi); the argmin wins (the smaller angle on ties).
+5. **Calibrated rectangle and grasp type** (Sec. IV-C, Table I): the rectangle spans the contact
+   points along u (plus ``margin_px``), jaw ``jaw_px``; type = ``lateral`` if its width <
+   ``lateral_threshold_px``, else ``power`` if the object's height > ``power_height_m`` (depth:
+   table plane vs object top) and ``tripod`` otherwise. **Without depth** the documented rule is
+   a size proxy: ``power`` when the object's extent across the grasp axis exceeds
+   ``power_threshold_px`` (the paper's 100 px), else ``tripod``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from toolkit.geometry import Grasp2D
+from toolkit.planners import common
+from toolkit.planners.base import PlanResult
+
+__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
+           "grabcut_mask", "geometric_base", "fingertip_offset_px"]
+
+HANDS = ("parallel", "three_finger")
+
+
+@dataclass(frozen=True)
+class SBConvNetConfig:
+    """Options of the sbconvnet planner (``configs/plan/sbconvnet.yaml``).
+
+    Attributes:
+        source: ``geometric`` or ``model:PATH`` (grasp model) for the base rectangle.
+        detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
+        conf: confidence threshold for model outputs.
+        base_top_k: base rectangles calibrated per scene (model source).
+        segmentation: ``grabcut`` (the paper) or ``scene`` (the scene segmentation mask).
+        extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
+            object the centre lies on; a centre off the object first moves to the nearest object
+            pixel) or ``outer`` (first and last object pixel on the whole line).
+        grabcut_iters: GrabCut iterations.
+        grabcut_expand: the base rectangle's seed box is a square of ``expand * max(w, h)``.
+        grabcut_margin_px: crop margin around the seed box (GrabCut runs on the crop).
+        hand: ``parallel`` or ``three_finger``.
+        k0_px / z0_mm / camera_distance_mm: eq. 1 (k0, Z_0, Z_c); depth overrides Z_c if given.
+        finger_room_px: room needed on each side of the axis (y tuning); None = k_v.
+        max_shift_px: largest y shift of the centre.
+        pivot_step_deg / pivot_max_deg: pivot search grid (0..90 by 10).
+        normal_half_window: contour points either side used for a normal.
+        margin_px / jaw_px: calibrated rectangle opening margin and jaw size (height).
+        lateral_threshold_px / power_threshold_px / power_height_m: Table I thresholds.
+        min_mask_area_px: a smaller mask counts as a failed segmentation.
+    """
+
+    source: str = "geometric"
+    detector: str | None = None
+    conf: float = 0.25
+    base_top_k: int = 5
+    segmentation: str = "grabcut"
+    extent: str = "outer"
+    grabcut_iters: int = 3
+    grabcut_expand: float = 2.0
+    grabcut_margin_px: int = 20
+    hand: str = "three_finger"
+    k0_px: float = 20.0
+    z0_mm: float = 600.0
+    camera_distance_mm: float = 700.0
+    finger_room_px: float | None = None
+    max_shift_px: float = 30.0
+    pivot_step_deg: float = 10.0
+    pivot_max_deg: float = 90.0
+    normal_half_window: int = 4
+    margin_px: float = 10.0
+    jaw_px: float = 20.0
+    lateral_threshold_px: float = 50.0
+    power_threshold_px: float = 100.0
+    power_height_m: float = 0.10
+    min_mask_area_px: float = 50.0
+
+    def __post_init__(self) -> None:
+        if not (self.source == "geometric" or self.source.startswith("model:")):
+            raise ValueError(f"source must be 'geometric' or 'model:PATH', got {self.source!r}")
+        if self.hand not in HANDS:
+            raise ValueError(f"hand must be one of {', '.join(HANDS)}, got {self.hand!r}")
+        if self.segmentation not in ("grabcut", "scene"):
+            raise ValueError(f"segmentation must be grabcut or scene, got {self.segmentation!r}")
+        if self.extent not in ("run", "outer"):
+            raise ValueError(f"extent must be run or outer, got {self.extent!r}")
+        if self.pivot_step_deg <= 0 or not 0 <= self.pivot_max_deg <= 180:
+            raise ValueError("need pivot_step_deg > 0 and 0 <= pivot_max_deg <= 180")
+
+
+# --------------------------------------------------------------------------------------------
+# hand model
+
+
+def fingertip_offset_px(config: SBConvNetConfig, camera_distance_mm: float | None = None) -> float:
+    """Eq. 1: ``k_u = k_v = k0 - (Z_c / Z_0 - 1)`` in pixels (at least 1)."""
+    zc = config.camera_distance_mm if camera_distance_mm is None else camera_distance_mm
+    return max(1.0, config.k0_px - (zc / config.z0_mm - 1.0))
+
+
+def hand_fingers(hand: str, opening_px: float, k_v: float, pivot_rad: float):
+    """Fingertip positions and closing directions in the grasp frame (u along closing, v across).
+
+    Args:
+        hand: ``parallel`` or ``three_finger``.
+        opening_px: initial opening (distance between the opposing fingertip lines).
+        k_v: half the spacing of fingers 2 and 3 across the axis.
+        pivot_rad: pivot joint angle theta_p (three-finger hand only).
+
+    Returns:
+        ``(positions (F, 2), directions (F, 2), finger_angles_rad (F,))`` in (u, v) coordinates;
+        finger 1 first. Finger angles are f_{p,j} of the paper relative to the closing axis.
+    """
+    half = opening_px / 2.0
+    if hand == "parallel":
+        pos = np.array([[half, 0.0], [-half, 0.0]])
+        ang = np.array([math.pi, 0.0])
+    else:
+        pos = np.array([[half, 0.0], [-half, k_v], [-half, -k_v]])
+        # finger 2 (at +v) turns towards -v, finger 3 (at -v) towards +v: f2 = +theta, f3 = -theta
+        ang = np.array([math.pi, -pivot_rad, pivot_rad])
+    dirs = np.column_stack([np.cos(ang), np.sin(ang)])
+    return pos, dirs, ang
+
+
+def _to_image(centre, u, v, local):
+    local = np.asarray(local, dtype=np.float64).reshape(-1, 2)
+    return centre[None] + local[:, :1] * u[None] + local[:, 1:] * v[None]
+
+
+def _contacts(shape: common.MaskShape, starts, dirs, max_len_px: float):
+    """First mask hit along each finger's closing ray; ``(F, 2)`` with NaN rows for misses."""
+    t = np.arange(0.0, max_len_px + 1.0, 1.0)
+    pts = starts[:, None, :] + t[None, :, None] * dirs[:, None, :]
+    hit = common.inside(shape.mask, pts)
+    first = np.argmax(hit, axis=1)
+    out = pts[np.arange(len(starts)), first]
+    out[~hit.any(axis=1)] = np.nan
+    return out
+
+
+def _normals_at(shape: common.MaskShape, normals: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Outward outline normals ``(F, 2)`` at the contour points nearest to ``pts`` (NaN stays)."""
+    out = np.full_like(pts, np.nan)
+    ok = np.all(np.isfinite(pts), axis=1)
+    if ok.any() and len(shape.contour):
+        d = np.linalg.norm(shape.contour[None] - pts[ok][:, None], axis=2)
+        out[ok] = normals[np.argmin(d, axis=1)]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# centre tuning
+
+
+def _extent(shape, point, direction, run: bool = False):
+    return common.line_extents(shape, point, np.asarray(direction)[None], run)[0]
+
+
+def _tune_centre(shape: common.MaskShape, centre, u, v, room_px: float, max_shift_px: float,
+                 run: bool = False):
+    """Sec. IV-A: balance along u, room across v, balance again. Returns (centre, info)."""
+    info: dict[str, Any] = {}
+    c = np.asarray(centre, dtype=np.float64)
+    if run:
+        c2 = common.nearest_inside(shape, c)
+        if np.any(c2 != c):
+            info["snapped_inside_px"] = float(np.linalg.norm(c2 - c))
+        c = c2
+    ext = _extent(shape, c, u, run)
+    if not np.all(np.isfinite(ext)):
+        c = shape.centroid.copy()
+        info["snapped_to_centroid"] = True
+        ext = _extent(shape, c, u)
+        if not np.all(np.isfinite(ext)):
+            return c, info
+    c = c + u * (ext[0] + ext[1]) / 2.0  # g_c.new
+    info["x_shift_px"] = float((ext[0] + ext[1]) / 2.0)
+    ev = _extent(shape, c, v, run)
+    shift = 0.0
+    if np.all(np.isfinite(ev)):
+        d_up, d_down = -ev[0], ev[1]
+        if d_up < room_px and d_down < room_px or d_up + d_down < 2 * room_px:
+            shift = (ev[0] + ev[1]) / 2.0  # small object: midpoint of up/down points
+        elif d_up < room_px:
+            shift = room_px - d_up
+        elif d_down < room_px:
+            shift = -(room_px - d_down)
+        shift = float(np.clip(shift, -max_shift_px, max_shift_px))
+        info.update(up_px=float(d_up), down_px=float(d_down))
+    info["y_shift_px"] = shift
+    c = c + v * shift  # g_c.cal
+    ext2 = _extent(shape, c, u, run)
+    if np.all(np.isfinite(ext2)):
+        c = c + u * (ext2[0] + ext2[1]) / 2.0
+    return c, info
+
+
+# --------------------------------------------------------------------------------------------
+# the core
+
+
+def _object_distance_mm(depth: np.ndarray, mask: np.ndarray) -> float | None:
+    """Z_c of eq. 1: median depth over the object (metres in, millimetres out), or None."""
+    d = np.asarray(depth, dtype=np.float64)
+    if d.shape != mask.shape:
+        return None
+    vals = d[mask]
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    return float(np.median(vals) * 1000.0) if len(vals) else None
+
+
+def _grasp_type(width_px: float, height_m: float | None, across_px: float,
+                cfg: SBConvNetConfig) -> tuple[str, str]:
+    """Table I. Returns (grasp type, rule used)."""
+    if width_px < cfg.lateral_threshold_px:
+        return "lateral", "width"
+    if height_m is not None:
+        return ("power" if height_m > cfg.power_height_m else "tripod"), "depth_height"
+    return ("power" if across_px > cfg.power_threshold_px else "tripod"), "extent_proxy"
+
+
+def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2D,
+                   depth: np.ndarray | None = None, config: SBConvNetConfig | None = None,
+                   camera_distance_mm: float | None = None) -> PlanResult:
+    """Calibrate one base grasp rectangle on an object mask (the paper's post-processing).
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8 image (unused by the geometry; kept for the planner signature).
+        mask: ``(H, W)`` bool object mask (GrabCut or scene segmentation).
+        base: the base rectangle (its angle is the closing direction).
+        depth: ``(H, W)`` float metres, for the object height (grasp type), or None.
+        config: options (defaults if None).
+        camera_distance_mm: Z_c for eq. 1 (default: the median depth over the object when
+            ``depth`` is given, else ``config.camera_distance_mm``).
+
+    Returns:
+        One calibrated grasp with extras ``contacts``, ``pivot_deg``, ``grasp_type``, ``hand``,
+        ``initial_opening_px``; or empty grasps with ``reason``.
+    """
+    del rgb
+    cfg = config or SBConvNetConfig()
+    shape = common.mask_shape(mask, cfg.min_mask_area_px) if mask is not None else None
+    if shape is None:
+        return PlanResult([], [], reason="empty object mask")
+    u = common.unit(base.angle_rad)
+    v = np.array([-u[1], u[0]])
+    if camera_distance_mm is None and depth is not None:
+        camera_distance_mm = _object_distance_mm(depth, shape.mask)
+    k = fingertip_offset_px(cfg, camera_distance_mm)
+    room = k if cfg.finger_room_px is None else cfg.finger_room_px
+    run = cfg.extent == "run"
+    centre, info = _tune_centre(shape, np.array([base.x, base.y]), u, v, room, cfg.max_shift_px,
+                                run)
+    ext = _extent(shape, centre, u, run)
+    if not np.all(np.isfinite(ext)):
+        ext = _extent(shape, centre, u)
+    if not np.all(np.isfinite(ext)):
+        return PlanResult([], [], reason="grasp axis misses the object", info=info)
+    extent_px = float(ext[1] - ext[0])
+    opening0 = extent_px + 2.0 * k
+    normals = common.contour_normals(shape.contour, cfg.normal_half_window)
+
+    if cfg.hand == "parallel":
+        pivots = np.array([0.0])
+    else:
+        pivots = np.radians(np.arange(0.0, cfg.pivot_max_deg + 1e-9, cfg.pivot_step_deg))
+    best = None
+    costs = []
+    for theta in pivots:
+        pos, dirs, _ = hand_fingers(cfg.hand, opening0, k, float(theta))
+        starts = _to_image(centre, u, v, pos)
+        dirs_img = dirs[:, :1] * u[None] + dirs[:, 1:] * v[None]
+        cps = _contacts(shape, starts, dirs_img, opening0 + 2 * k)
+        n_out = _normals_at(shape, normals, cps)
+        miss = ~np.all(np.isfinite(cps), axis=1)
+        cosang = np.sum(dirs_img * -np.nan_to_num(n_out), axis=1)
+        dev = np.where(miss, math.pi, np.arccos(np.clip(cosang, -1.0, 1.0)))
+        cost = float(dev.sum())
+        costs.append(cost)
+        if best is None or cost < best[0] - 1e-9:
+            best = (cost, float(theta), cps, miss)
+    cost, theta, cps, miss = best
+    hit = cps[~miss]
+    if len(hit) >= 2:
+        proj = (hit - centre[None]) @ u
+        lo, hi = float(proj.min()), float(proj.max())
+    else:
+        lo, hi = float(ext[0]), float(ext[1])
+    if hi - lo < 1.0:
+        lo, hi = float(ext[0]), float(ext[1])
+    rect_centre = centre + u * (lo + hi) / 2.0
+    width = (hi - lo) + cfg.margin_px
+    grasp = Grasp2D(rect_centre[0], rect_centre[1], base.angle_rad, width, cfg.jaw_px, base.score)
+    height_m = common.object_height_m(depth, shape.mask) if depth is not None else None
+    across = _extent(shape, rect_centre, v)
+    across_px = float(across[1] - across[0]) if np.all(np.isfinite(across)) else 0.0
+    gtype, rule = _grasp_type(hi - lo, height_m, across_px, cfg)
+    extras = {"contacts": [None if m else [float(p[0]), float(p[1])] for p, m in zip(cps, miss)],
+              "pivot_deg": 0.0 if cfg.hand == "parallel" else math.degrees(theta),
+              "grasp_type": gtype, "hand": cfg.hand, "initial_opening_px": opening0,
+              "alignment_cost_rad": cost}
+    info.update(grasp_type_rule=rule, object_height_m=height_m, extent_px=extent_px,
+                pivot_costs_rad=costs, k_px=k, camera_distance_mm=camera_distance_mm)
+    return PlanResult([grasp], [extras], info=info)
+
+
+# --------------------------------------------------------------------------------------------
+# base rectangles and segmentation
+
+
+def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig) -> Grasp2D | None:
+    """Training-free base: closing along the mask's minor axis through its centroid."""
+    shape = common.mask_shape(mask, config.min_mask_area_px) if mask is not None else None
+    if shape is None:
+        return None
+    g, _ = common.minor_axis_grasp(shape, config.jaw_px, config.margin_px,
+                                   run=config.extent == "run")
+    return g
+
+
+def _seed_box(base: Grasp2D, expand: float, image_wh, extra_xyxy=None) -> tuple[int, ...]:
+    side = expand * max(base.width, base.height)
+    x0, y0, x1, y1 = base.x - side / 2, base.y - side / 2, base.x + side / 2, base.y + side / 2
+    if extra_xyxy is not None:
+        x0, y0 = min(x0, extra_xyxy[0]), min(y0, extra_xyxy[1])
+        x1, y1 = max(x1, extra_xyxy[2]), max(y1, extra_xyxy[3])
+    w, h = image_wh
+    x0, y0 = max(0, int(math.floor(x0))), max(0, int(math.floor(y0)))
+    x1, y1 = min(w - 1, int(math.ceil(x1))), min(h - 1, int(math.ceil(y1)))
+    return x0, y0, x1, y1
+
+
+def grabcut_mask(rgb: np.ndarray, box_xyxy, iters: int = 3, margin_px: int = 20) -> np.ndarray | None:
+    """GrabCut object mask ``(H, W)`` bool from a seed box, run on a crop around it.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8 RGB.
+        box_xyxy: integer ``x0, y0, x1, y1`` (inclusive) of the probable-foreground box.
+        iters: GrabCut iterations.
+        margin_px: background margin kept around the box in the crop.
+
+    Returns:
+        The largest foreground component, or None when GrabCut finds nothing.
+    """
+    import cv2
+
+    h, w = rgb.shape[:2]
+    x0, y0, x1, y1 = (int(v) for v in box_xyxy)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    cx0, cy0 = max(0, x0 - margin_px), max(0, y0 - margin_px)
+    cx1, cy1 = min(w, x1 + 1 + margin_px), min(h, y1 + 1 + margin_px)
+    crop = np.ascontiguousarray(rgb[cy0:cy1, cx0:cx1, ::-1])
+    gc = np.zeros(crop.shape[:2], np.uint8)
+    rect = (x0 - cx0, y0 - cy0, x1 - x0 + 1, y1 - y0 + 1)
+    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    try:
+        cv2.grabCut(crop, gc, rect, bgd, fgd, int(iters), cv2.GC_INIT_WITH_RECT)
+    except cv2.error:
+        return None
+    fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+    if not fg.any():
+        return None
+    out = np.zeros((h, w), bool)
+    out[cy0:cy1, cx0:cx1] = common.largest_component(fg)
+    return out
+
+
+def _detector_box(path: str, rgb: np.ndarray, conf: float):
+    dets = list(common.load_predictor(path).predict(rgb, conf=conf))
+    if not dets:
+        return None
+    d = max(dets, key=lambda b: b.score)
+    c = d.corners()
+    return (float(c[:, 0].min()), float(c[:, 1].min()), float(c[:, 0].max()), float(c[:, 1].max()))
+
+
+class SBConvNetPlanner:
+    """Registry entry ``sbconvnet``: base rectangle + GrabCut + :func:`plan_sbconvnet`."""
+
+    name: ClassVar[str] = "sbconvnet"
+    Config = SBConvNetConfig
+
+    def plan_scene(self, scene, config: SBConvNetConfig | None = None) -> PlanResult:
+        """Plan one Cornell-layout scene; timing per stage (segmentation, detection, planning)."""
+        cfg = config or SBConvNetConfig()
+        timing: dict[str, float] = {"segmentation": 0.0}
+        info: dict[str, Any] = {"source": cfg.source}
+        rgb = scene.rgb()
+        image_wh = (rgb.shape[1], rgb.shape[0])
+        depth_fn = getattr(scene, "depth_or_derived", None) or scene.depth
+        depth = depth_fn()
+        scene_mask = None
+        t0 = time.perf_counter()
+        model_path = common.parse_model_source(cfg.source, ("model",))
+        if model_path is None or cfg.segmentation == "scene":
+            scene_mask, seg_source, seg_info = common.segment_scene(scene)
+            info["scene_segmentation"] = seg_source
+            if seg_info.get("error"):
+                info["segmentation_error"] = seg_info["error"]
+        t1 = time.perf_counter()
+        timing["segmentation"] += (t1 - t0) * 1e3
+        # detection: base rectangles (and the detector box)
+        if model_path is not None:
+            bases = list(common.load_predictor(model_path).predict_grasps(rgb, conf=cfg.conf))
+            bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
+        else:
+            g = geometric_base(scene_mask, cfg)
+            bases = [] if g is None else [g]
+        det_box = None
+        if cfg.detector:
+            det_path = common.parse_model_source(cfg.detector, ("detector",)) or cfg.detector
+            det_box = _detector_box(det_path, rgb, cfg.conf)
+            info["detector_box"] = None if det_box is None else list(det_box)
+        t2 = time.perf_counter()
+        timing["detection"] = (t2 - t1) * 1e3
+        if not bases:
+            timing["planning"] = 0.0
+            return PlanResult([], [], reason="no base grasp rectangle (empty segmentation or no "
+                              "model output)", timing_ms=timing, info=info)
+        # segmentation for the post-processing
+        grasps, extras = [], []
+        reasons = []
+        plan_ms = 0.0
+        shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
+        for base in bases:
+            ts = time.perf_counter()
+            if cfg.segmentation == "scene":
+                mask = scene_mask
+            else:
+                if det_box is not None:
+                    box = _seed_box(base, 0.0, image_wh, det_box)
+                else:
+                    extra = shape0.bbox_xyxy if shape0 is not None else None
+                    box = _seed_box(base, cfg.grabcut_expand, image_wh, extra)
+                mask = grabcut_mask(rgb, box, cfg.grabcut_iters, cfg.grabcut_margin_px)
+                if mask is None:
+                    mask = scene_mask
+            tp = time.perf_counter()
+            timing["segmentation"] += (tp - ts) * 1e3
+            r = plan_sbconvnet(rgb, mask, base, depth, cfg)
+            plan_ms += (time.perf_counter() - tp) * 1e3
+            if r.grasps:
+                grasps += r.grasps
+                extras += r.extras
+                info.setdefault("calibration", r.info)
+            elif r.reason:
+                reasons.append(r.reason)
+        timing["planning"] = plan_ms
+        if not grasps:
+            return PlanResult([], [], reason="; ".join(sorted(set(reasons))) or "no grasp",
+                              timing_ms=timing, info=info)
+        order = sorted(range(len(grasps)), key=lambda i: -grasps[i].score)
+        return PlanResult([grasps[i] for i in order], [extras[i] for i in order], None, timing, info)
+
