@@ -492,18 +492,12 @@ def read_cornell_cloud(path: str | os.PathLike) -> CornellCloud:
     return parse_pcd_ascii(data, source=str(path))
 
 
-def _pack_rgb_float(rgb: np.ndarray) -> np.ndarray:
-    """``(N, 3)`` uint8 -> ``(N,)`` float32 whose bits are ``0x00RRGGBB`` (PCL packing)."""
-    c = rgb.astype(np.uint32)
-    return ((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]).view(np.float32)
-
-
 def format_pcd_ascii(points_mm, rgb=None, index=None, decimals: int = 3) -> str:
     """Write a cloud as Cornell-style PCD v0.7 ASCII text (fields ``x y z rgb index``).
 
     Byte-deterministic: coordinates in fixed-point with ``decimals`` digits, ``rgb`` as the PCL
     packed float printed with 9 significant digits (exact float32 round trip), ``index`` as an
-    integer; ``\\n`` line ends.
+    integer; ``\\n`` line ends (see :mod:`toolkit.cornell.pcd_text`).
 
     Args:
         points_mm: ``(N, 3)`` coordinates in mm.
@@ -514,36 +508,15 @@ def format_pcd_ascii(points_mm, rgb=None, index=None, decimals: int = 3) -> str:
     Returns:
         The file content.
     """
+    from toolkit.cornell.pcd_text import format_pcd_ascii_bytes
+
     p = np.asarray(points_mm, dtype=np.float32).reshape(-1, 3)
     n = len(p)
     c = np.zeros((n, 3), np.uint8) if rgb is None else np.asarray(rgb, dtype=np.uint8).reshape(-1, 3)
     idx = np.arange(n, dtype=np.int64) if index is None else np.asarray(index, dtype=np.int64).reshape(-1)
     if len(c) != n or len(idx) != n:
         raise ValueError(f"format_pcd_ascii: points {n}, rgb {len(c)}, index {len(idx)} must match")
-    header = (
-        "# .PCD v0.7 - Point Cloud Data file format\n"
-        "VERSION 0.7\n"
-        "FIELDS x y z rgb index\n"
-        "SIZE 4 4 4 4 4\n"
-        "TYPE F F F F U\n"
-        "COUNT 1 1 1 1 1\n"
-        f"WIDTH {n}\n"
-        "HEIGHT 1\n"
-        "VIEWPOINT 0 0 0 1 0 0 0\n"
-        f"POINTS {n}\n"
-        "DATA ascii\n"
-    )
-    if n == 0:
-        return header
-    # One float64 table and one %-format over all values: ~0.25 s for 300k points. Indexes
-    # below 2**53 are exact in float64 and '%d' prints them as integers.
-    table = np.empty((n, 5), dtype=np.float64)
-    table[:, :3] = p
-    table[:, 3] = _pack_rgb_float(c)
-    table[:, 4] = idx
-    d = int(decimals)
-    row = f"%.{d}f %.{d}f %.{d}f %.9g %d\n"
-    return header + (row * n) % tuple(table.ravel().tolist())
+    return format_pcd_ascii_bytes(p, c, idx, decimals).decode("ascii")
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,152 @@
+"""``grasptk bench planners3d``: the point-cloud planners' speed and their results on real clouds.
+
+Rows:
+
+* ``segmentation``: :func:`toolkit.pointcloud.segment_scene` on a ray-cast 640x480 organized
+  cloud (three objects on a table), target 500 ms.
+* ``cutting_plane/<object>`` and ``primitives/<object>``: one object's planning (the
+  ``plan_object`` step, up to 20k points), targets 100 ms and 200 ms median.
+* ``real/<planner>/<file>``: the real clouds in ``<shared data>/pointclouds`` (when present):
+  primitive found (milk carton = box, spray can = cylinder, mug = cylinder with its handle as a
+  protrusion), every grasp within the gripper's limits, and the largest distance of a contact to
+  the cloud.
+
+Times are medians over ``--repeat`` runs (default 7; 2 with ``--quick``) after one warm-up run.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from toolkit import pointcloud as pc
+from toolkit.planners import common3d as c3
+from toolkit.planners.cutting_plane import CuttingPlanePlanner
+from toolkit.planners.primitives import PrimitivesPlanner
+
+HELP = "point-cloud planners: segmentation and per-object times, results on real clouds"
+
+OBJECTS = {  # name: (kind, size, view)
+    "box_20k": ("box", (0.08, 0.12, 0.20), {"distance_m": 0.42, "yaw_deg": 30}),
+    "cylinder_20k": ("cylinder", (0.045, 0.20), {"distance_m": 0.36}),
+    "mug": ("mug", (0.04, 0.10), {"distance_m": 0.5, "yaw_deg": -60}),
+    "sphere": ("sphere", (0.045,), {"distance_m": 0.45}),
+}
+MAX_OBJECT_POINTS = 20_000
+
+REAL = {"pcl/milk.pcd": ("box", False), "gpd/krylon.pcd": ("cylinder", False),
+        "gpd/table_mug.pcd": ("cylinder", True)}
+
+
+def _median_ms(fn, repeat: int) -> float:
+    fn()  # warm-up (imports, KD-tree code paths)
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1000.0)
+    return round(statistics.median(times), 2)
+
+
+def scene_cloud_640() -> np.ndarray:
+    """``(480, 640, 3)`` organized cloud: a box, a mug and a ball on a table, 0.8 m away."""
+    meshes = [c3.primitive_mesh("box", (0.06, 0.1, 0.18), center=(-0.15, 0.02, 0), yaw_deg=20),
+              c3.primitive_mesh("mug", (0.04, 0.1), center=(0.0, 0.05, 0), yaw_deg=-40),
+              c3.primitive_mesh("sphere", (0.035,), center=(0.15, -0.02, 0)),
+              c3.primitive_mesh("table", (1.5, 1.5, 0.02))]
+    target = (0.0, 0.0, 0.05)
+    T = c3.look_at(c3.camera_eye(0.8, 45.0, -90.0, target), target)
+    return c3.render_view(meshes, c3.cornell_K(), T, 640, 480, noise_m=0.0015, seed=0)
+
+
+def object_cloud(kind, size, view) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """One object's points (at most 20k, the nearest-to-centroid subset beyond), up, plane."""
+    org = c3.render_object(kind, size, noise_m=0.0015, seed=1, **view)
+    seg = pc.segment_scene(org.reshape(-1, 3))
+    pts = org.reshape(-1, 3)[seg.clusters[0]]
+    if len(pts) > MAX_OBJECT_POINTS:
+        keep = np.random.default_rng(0).choice(len(pts), MAX_OBJECT_POINTS, replace=False)
+        pts = pts[np.sort(keep)]
+    return pts, seg.up, seg.plane
+
+
+def _shared_pointclouds() -> Path | None:
+    env = os.environ.get("GRASPTK_SHARED_DATA")
+    base = Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
+    d = base / "pointclouds"
+    return d if d.is_dir() else None
+
+
+def real_rows(repeat: int) -> list[dict]:
+    root = _shared_pointclouds()
+    if root is None:
+        return [{"name": "real", "ok": True, "note": "shared pointclouds not found; skipped"}]
+    rows = []
+    for planner in (PrimitivesPlanner(), CuttingPlanePlanner()):
+        cfg = planner.Config()
+        lim = cfg.gripper
+        for rel, (expected, handle) in REAL.items():
+            path = root / rel
+            cloud = pc.read_cloud(path).points_m
+            res = planner.plan_cloud_file(path, cfg)
+            grasps = [g for o in res["objects"] for g in o["grasps"]]
+            widths = [g["width"] for g in grasps]
+            seps = [float(np.linalg.norm(np.subtract(*g["contacts"]))) for g in grasps]
+            within = all(lim.min_width_m <= w <= lim.max_width_m for w in widths) and \
+                all(s >= lim.min_width_m for s in seps)
+            contact_mm = max((float(pc.nearest_distances(np.array(g["contacts"]), cloud).max()) * 1000
+                              for g in grasps), default=float("nan"))
+            row = {"name": f"real/{planner.name}/{rel}", "n_points": len(cloud),
+                   "n_objects": len(res["objects"]), "n_grasps": len(grasps),
+                   "median_ms": _median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
+                                           max(1, repeat // 3)),
+                   "within_limits": within, "max_contact_to_cloud_mm": round(contact_mm, 4)}
+            ok = bool(grasps) and within and contact_mm < 1.0
+            if planner.name == "primitives" and res["objects"]:
+                obj = res["objects"][0]
+                row["primitive"] = obj["primitive"]
+                row["expected"] = expected + (" + handle" if handle else "")
+                row["protrusions"] = len(obj.get("protrusions", []))
+                ok = ok and obj["primitive"] == expected and (row["protrusions"] >= 1) == handle
+                row["kinds"] = ",".join(sorted({g["kind"] for g in obj["grasps"]}))
+            elif res["objects"]:
+                row["best_rank"] = res["objects"][0]["grasps"][0]["rank"] if grasps else None
+            row["ok"] = ok
+            rows.append(row)
+    return rows
+
+
+def run(args) -> list[dict]:
+    quick = bool(getattr(args, "quick", False))
+    repeat = getattr(args, "repeat", None) or (2 if quick else 7)
+    rows = []
+    org = scene_cloud_640()
+    flat = org.reshape(-1, 3)
+    seg_cfg = pc.SegmentConfig(table="require")
+    seg = pc.segment_scene(flat, seg_cfg)
+    ms = _median_ms(lambda: pc.segment_scene(flat, seg_cfg), repeat)
+    rows.append({"name": "segmentation/640x480", "n_points": int(np.isfinite(flat[:, 2]).sum()),
+                 "n_objects": len(seg.clusters), "median_ms": ms, "target": "<= 500 ms",
+                 "ok": ms <= 500 and len(seg.clusters) == 3})
+    planners = [(CuttingPlanePlanner(), 100.0), (PrimitivesPlanner(), 200.0)]
+    objects = OBJECTS if not quick else {k: OBJECTS[k] for k in ("box_20k", "mug")}
+    for name, (kind, size, view) in objects.items():
+        pts, up, plane = object_cloud(kind, size, view)
+        for planner, target in planners:
+            cfg = planner.Config()
+            def once(p=pts, pl=planner, c=cfg, u=up, tp=plane):
+                return pl.plan_object(p, u, np.zeros(3), c, table_plane=tp)
+
+            ms = _median_ms(once, repeat)
+            res = planner.plan_object(pts, up, np.zeros(3), cfg, table_plane=plane)
+            row = {"name": f"{planner.name}/{name}", "n_points": len(pts), "n_grasps": len(res.grasps),
+                   "median_ms": ms, "target": f"<= {target:g} ms", "ok": ms <= target}
+            if "primitive" in res.info:
+                row["primitive"] = res.info["primitive"]
+            rows.append(row)
+    rows += real_rows(repeat)
+    return rows

@@ -1,0 +1,558 @@
+"""What the two point-cloud planners share.
+
+* :class:`GripperLimits`, grasp poses (:func:`pose_from_axes`) and grasps on measured contacts
+  (:func:`grasp_from_contacts`): every grasp's contacts are points *of the cloud*, its opening
+  the contacts' separation plus a clearance, checked against the gripper's limits.
+* :class:`CloudPlannerBase`: ``plan_cloud`` / ``plan_cloud_file`` (the ``--cloud`` JSON) and
+  ``plan_scene`` (Cornell-layout scenes -> ranked :class:`~toolkit.geometry.Grasp2D`), around one
+  per-object method ``plan_object`` that each planner implements.
+* Scene clouds for Cornell scenes: the ``.txt`` cloud (mm, each point's pixel ``index``), else the
+  depth image back-projected with ``synth.json``'s intrinsics or the documented Cornell
+  approximation (``datasets/CAMERA.md``).
+* A small ray-cast renderer of primitives on a table (:func:`render_view`), used by the tests and
+  ``grasptk bench planners3d`` for partial, camera-facing views with known answers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from toolkit import pointcloud as pc
+from toolkit.errors import InputFileError, UserError
+from toolkit.geometry import Grasp2D, Grasp3D
+from toolkit.planners.base import PlanResult
+
+IMAGE_W, IMAGE_H = 640, 480
+
+# The Cornell approximation (datasets/CAMERA.md): a Kinect-like 640x480 camera, focal length
+# 580 px (the Kinect v1 depth camera's nominal focal length; the table of the sample's derived
+# depth is flattest near it), principal point at the image centre (corner-origin pixels).
+CORNELL_FX = CORNELL_FY = 580.0
+CORNELL_CX, CORNELL_CY = 320.0, 240.0
+
+
+def cornell_K() -> np.ndarray:
+    """``(3, 3)`` intrinsics documented for Cornell's derived depth (an approximation)."""
+    return pc.intrinsics_matrix(CORNELL_FX, CORNELL_FY, CORNELL_CX, CORNELL_CY)
+
+
+# --------------------------------------------------------------------------------------------
+# gripper and grasp geometry
+
+
+@dataclass(frozen=True)
+class GripperLimits:
+    """A parallel gripper's opening range and jaw geometry (metres).
+
+    Attributes:
+        min_width_m: narrowest opening a grasp may need (the cutting-plane paper uses the tip
+            width: closer fingers collide).
+        max_width_m: widest opening.
+        clearance_m: added to the contacts' separation to give the commanded opening.
+        jaw_size_m: jaw size across the closing direction (the 2D rectangle's height).
+        slab_m: half-thickness of the slab, around the closing line, searched for contacts.
+    """
+
+    min_width_m: float = 0.0
+    max_width_m: float = 0.11
+    clearance_m: float = 0.005
+    jaw_size_m: float = 0.02
+    slab_m: float = 0.006
+
+    def allows(self, width_m: float) -> bool:
+        return self.min_width_m <= width_m <= self.max_width_m
+
+
+def unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-12 else v
+
+
+def pose_from_axes(center_m, closing, approach) -> np.ndarray:
+    """``(4, 4)`` grasp pose: x = closing direction, z = approach (made orthogonal to x),
+    y = z cross x, translation = ``center_m`` (the point between the jaws)."""
+    x = unit(closing)
+    z = np.asarray(approach, dtype=np.float64)
+    z = unit(z - (z @ x) * x)
+    if np.linalg.norm(z) < 1e-9:
+        z = unit(np.cross(x, [0.0, 0.0, 1.0] if abs(x[2]) < 0.9 else [1.0, 0.0, 0.0]))
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, z, center_m
+    return pose
+
+
+def perpendicular(a, b) -> np.ndarray:
+    """Unit vector perpendicular to both ``a`` and ``b`` (any perpendicular of ``a`` if parallel)."""
+    c = np.cross(a, b)
+    if np.linalg.norm(c) < 1e-9:
+        c = np.cross(a, [1.0, 0.0, 0.0] if abs(unit(a)[0]) < 0.9 else [0.0, 1.0, 0.0])
+    return unit(c)
+
+
+@dataclass(frozen=True)
+class ObjectGrasp:
+    """One 3D grasp with its measured contacts and planner-specific fields."""
+
+    grasp: Grasp3D
+    contacts_m: np.ndarray  # (2, 3)
+    contact_idx: tuple[int, int]  # rows of the object's points
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ObjectPlan:
+    """A planner's answer for one object cluster."""
+
+    grasps: list[ObjectGrasp]
+    info: dict[str, Any] = field(default_factory=dict)
+    timing_ms: dict[str, float] = field(default_factory=dict)
+
+
+def grasp_from_contacts(points_m: np.ndarray, i0: int, i1: int, approach, limits: GripperLimits,
+                        score: float, kind: str, extra: dict | None = None,
+                        closing=None) -> ObjectGrasp | None:
+    """A grasp closing on cloud points ``i0`` and ``i1``.
+
+    The pose is centred at the contacts' midpoint; its x axis is ``closing`` (a strategy's
+    direction) or, when None, the contact line itself. The opening is the contacts' separation
+    along x plus the clearance. None when the opening is outside the gripper's limits.
+    """
+    p0, p1 = points_m[i0], points_m[i1]
+    x = unit(p1 - p0 if closing is None else closing)
+    sep = abs(float((p1 - p0) @ x))
+    width = sep + limits.clearance_m
+    if sep <= 0 or not limits.allows(width):
+        return None
+    if (p1 - p0) @ x < 0:
+        x = -x
+    pose = pose_from_axes((p0 + p1) / 2.0, x, approach)
+    g = Grasp3D(pose, width, float(score), kind)
+    return ObjectGrasp(g, np.stack([p0, p1]), (int(i0), int(i1)), dict(extra or {}))
+
+
+def view_score(center_m, approach, viewpoint_m) -> float:
+    """``[0, 1]``: 1 when the gripper approaches along the camera's line of sight (from the
+    camera side, the side the cloud shows), 0 when it comes from behind the object."""
+    los = unit(np.asarray(center_m) - np.asarray(viewpoint_m))
+    return 0.5 * (1.0 + float(unit(approach) @ los))
+
+
+# --------------------------------------------------------------------------------------------
+# scene clouds (Cornell layout)
+
+
+def _find_synth_json(scene) -> Path | None:
+    root = getattr(scene, "root", None)
+    cands = [Path(root)] if root else []
+    files = getattr(scene, "files", None)
+    for attr in ("rgb", "depth", "cloud", "cpos"):
+        p = getattr(files, attr, None) if files is not None else None
+        if p is not None:
+            cands += [Path(p).parent, Path(p).parent.parent]
+            break
+    for c in cands:
+        if (c / "synth.json").is_file():
+            return c / "synth.json"
+    return None
+
+
+def _k_from_obj(obj) -> np.ndarray | None:
+    if isinstance(obj, dict):
+        for key in ("K", "intrinsics", "camera_K"):
+            if key in obj:
+                got = _k_from_obj(obj[key])
+                if got is not None:
+                    return got
+        if all(k in obj for k in ("fx", "fy", "cx", "cy")):
+            return pc.intrinsics_matrix(obj["fx"], obj["fy"], obj["cx"], obj["cy"])
+        if "camera" in obj:
+            return _k_from_obj(obj["camera"])
+        return None
+    a = np.asarray(obj, dtype=np.float64) if isinstance(obj, list) else None
+    if a is not None and a.size == 9:
+        return a.reshape(3, 3)
+    return None
+
+
+def scene_intrinsics(scene) -> tuple[np.ndarray, str]:
+    """``(K (3, 3), source)``: ``synth.json`` in the scene's root (per-scene ``K`` if listed,
+    else the root's), else the Cornell approximation of ``datasets/CAMERA.md``."""
+    path = _find_synth_json(scene)
+    if path is not None:
+        try:
+            meta = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise InputFileError(path, f"not valid JSON ({exc})") from None
+        sid = getattr(scene, "id", None)
+        per = meta.get("scenes") if isinstance(meta, dict) else None
+        if isinstance(per, dict) and sid in per:
+            k = _k_from_obj(per[sid])
+            if k is not None:
+                return k, f"{path.name}:{sid}"
+        if isinstance(per, list):
+            for item in per:
+                if isinstance(item, dict) and item.get("id") == sid:
+                    k = _k_from_obj(item)
+                    if k is not None:
+                        return k, f"{path.name}:{sid}"
+        k = _k_from_obj(meta)
+        if k is not None:
+            return k, path.name
+    return cornell_K(), "cornell-approximation"
+
+
+@dataclass(frozen=True)
+class SceneCloud:
+    """A scene's points in metres with each point's pixel.
+
+    Attributes:
+        points_m: ``(N, 3)`` finite points.
+        pixel_index: ``(N,)`` ``row * width + col``.
+        K: intrinsics when the points are in a camera frame with known K (depth images, synthetic
+            clouds), else None (real Cornell ``.txt`` clouds are in the robot frame).
+        source: ``"cloud"`` or ``"depth"``.
+        width: image width for the pixel index.
+    """
+
+    points_m: np.ndarray
+    pixel_index: np.ndarray
+    K: np.ndarray | None
+    source: str
+    width: int = IMAGE_W
+    k_source: str = ""
+
+
+def scene_cloud(scene, prefer: str = "cloud") -> SceneCloud | None:
+    """The scene's cloud: the ``.txt`` cloud (``prefer="cloud"``, when present), else depth.
+
+    Returns None when the scene has neither.
+    """
+    K, k_src = scene_intrinsics(scene)
+    synthetic = k_src != "cornell-approximation"
+    cloud = scene.cloud() if prefer == "cloud" and getattr(scene.files, "cloud", None) else None
+    if cloud is not None and len(cloud):
+        pts, idx = pc.cornell_cloud_to_m(cloud)
+        return SceneCloud(pts, idx, K if synthetic else None, "cloud", IMAGE_W, k_src)
+    depth = scene.depth_or_derived() if hasattr(scene, "depth_or_derived") else scene.depth()
+    if depth is None:
+        return None
+    h, w = depth.shape
+    org = pc.depth_to_cloud(depth, K, depth_is_range=True).reshape(-1, 3)
+    ok = np.flatnonzero(np.all(np.isfinite(org), axis=1))
+    return SceneCloud(org[ok], ok.astype(np.int64), K, "depth", w, k_src)
+
+
+def _pixel_scale(sc: SceneCloud, i0: int, i1: int, uv: np.ndarray) -> float:
+    """Pixels per metre around a grasp, from its two contacts' image and 3D distances."""
+    d3 = float(np.linalg.norm(sc.points_m[i0] - sc.points_m[i1]))
+    d2 = float(np.linalg.norm(uv[1] - uv[0]))
+    return d2 / d3 if d3 > 1e-9 else 0.0
+
+
+def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray,
+                  limits: GripperLimits) -> tuple[Grasp2D, list[list[float]]]:
+    """Project an object grasp to a Grasp2D through its contacts' pixels.
+
+    The contacts are cloud points, so their pixels are exact (``pixel_index``, pixel centres);
+    the opening and jaw size in pixels scale the metric ones by the contacts' pixels per metre.
+
+    Args:
+        sc: the scene cloud.
+        og: the grasp (contact indices refer to the object's points).
+        rows: ``(M,)`` rows of ``sc.points_m`` that form the object's points.
+        limits: for the jaw size.
+
+    Returns:
+        ``(grasp2d, contacts_px [[x, y], [x, y]])``.
+    """
+    i0, i1 = int(rows[og.contact_idx[0]]), int(rows[og.contact_idx[1]])
+    r, c = np.divmod(sc.pixel_index[[i0, i1]], sc.width)
+    uv = np.column_stack([c + 0.5, r + 0.5]).astype(np.float64)
+    scale = _pixel_scale(sc, i0, i1, uv)
+    sep_m = float(np.linalg.norm(sc.points_m[i1] - sc.points_m[i0]))
+    margin_px = max(og.grasp.width - sep_m, 0.0) * scale
+    g2 = Grasp2D.from_contacts(uv[0], uv[1], height=max(limits.jaw_size_m * scale, 1.0),
+                               margin_px=margin_px, score=og.grasp.score)
+    return g2, uv.tolist()
+
+
+def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[np.ndarray]:
+    """Order a scene's clusters: ``"largest"`` first, or ``"central"`` (mean pixel nearest the
+    image centre first; Cornell objects sit in the middle of the view)."""
+    if how == "largest":
+        return list(clusters)
+    if how != "central":
+        raise UserError(f"scene_pick must be 'central' or 'largest', got {how!r}")
+    height = IMAGE_H if sc.width == IMAGE_W else int(sc.pixel_index.max() // sc.width + 1)
+    centre = np.array([sc.width / 2.0, height / 2.0])
+
+    def dist(rows):
+        r, c = np.divmod(sc.pixel_index[rows], sc.width)
+        return float(np.hypot(c.mean() + 0.5 - centre[0], r.mean() + 0.5 - centre[1]))
+
+    return sorted(clusters, key=dist)
+
+
+# --------------------------------------------------------------------------------------------
+# the planner base
+
+
+def _ms(t0: float) -> float:
+    return round((time.perf_counter() - t0) * 1000.0, 3)
+
+
+class CloudPlannerBase:
+    """Shared driver of the point-cloud planners; subclasses implement :meth:`plan_object`.
+
+    A subclass's ``Config`` dataclass must have ``segment`` and ``scene_segment``
+    (SegmentConfig), ``gripper`` (GripperLimits), ``max_grasps``, ``scene_source``,
+    ``scene_pick`` and ``scene_max_objects``.
+    """
+
+    name = "cloud"
+
+    def plan_object(self, points_m: np.ndarray, up: np.ndarray, viewpoint_m: np.ndarray,
+                    config, table_plane: np.ndarray | None = None) -> ObjectPlan:  # pragma: no cover
+        """Grasps for one object's ``(N, 3)`` points; ``up`` the unit up direction, ``table_plane``
+        the support plane ``(4,)`` (normal up) when known."""
+        raise NotImplementedError
+
+    def _plan_objects(self, points_m, seg: pc.Segmentation, viewpoint_m, config, smooth=False):
+        """Plan each cluster: ``[(k, rows, points, ObjectPlan, ms)]``; ``smooth`` applies the
+        optional MLS-like smoothing to each cluster first (contacts are then smoothed points)."""
+        objects = []
+        for k, rows in enumerate(seg.clusters):
+            obj = pc.smooth_points(points_m[rows]) if smooth else points_m[rows]
+            t0 = time.perf_counter()
+            try:
+                plan = self.plan_object(obj, seg.up, viewpoint_m, config, table_plane=seg.plane)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                plan = ObjectPlan([], {"reason": f"planning failed: {exc}"})
+            ranked = sorted(plan.grasps, key=lambda g: -g.grasp.score)[: config.max_grasps]
+            objects.append((k, rows, obj, ObjectPlan(ranked, plan.info, plan.timing_ms), _ms(t0)))
+        return objects
+
+    def plan_cloud(self, points_m: np.ndarray, config=None, viewpoint_m=(0.0, 0.0, 0.0)) -> dict:
+        """Plan on a cloud: ``{"objects": [...], "timing_ms": {...}}`` (metres; see module doc)."""
+        config = config or self.Config()
+        viewpoint = np.asarray(viewpoint_m, dtype=np.float64)
+        t0 = time.perf_counter()
+        pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+        seg = pc.segment_scene(pts, config.segment, viewpoint)
+        timing = {"segmentation": _ms(t0)}
+        t1 = time.perf_counter()
+        objects = []
+        for k, _rows, obj, plan, dt in self._plan_objects(pts, seg, viewpoint, config,
+                                                          config.segment.smooth):
+            rec = {"id": k, "n_points": int(len(obj)),
+                   "centroid": [round(float(v), 6) for v in obj.mean(axis=0)],
+                   **plan.info, "timing_ms": {**plan.timing_ms, "total": dt},
+                   "grasps": [grasp_record(g) for g in plan.grasps]}
+            objects.append(rec)
+        timing["planning"] = _ms(t1)
+        out: dict[str, Any] = {"planner": self.name, "objects": objects, "timing_ms": timing,
+                               "table_plane": None if seg.plane is None else
+                               [round(float(v), 6) for v in seg.plane]}
+        if seg.reason:
+            out["reason"] = seg.reason
+        return out
+
+    def plan_cloud_file(self, path, config=None) -> dict:
+        """Read a ``.pcd``/``.ply`` file and plan on it (see :meth:`plan_cloud`).
+
+        Raises:
+            InputFileError: the file cannot be read or holds no finite point.
+        """
+        t0 = time.perf_counter()
+        cloud = pc.read_cloud(path)
+        t_read = _ms(t0)
+        out = self.plan_cloud(cloud.points_m, config)
+        out["cloud"] = {"path": str(path), "n_points": len(cloud)}
+        out["timing_ms"] = {"read": t_read, **out["timing_ms"]}
+        return out
+
+    def plan_scene(self, scene, config=None) -> PlanResult:
+        """Plan on a Cornell-layout scene and project the grasps to ranked Grasp2D."""
+        config = config or self.Config()
+        t0 = time.perf_counter()
+        try:
+            sc = scene_cloud(scene, config.scene_source)
+        except UserError as exc:
+            return PlanResult([], reason=str(exc))
+        if sc is None or len(sc.points_m) == 0:
+            return PlanResult([], reason="scene has no point cloud and no depth image")
+        t_cloud = _ms(t0)
+        # camera frame: the camera is the origin; real Cornell .txt clouds are in the robot
+        # frame, whose origin is also where the derived ranges are measured from.
+        viewpoint = np.zeros(3)
+        t1 = time.perf_counter()
+        seg = pc.segment_scene(sc.points_m, config.scene_segment, viewpoint)
+        t_seg = _ms(t1)
+        info = {"cloud_source": sc.source, "intrinsics": sc.k_source, "n_points": len(sc.points_m),
+                "n_objects": len(seg.clusters)}
+        if not seg.clusters:
+            return PlanResult([], reason=seg.reason, timing_ms={"cloud": t_cloud, "segmentation": t_seg},
+                              info=info)
+        t2 = time.perf_counter()
+        cands = []
+        # Cornell scenes show one object near the image centre: plan on the chosen clusters.
+        picked = pick_clusters(seg.clusters, sc, config.scene_pick)[: config.scene_max_objects]
+        seg = dataclasses.replace(seg, clusters=picked)
+        objects = self._plan_objects(sc.points_m, seg, viewpoint, config, config.scene_segment.smooth)
+        for k, rows, _obj, plan, _dt in objects:
+            for og in plan.grasps:
+                g2, uv = project_grasp(sc, og, rows, config.gripper)
+                extra = {"object": k, "width_m": round(og.grasp.width, 5), "contacts_px": uv,
+                         "contacts_m": np.round(og.contacts_m, 5).tolist(), **og.extra}
+                if og.grasp.kind:
+                    extra["kind"] = og.grasp.kind
+                for key in ("primitive",):
+                    if key in plan.info:
+                        extra[key] = plan.info[key]
+                cands.append((g2, extra))
+        cands.sort(key=lambda ge: -ge[0].score)
+        info["objects"] = [{"id": k, "n_points": int(len(rows)), **plan.info}
+                           for k, rows, _o, plan, _d in objects]
+        reason = None if cands else "no feasible grasp"
+        return PlanResult([g for g, _ in cands], [e for _, e in cands], reason,
+                          {"cloud": t_cloud, "segmentation": t_seg, "planning": _ms(t2)}, info)
+
+
+def grasp_record(og: ObjectGrasp) -> dict:
+    """The ``--cloud`` JSON form of one grasp (metres)."""
+    g = og.grasp
+    rec = {"pose": np.round(g.pose, 6).tolist(), "width": round(float(g.width), 6),
+           "score": round(float(g.score), 6),
+           "contacts": np.round(og.contacts_m, 6).tolist()}
+    if g.kind:
+        rec["kind"] = g.kind
+    rec.update(og.extra)
+    return rec
+
+
+# --------------------------------------------------------------------------------------------
+# ray-cast views of primitives (tests and benchmarks)
+
+
+def look_at(eye_m, target_m, world_up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """``(4, 4)`` world -> camera transform for a camera at ``eye_m`` looking at ``target_m``
+    (camera x right, y down, z forward)."""
+    eye = np.asarray(eye_m, dtype=np.float64)
+    z = unit(np.asarray(target_m, dtype=np.float64) - eye)
+    x = unit(np.cross(z, world_up))
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = -R @ eye
+    return T
+
+
+def camera_eye(distance_m: float, elevation_deg: float, azimuth_deg: float = -90.0,
+               target_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """A camera position ``distance_m`` from ``target_m`` at the given elevation/azimuth."""
+    el, az = math.radians(elevation_deg), math.radians(azimuth_deg)
+    d = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    return np.asarray(target_m, dtype=np.float64) + distance_m * d
+
+
+def primitive_mesh(kind: str, size, center=(0.0, 0.0, 0.0), yaw_deg: float = 0.0,
+                   lying: bool = False):
+    """A legacy Open3D mesh: ``box`` (size = (dx, dy, dz)), ``cylinder`` (radius, height),
+    ``sphere`` (radius,), ``mug`` (radius, height; a cylinder with a torus handle at +x) or
+    ``table`` (dx, dy, thickness; top face at z = 0). Placed with its base on z = 0 (unless
+    ``center`` says otherwise), turned by ``yaw_deg`` about z; ``lying`` lays a cylinder along x.
+    """
+    import open3d as o3d
+
+    G = o3d.geometry.TriangleMesh
+    if kind == "box":
+        dx, dy, dz = size
+        m = G.create_box(dx, dy, dz)
+        m.translate((-dx / 2, -dy / 2, 0.0))
+    elif kind in ("cylinder", "mug"):
+        r, h = size[0], size[1]
+        m = G.create_cylinder(radius=r, height=h, resolution=96, split=4)  # axis z, centred
+        if kind == "mug":
+            handle = G.create_torus(torus_radius=0.3 * h, tube_radius=0.006, radial_resolution=40,
+                                    tubular_resolution=16)
+            handle.rotate(handle.get_rotation_matrix_from_xyz((math.pi / 2, 0.0, 0.0)), center=(0, 0, 0))
+            handle.translate((r + 0.1 * h, 0.0, 0.0))
+            m += handle
+        if lying:
+            m.rotate(m.get_rotation_matrix_from_xyz((0.0, math.pi / 2, 0.0)), center=(0, 0, 0))
+            m.translate((0.0, 0.0, r))
+        else:
+            m.translate((0.0, 0.0, h / 2))
+    elif kind == "sphere":
+        r = size[0]
+        m = G.create_sphere(radius=r, resolution=48)
+        m.translate((0.0, 0.0, r))
+    elif kind == "table":
+        dx, dy, t = size
+        m = G.create_box(dx, dy, t)
+        m.translate((-dx / 2, -dy / 2, -t))
+    else:
+        raise UserError(f"unknown primitive mesh {kind!r}")
+    if yaw_deg:
+        m.rotate(m.get_rotation_matrix_from_xyz((0.0, 0.0, math.radians(yaw_deg))), center=(0, 0, 0))
+    m.translate(center)
+    m.compute_vertex_normals()
+    return m
+
+
+def render_view(meshes, K, world_to_cam: np.ndarray, width: int = IMAGE_W, height: int = IMAGE_H,
+                noise_m: float = 0.0, seed: int = 0) -> np.ndarray:
+    """Ray-cast legacy meshes with a pinhole camera (Open3D ``RaycastingScene``).
+
+    Rays leave through pixel centres ``(col + 0.5, row + 0.5)``. Depth noise (Gaussian, std
+    ``noise_m``) is added along each ray.
+
+    Returns:
+        ``(height, width, 3)`` float64 organized cloud in the camera frame, NaN where no hit.
+    """
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for m in meshes:
+        scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(m))
+    K = np.asarray(K, dtype=np.float64)
+    u = np.arange(width) + 0.5
+    v = np.arange(height) + 0.5
+    uu, vv = np.meshgrid(u, v)
+    d_cam = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones_like(uu)], -1)
+    R, t = world_to_cam[:3, :3], world_to_cam[:3, 3]
+    eye = -R.T @ t
+    d_world = d_cam.reshape(-1, 3) @ R  # R^T d for each row
+    rays = np.concatenate([np.broadcast_to(eye, d_world.shape), d_world], axis=1).astype(np.float32)
+    hit = scene.cast_rays(o3d.core.Tensor(rays))
+    t_hit = hit["t_hit"].numpy().astype(np.float64).reshape(height, width)
+    t_hit = np.where(np.isfinite(t_hit), t_hit, np.nan)
+    if noise_m > 0:
+        rng = np.random.default_rng(seed)
+        t_hit = t_hit + rng.normal(0.0, noise_m, t_hit.shape) / np.linalg.norm(d_cam, axis=-1)
+    return d_cam * t_hit[..., None]
+
+
+def render_object(kind: str, size, *, distance_m: float = 0.7, elevation_deg: float = 45.0,
+                  azimuth_deg: float = -90.0, yaw_deg: float = 0.0, lying: bool = False,
+                  noise_m: float = 0.001, table: bool = True, seed: int = 0, K=None,
+                  width: int = IMAGE_W, height: int = IMAGE_H) -> np.ndarray:
+    """A camera-facing partial view of one primitive standing on a table (``(H, W, 3)``)."""
+    K = cornell_K() if K is None else K
+    meshes = [primitive_mesh(kind, size, yaw_deg=yaw_deg, lying=lying)]
+    if table:
+        meshes.append(primitive_mesh("table", (1.2, 1.2, 0.02)))
+    target = (0.0, 0.0, 0.03)
+    T = look_at(camera_eye(distance_m, elevation_deg, azimuth_deg, target), target)
+    return render_view(meshes, K, T, width, height, noise_m, seed)

@@ -1,0 +1,786 @@
+"""The Open3D boundary: point-cloud files, depth -> cloud, scene segmentation, normals, curvature.
+
+Everything here works on numpy arrays in **metres** (``(N, 3)`` float64, camera frame: x right,
+y down, z forward, unless a file says otherwise); Open3D objects never leave this module, and
+``open3d`` is imported inside the functions that need it.
+
+* :func:`read_cloud` reads PCD (ASCII, binary, binary_compressed; organized clouds with NaN
+  holes) and PLY. The PCD header is checked here first, so a truncated or empty file is an
+  :class:`~toolkit.errors.InputFileError` rather than Open3D's printed warning and empty cloud.
+* :func:`depth_to_cloud` turns a depth image (Cornell's derived ``d.tiff`` holds the Euclidean
+  *range* ``|p|``, not z) into an organized ``(H, W, 3)`` cloud with a pinhole camera. Pixel
+  ``(col, row)`` is sampled at its centre ``(col + 0.5, row + 0.5)``, the convention of
+  :mod:`toolkit.geometry` (origin at the top-left pixel corner), so
+  :func:`toolkit.geometry.project_points` inverts it exactly.
+* :func:`segment_scene` is the segmentation both 3D planners' papers use: range crop, RANSAC
+  table plane, points above it, Euclidean clustering (DBSCAN on voxel centroids), radius outlier
+  removal, optional smoothing.
+* :func:`normals_and_curvature` gives per-point normals and the surface variation
+  ``l0 / (l0 + l1 + l2)`` (Pauly et al. 2002), vectorised over the cloud.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.errors import InputFileError, UserError
+
+__all__ = [
+    "Cloud",
+    "PcdInfo",
+    "read_pcd_info",
+    "read_cloud",
+    "depth_to_cloud",
+    "intrinsics_matrix",
+    "cornell_cloud_to_m",
+    "crop_range",
+    "fit_plane_ransac",
+    "plane_distances",
+    "SegmentConfig",
+    "Segmentation",
+    "segment_scene",
+    "cluster_points",
+    "remove_radius_outliers",
+    "smooth_points",
+    "normals_and_curvature",
+    "pca",
+    "nearest_distances",
+    "voxel_grid",
+    "refine_plane_lsq",
+    "orient_plane_towards",
+    "object_up",
+    "quadric_heights",
+    "local_ground",
+]
+
+MM_GUESS_ABS_M = 50.0
+MAX_RANSAC_POINTS = 30_000  # the table plane is searched on at most this many (voxel) points  # a cloud whose coordinates exceed this many "metres" is taken to be in mm
+
+
+# --------------------------------------------------------------------------------------------
+# files
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """A point cloud read from a file.
+
+    Attributes:
+        points_m: ``(N, 3)`` float64 finite points in metres.
+        colors: ``(N, 3)`` float64 RGB in ``[0, 1]``, or None.
+        index: ``(N,)`` int64 position of each point in the file (``row * width + col`` for
+            organized clouds); NaN/inf points are dropped and skipped in this numbering.
+        shape: ``(height, width)`` when the file is organized (height > 1), else None.
+        source: the file path.
+    """
+
+    points_m: np.ndarray = field(repr=False)
+    colors: np.ndarray | None = field(default=None, repr=False)
+    index: np.ndarray | None = field(default=None, repr=False)
+    shape: tuple[int, int] | None = None
+    source: str = ""
+
+    def __len__(self) -> int:
+        return len(self.points_m)
+
+
+@dataclass(frozen=True)
+class PcdInfo:
+    """The parts of a PCD header needed to validate the body."""
+
+    fields: tuple[str, ...]
+    sizes: tuple[int, ...]
+    counts: tuple[int, ...]
+    width: int
+    height: int
+    points: int
+    data: str
+    header_bytes: int
+
+
+def _parse_pcd_header(raw: bytes, source: str) -> PcdInfo:
+    keys: dict[str, list[str]] = {}
+    pos = 0
+    lineno = 0
+    while True:
+        end = raw.find(b"\n", pos)
+        if end < 0:
+            raise InputFileError(source, "PCD header has no DATA line (truncated or not a PCD file)")
+        lineno += 1
+        line = raw[pos:end].decode("ascii", errors="replace").strip()
+        pos = end + 1
+        if not line or line.startswith("#"):
+            continue
+        parts = line.split()
+        keys[parts[0].upper()] = parts[1:]
+        if parts[0].upper() == "DATA":
+            break
+    try:
+        fields = tuple(keys["FIELDS"])
+        sizes = tuple(int(v) for v in keys.get("SIZE", ["4"] * len(fields)))
+        counts = tuple(int(v) for v in keys.get("COUNT", ["1"] * len(fields)))
+        width = int(keys["WIDTH"][0])
+        height = int(keys.get("HEIGHT", ["1"])[0])
+        points = int(keys.get("POINTS", [str(width * height)])[0])
+        data = keys["DATA"][0].lower()
+    except (KeyError, IndexError, ValueError) as exc:
+        raise InputFileError(source, f"bad PCD header ({exc.__class__.__name__}: {exc})", line=lineno) from None
+    if not (len(sizes) == len(counts) == len(fields)):
+        raise InputFileError(source, "PCD header FIELDS/SIZE/COUNT lengths differ")
+    if data not in ("ascii", "binary", "binary_compressed"):
+        raise InputFileError(source, f"unknown PCD DATA kind {data!r}")
+    return PcdInfo(fields, sizes, counts, width, height, points, data, pos)
+
+
+def read_pcd_info(path: str | os.PathLike) -> PcdInfo:
+    """Parse a PCD header and check that the body holds ``POINTS`` points.
+
+    Raises:
+        InputFileError: empty file, bad header, or a body shorter than the header promises.
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputFileError(p, f"cannot read ({exc.strerror or exc})") from None
+    if not raw.strip():
+        raise InputFileError(p, "empty file")
+    info = _parse_pcd_header(raw, str(p))
+    body = raw[info.header_bytes:]
+    row_bytes = sum(s * c for s, c in zip(info.sizes, info.counts))
+    if info.data == "ascii":
+        n_rows = sum(1 for ln in body.splitlines() if ln.strip())
+        if n_rows < info.points:
+            raise InputFileError(p, f"truncated: header says {info.points} points, body has {n_rows} rows")
+    elif info.data == "binary":
+        if len(body) < info.points * row_bytes:
+            raise InputFileError(p, f"truncated: binary body has {len(body)} bytes, "
+                                    f"{info.points} points need {info.points * row_bytes}")
+    else:
+        if len(body) < 8:
+            raise InputFileError(p, "truncated: binary_compressed body has no size fields")
+        compressed, uncompressed = struct.unpack("<II", body[:8])
+        if len(body) - 8 < compressed:
+            raise InputFileError(p, f"truncated: compressed body has {len(body) - 8} of {compressed} bytes")
+        if uncompressed != info.points * row_bytes:
+            raise InputFileError(p, f"binary_compressed size {uncompressed} does not match "
+                                    f"{info.points} points of {row_bytes} bytes")
+    return info
+
+
+def _scale_to_m(points: np.ndarray, units: str, source: str) -> np.ndarray:
+    if units == "m":
+        return points
+    if units == "mm":
+        return points / 1000.0
+    if units != "auto":
+        raise UserError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+    if len(points) and float(np.max(np.abs(points))) > MM_GUESS_ABS_M:
+        return points / 1000.0
+    return points
+
+
+def read_cloud(path: str | os.PathLike, units: str = "auto") -> Cloud:
+    """Read a ``.pcd`` or ``.ply`` point cloud.
+
+    Args:
+        path: the file.
+        units: ``"m"``, ``"mm"`` or ``"auto"`` (mm when some coordinate exceeds 50, which no
+            tabletop scene in metres does).
+
+    Returns:
+        The finite points in metres, with colours when the file has them.
+
+    Raises:
+        InputFileError: missing, empty, truncated or unreadable file, or no finite point.
+    """
+    import open3d as o3d
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputFileError(p, "file not found")
+    ext = p.suffix.lower()
+    info = None
+    if ext == ".pcd":
+        info = read_pcd_info(p)
+        if info.points == 0:
+            raise InputFileError(p, "the cloud has no points")
+    elif ext == ".ply":
+        if p.stat().st_size == 0:
+            raise InputFileError(p, "empty file")
+    else:
+        raise InputFileError(p, f"unsupported point-cloud format {ext!r} (use .pcd or .ply)")
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        pcd = o3d.io.read_point_cloud(str(p), remove_nan_points=False, remove_infinite_points=False)
+    pts = np.asarray(pcd.points, dtype=np.float64)
+    if len(pts) == 0:
+        raise InputFileError(p, "Open3D read no points (corrupt or unsupported file)")
+    if info is not None and len(pts) != info.points:
+        raise InputFileError(p, f"Open3D read {len(pts)} of {info.points} points")
+    colors = np.asarray(pcd.colors, dtype=np.float64) if pcd.has_colors() else None
+    ok = np.all(np.isfinite(pts), axis=1)
+    if not ok.any():
+        raise InputFileError(p, "every point is NaN or infinite")
+    index = np.flatnonzero(ok).astype(np.int64)
+    shape = (info.height, info.width) if info is not None and info.height > 1 else None
+    pts = _scale_to_m(pts[ok], units, str(p))
+    return Cloud(pts, None if colors is None else colors[ok], index, shape, str(p))
+
+
+# --------------------------------------------------------------------------------------------
+# depth images and Cornell clouds
+
+
+def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """The ``(3, 3)`` pinhole matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``."""
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def depth_to_cloud(depth, K, depth_is_range: bool = True) -> np.ndarray:
+    """Back-project a depth image to an organized cloud.
+
+    Args:
+        depth: ``(H, W)`` depth in metres; non-finite or ``<= 0`` values are holes.
+        K: ``(3, 3)`` intrinsics; pixel ``(col, row)`` is sampled at ``(col + 0.5, row + 0.5)``.
+        depth_is_range: True when values are Euclidean ranges ``|p|`` (Cornell's derived
+            ``d.tiff``); z is then ``range / |(x_n, y_n, 1)|`` along each pixel's ray. False
+            when values are already z.
+
+    Returns:
+        ``(H, W, 3)`` float64 points in metres, NaN at holes.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise UserError(f"depth must be a 2D image, got shape {d.shape}")
+    K = np.asarray(K, dtype=np.float64)
+    h, w = d.shape
+    u = np.arange(w, dtype=np.float64) + 0.5
+    v = np.arange(h, dtype=np.float64) + 0.5
+    xn = (u[None, :] - K[0, 2]) / K[0, 0]
+    yn = (v[:, None] - K[1, 2]) / K[1, 1]
+    xn, yn = np.broadcast_arrays(xn, yn)
+    z = d / np.sqrt(xn * xn + yn * yn + 1.0) if depth_is_range else d.copy()
+    z = np.where(np.isfinite(z) & (z > 0), z, np.nan)
+    return np.stack([xn * z, yn * z, z], axis=-1)
+
+
+def cornell_cloud_to_m(cloud) -> tuple[np.ndarray, np.ndarray]:
+    """A reader :class:`~toolkit.cornell.CornellCloud` -> ``(points_m (N, 3), index (N,))``.
+
+    Non-finite points are dropped; ``index`` (``row * 640 + col``) keeps each point's pixel.
+    """
+    pts = np.asarray(cloud.points_mm, dtype=np.float64) / 1000.0
+    ok = np.all(np.isfinite(pts), axis=1)
+    return pts[ok], np.asarray(cloud.index, dtype=np.int64)[ok]
+
+
+# --------------------------------------------------------------------------------------------
+# small numpy helpers
+
+
+def _o3d_cloud(points_m: np.ndarray):
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud()
+    pcd.points = o3d.utility.Vector3dVector(np.ascontiguousarray(points_m, dtype=np.float64))
+    return pcd
+
+
+def pca(points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centroid and principal axes of ``(N, 3)`` points.
+
+    Returns:
+        ``centroid (3,)``, ``eigenvalues (3,)`` ascending (variances, m^2) and
+        ``axes (3, 3)`` whose columns are the matching unit eigenvectors.
+    """
+    c = points_m.mean(axis=0)
+    q = points_m - c
+    cov = q.T @ q / max(len(points_m), 1)
+    vals, vecs = np.linalg.eigh(cov)
+    return c, np.maximum(vals, 0.0), vecs
+
+
+def nearest_distances(query_m: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+    """``(M,)`` distance from each query point to its nearest point of ``(N, 3)`` ``points_m``."""
+    from scipy.spatial import cKDTree
+
+    q = np.asarray(query_m, dtype=np.float64).reshape(-1, 3)
+    if len(points_m) == 0:
+        return np.full(len(q), np.inf)
+    d, _ = cKDTree(points_m).query(q)
+    return d
+
+
+def crop_range(points_m: np.ndarray, min_z_m: float, max_z_m: float) -> np.ndarray:
+    """``(N,)`` bool: finite points with ``min_z_m < z <= max_z_m`` (the paper's ``p_z > 1 m`` crop)."""
+    p = np.asarray(points_m)
+    ok = np.all(np.isfinite(p), axis=1)
+    z = np.where(ok, p[:, 2], np.nan)
+    with np.errstate(invalid="ignore"):
+        return ok & (z > min_z_m) & (z <= max_z_m)
+
+
+# --------------------------------------------------------------------------------------------
+# planes
+
+
+def fit_plane_ransac(points_m: np.ndarray, threshold_m: float, iterations: int = 500,
+                     seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
+    """RANSAC plane (Open3D ``segment_plane``) refined by least squares on its inliers.
+
+    Args:
+        points_m: ``(N, 3)``.
+        threshold_m: inlier distance.
+        iterations: RANSAC hypotheses.
+        seed: Open3D's random seed, for reproducible planes.
+
+    Returns:
+        ``(plane (4,), inliers (K,) int64)`` with ``plane = (a, b, c, d)``, unit normal, or None
+        when there are fewer than 3 points or no plane.
+    """
+    import open3d as o3d
+
+    if len(points_m) < 3:
+        return None
+    o3d.utility.random.seed(int(seed))
+    pcd = _o3d_cloud(points_m)
+    try:
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            model, inliers = pcd.segment_plane(threshold_m, 3, int(iterations))
+    except RuntimeError:
+        return None
+    inliers = np.asarray(inliers, dtype=np.int64)
+    if len(inliers) < 3:
+        return None
+    plane = refine_plane_lsq(points_m[inliers])
+    inliers = np.flatnonzero(np.abs(plane_distances(points_m, plane)) <= threshold_m)
+    if len(inliers) < 3:
+        plane = np.asarray(model, dtype=np.float64)
+        plane = plane / np.linalg.norm(plane[:3])
+        inliers = np.flatnonzero(np.abs(plane_distances(points_m, plane)) <= threshold_m)
+    return plane, inliers
+
+
+def refine_plane_lsq(points_m: np.ndarray) -> np.ndarray:
+    """Total least-squares plane ``(a, b, c, d)`` through ``(N, 3)`` points (unit normal)."""
+    c, _, axes = pca(points_m)
+    n = axes[:, 0]
+    return np.array([n[0], n[1], n[2], -float(n @ c)])
+
+
+def plane_distances(points_m: np.ndarray, plane) -> np.ndarray:
+    """``(N,)`` signed distances ``n . p + d`` to a unit-normal plane."""
+    plane = np.asarray(plane, dtype=np.float64)
+    return np.asarray(points_m) @ plane[:3] + plane[3]
+
+
+def orient_plane_towards(plane, viewpoint_m) -> np.ndarray:
+    """The same plane with its normal flipped, if needed, so the viewpoint has positive distance."""
+    plane = np.asarray(plane, dtype=np.float64)
+    return -plane if float(plane[:3] @ np.asarray(viewpoint_m) + plane[3]) < 0 else plane
+
+
+# --------------------------------------------------------------------------------------------
+# clustering, outliers, smoothing
+
+
+def voxel_grid(points_m: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(inverse (N,), centroids (V, 3))`` of a voxel grid of size ``voxel_m``."""
+    keys = np.floor(points_m / voxel_m).astype(np.int64)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.stack([np.bincount(inverse, weights=points_m[:, i], minlength=len(counts))
+                     for i in range(3)], axis=1)
+    return inverse, sums / counts[:, None]
+
+
+def cluster_points(points_m: np.ndarray, tolerance_m: float, min_points: int,
+                   voxel_m: float = 0.0) -> list[np.ndarray]:
+    """Euclidean cluster extraction: DBSCAN with ``eps = tolerance_m`` (Open3D ``cluster_dbscan``).
+
+    With ``voxel_m > 0`` the clustering runs on voxel centroids and every point takes its voxel's
+    cluster (much faster on dense clouds, same result when ``voxel_m`` is well below the
+    tolerance).
+
+    Returns:
+        Index arrays into ``points_m``, one per cluster of at least ``min_points`` points,
+        largest first.
+    """
+    if len(points_m) == 0:
+        return []
+    if voxel_m > 0:
+        inverse, centroids = voxel_grid(points_m, voxel_m)
+    else:
+        inverse, centroids = np.arange(len(points_m)), points_m
+    pcd = _o3d_cloud(centroids)
+    labels_v = np.asarray(pcd.cluster_dbscan(eps=float(tolerance_m), min_points=1), dtype=np.int64)
+    labels = labels_v[inverse]
+    out = []
+    for lab in np.unique(labels[labels >= 0]):
+        idx = np.flatnonzero(labels == lab)
+        if len(idx) >= min_points:
+            out.append(idx)
+    out.sort(key=len, reverse=True)
+    return out
+
+
+def remove_radius_outliers(points_m: np.ndarray, radius_m: float, min_neighbors: int) -> np.ndarray:
+    """``(K,)`` indices of the points with at least ``min_neighbors`` others within ``radius_m``.
+
+    The radius outlier filter of PCL/Open3D, computed as "the ``min_neighbors``-th nearest other
+    point is within ``radius_m``" (the same test, with a k-nearest query instead of a radius one).
+    """
+    from scipy.spatial import cKDTree
+
+    if len(points_m) == 0 or min_neighbors <= 0:
+        return np.arange(len(points_m))
+    if len(points_m) <= min_neighbors:
+        return np.zeros(0, dtype=np.int64)
+    d, _ = cKDTree(points_m).query(points_m, k=int(min_neighbors) + 1, workers=-1)
+    return np.flatnonzero(d[:, -1] <= radius_m)
+
+
+def _covariances(points_m: np.ndarray, k: int, radius_m: float = 0.0) -> np.ndarray:
+    """``(N, 3, 3)`` neighbourhood covariances (k nearest, or hybrid radius/k when radius > 0)."""
+    import open3d as o3d
+
+    pcd = _o3d_cloud(points_m)
+    if radius_m > 0:
+        param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius_m), max_nn=int(k))
+    else:
+        param = o3d.geometry.KDTreeSearchParamKNN(knn=int(k))
+    pcd.estimate_covariances(param)
+    return np.asarray(pcd.covariances)
+
+
+def smooth_points(points_m: np.ndarray, k: int = 20, radius_m: float = 0.0) -> np.ndarray:
+    """First-order moving-least-squares smoothing: each point projected onto its local PCA plane.
+
+    Returns:
+        ``(N, 3)`` smoothed points (the input when there are fewer than 4 points).
+    """
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) < 4:
+        return p.copy()
+    k = min(k, len(p))
+    _, nn = cKDTree(p).query(p, k=k)
+    nbr = p[nn]  # (N, k, 3)
+    mean = nbr.mean(axis=1)
+    q = nbr - mean[:, None, :]
+    cov = np.einsum("nki,nkj->nij", q, q) / k
+    _, vecs = np.linalg.eigh(cov)
+    n = vecs[:, :, 0]
+    off = np.einsum("ni,ni->n", p - mean, n)
+    return p - off[:, None] * n
+
+
+def normals_and_curvature(points_m: np.ndarray, k: int = 30, radius_m: float = 0.0,
+                          viewpoint_m=None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point normals and surface variation ``l0 / (l0 + l1 + l2)``.
+
+    Covariances come from Open3D ``estimate_covariances`` over the ``k`` nearest neighbours (or a
+    hybrid radius search when ``radius_m > 0``); one batched ``numpy.linalg.eigh`` over the
+    ``(N, 3, 3)`` stack gives eigenvalues ``l0 <= l1 <= l2`` and the normal (smallest
+    eigenvector).
+
+    Args:
+        points_m: ``(N, 3)``.
+        k: neighbours (maximum neighbours for the hybrid search).
+        radius_m: search radius, 0 for pure k-nearest.
+        viewpoint_m: ``(3,)`` point the normals are turned towards (the camera); None turns
+            them away from the cloud's centroid.
+
+    Returns:
+        ``normals (N, 3)`` unit vectors, ``curvature (N,)`` in ``[0, 1/3]``.
+    """
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    if len(p) < 3:
+        return np.tile([0.0, 0.0, -1.0], (len(p), 1)), np.zeros(len(p))
+    cov = _covariances(p, min(k, len(p)), radius_m)
+    vals, vecs = np.linalg.eigh(cov)
+    vals = np.maximum(vals, 0.0)
+    total = vals.sum(axis=1)
+    curvature = np.where(total > 0, vals[:, 0] / np.where(total > 0, total, 1.0), 0.0)
+    normals = vecs[:, :, 0]
+    if viewpoint_m is None:
+        towards = p - p.mean(axis=0)
+    else:
+        towards = np.asarray(viewpoint_m, dtype=np.float64)[None, :] - p
+    flip = np.einsum("ni,ni->n", normals, towards) < 0
+    normals = np.where(flip[:, None], -normals, normals)
+    return normals, curvature
+
+
+# --------------------------------------------------------------------------------------------
+# scene segmentation
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """Scene segmentation settings (metres).
+
+    Attributes:
+        min_z_m, max_z_m: range crop on camera z (the cutting-plane paper drops ``z > 1 m``;
+            Cornell's table lies at 0.8-1.9 m, hence the default).
+        table: ``"auto"`` (use the RANSAC plane when it looks like a support: it holds
+            ``table_min_fraction`` of the points, the rest is not behind it, and its footprint is
+            ``table_area_ratio`` times that of the points above it), ``"require"`` (a scene
+            with a table: the footprint test is skipped, since walls behind a table also stand
+            above it; no plane -> empty result) or ``"none"`` (the cloud is one object).
+        plane_threshold_m, plane_iterations: RANSAC inlier distance and hypotheses.
+        plane_voxel_m: voxel size the plane is searched on (speed; 0 = all points).
+        table_min_fraction: share of points the plane must hold to count as a table.
+        table_area_ratio: in ``auto`` mode the plane's footprint must exceed the other points'
+            footprint (both projected on it) by this factor: a table is wider than what stands
+            on it, a box face is not.
+        min_height_m, max_height_m: kept points lie this far above the plane.
+        cluster_tolerance_m: Euclidean clustering distance.
+        cluster_voxel_m: clustering runs on voxel centroids of this size.
+        min_cluster_points, max_cluster_points: cluster size limits (tiny clusters dropped).
+        outlier_radius_m, outlier_min_neighbors: radius outlier removal per cluster
+            (``min_neighbors = 0`` disables it).
+        smooth: project each cluster's points onto local planes (MLS-like) before planning
+            (applied by the planners to each cluster; :func:`smooth_points`).
+        seed: RANSAC seed.
+        table_model: ``"plane"`` (heights above the RANSAC plane) or ``"quadric"``: heights
+            above a quadratic surface fitted, robustly, around the plane (for Cornell's derived
+            depth, whose ranges come from the robot frame's origin and so bend the back-projected
+            table by centimetres; see datasets/CAMERA.md).
+        quadric_bands_m: the shrinking bands of the quadric's trimmed least-squares passes.
+        ground_cell_m: with the quadric, also remove the table's local offset on cells of this
+            size (:func:`local_ground`; 0 = off).
+    """
+
+    min_z_m: float = 0.05
+    max_z_m: float = 2.5
+    table: str = "auto"
+    plane_threshold_m: float = 0.008
+    plane_iterations: int = 300
+    plane_voxel_m: float = 0.005
+    table_min_fraction: float = 0.10
+    table_area_ratio: float = 2.0
+    min_height_m: float = 0.008
+    max_height_m: float = 0.6
+    cluster_tolerance_m: float = 0.015
+    cluster_voxel_m: float = 0.004
+    min_cluster_points: int = 50
+    max_cluster_points: int = 2_000_000
+    outlier_radius_m: float = 0.01
+    outlier_min_neighbors: int = 3
+    smooth: bool = False
+    seed: int = 0
+    table_model: str = "plane"
+    quadric_bands_m: tuple[float, ...] = (0.05, 0.02, 0.01)
+    ground_cell_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Result of :func:`segment_scene`.
+
+    Attributes:
+        clusters: index arrays into the input points, one per object, largest first.
+        plane: ``(4,)`` table plane with its normal towards the camera (up), or None.
+        up: ``(3,)`` unit "up" direction (the plane normal, else ``-y`` of the camera).
+        reason: why ``clusters`` is empty, else None.
+        n_valid: points left after the range crop.
+    """
+
+    clusters: list[np.ndarray]
+    plane: np.ndarray | None
+    up: np.ndarray
+    reason: str | None = None
+    n_valid: int = 0
+
+
+CAMERA_UP = np.array([0.0, -1.0, 0.0])  # camera y points down
+
+
+def _footprint_area(points_m: np.ndarray, plane: np.ndarray) -> float:
+    """Area (m^2) of the convex hull of points projected onto the plane."""
+    import cv2
+
+    if len(points_m) < 3:
+        return 0.0
+    points_m = points_m[:: max(1, len(points_m) // 4000)]  # a hull of a strided subset is enough
+    n = plane[:3]
+    a = np.cross(n, [1.0, 0.0, 0.0])
+    if np.linalg.norm(a) < 0.1:
+        a = np.cross(n, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    uv = np.column_stack([points_m @ a, points_m @ b]).astype(np.float32)
+    hull = cv2.convexHull(uv)
+    return float(cv2.contourArea(hull))
+
+
+def _is_table(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
+              cfg: SegmentConfig) -> bool:
+    """Whether a RANSAC plane is the support of the rest (and not, say, a face of one box)."""
+    if len(inliers) < cfg.table_min_fraction * len(points_m):
+        return False
+    rest = np.ones(len(points_m), bool)
+    rest[inliers] = False
+    d = plane_distances(points_m[rest], plane)
+    above = points_m[rest][(d > cfg.min_height_m) & (d < cfg.max_height_m)]
+    n_below = int(np.count_nonzero((d < -cfg.min_height_m) & (d > -cfg.max_height_m)))
+    if n_below > len(above):  # the rest lies behind the plane: it is a face of the object
+        return False
+    if len(above) < cfg.min_cluster_points or cfg.table == "require":
+        return True
+    return _footprint_area(points_m[inliers], plane) >= cfg.table_area_ratio * _footprint_area(above, plane)
+
+
+def object_up(points_m: np.ndarray, max_angle_deg: float = 45.0) -> np.ndarray:
+    """"Up" for a cloud without a table: the principal axis nearest the camera's ``-y`` (objects
+    stand with an axis vertical) when within ``max_angle_deg`` of it, else ``-y``."""
+    if len(points_m) < 3:
+        return CAMERA_UP.copy()
+    _, _, axes = pca(np.asarray(points_m, dtype=np.float64))
+    dots = axes.T @ CAMERA_UP
+    k = int(np.argmax(np.abs(dots)))
+    if abs(dots[k]) < math.cos(math.radians(max_angle_deg)):
+        return CAMERA_UP.copy()
+    return axes[:, k] * np.sign(dots[k])
+
+
+def quadric_heights(points_m: np.ndarray, plane: np.ndarray, bands_m=(0.05, 0.02, 0.01),
+                    max_fit_points: int = 20000, ground_cell_m: float = 0.0) -> np.ndarray:
+    """Heights ``(N,)`` above a quadratic surface ``h = f(u, v)`` fitted near ``plane``.
+
+    ``(u, v)`` are coordinates in the plane, ``h`` the signed distance to it. Each pass fits the
+    6 coefficients by least squares to the points within the band of the previous surface
+    (objects and walls stand out of the band and drop out). With ``ground_cell_m > 0`` the
+    remaining local offset of the table (:func:`local_ground`) is removed too.
+    """
+    n = plane[:3]
+    a = np.cross(n, [1.0, 0.0, 0.0])
+    if np.linalg.norm(a) < 0.1:
+        a = np.cross(n, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    c = points_m.mean(axis=0)
+    q = points_m - c
+    u, v = q @ a, q @ b
+    h = plane_distances(points_m, plane)
+    if not bands_m:
+        return h
+    A = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
+    resid = h
+    for band in bands_m:
+        sel = np.flatnonzero(np.abs(resid) <= band)
+        if len(sel) < 6:
+            break
+        sel = sel[:: max(1, len(sel) // max_fit_points)]
+        coef, *_ = np.linalg.lstsq(A[sel], h[sel], rcond=None)
+        resid = h - A @ coef
+    if ground_cell_m > 0:
+        resid = resid - local_ground(resid, u, v, ground_cell_m)
+    return resid
+
+
+def local_ground(heights_m: np.ndarray, u_m: np.ndarray, v_m: np.ndarray, cell_m: float,
+                 window: int = 5, percentile: float = 30.0, band_m: float = 0.02) -> np.ndarray:
+    """Per-point ground level ``(N,)``: a low percentile of the heights of nearby table points.
+
+    Points within ``band_m`` of height 0 are binned into ``cell_m`` cells of the plane
+    coordinates ``(u, v)``; each cell takes the ``percentile`` of its heights, then the median
+    over a ``window x window`` neighbourhood (objects smaller than the window barely move it).
+    """
+    from scipy.ndimage import median_filter
+
+    sel = np.abs(heights_m) <= band_m
+    if np.count_nonzero(sel) < 10:
+        return np.zeros_like(heights_m)
+    iu = np.floor((u_m - u_m.min()) / cell_m).astype(np.int64)
+    iv = np.floor((v_m - v_m.min()) / cell_m).astype(np.int64)
+    nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
+    cell = iu * nv + iv
+    cs, hs = cell[sel], heights_m[sel]
+    order = np.lexsort((hs, cs))
+    cs, hs = cs[order], hs[order]
+    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    counts = np.diff(np.r_[starts, len(cs)])
+    grid = np.full(nu * nv, np.nan)
+    grid[cs[starts]] = hs[starts + np.floor(counts * percentile / 100.0).astype(np.int64).clip(0, counts - 1)]
+    grid = grid.reshape(nu, nv)
+    grid = np.where(np.isfinite(grid), grid, 0.0)  # cells without table points: no offset
+    smooth = median_filter(grid, size=window, mode="nearest").reshape(-1)
+    return smooth[cell]
+
+
+def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
+                  viewpoint_m=(0.0, 0.0, 0.0)) -> Segmentation:
+    """Split a scene into object clusters standing on a table plane.
+
+    Args:
+        points_m: ``(N, 3)`` points (NaN rows allowed, e.g. a flattened organized cloud).
+        cfg: settings.
+        viewpoint_m: the camera centre; the plane normal is turned towards it.
+
+    Returns:
+        A :class:`Segmentation`; indices refer to rows of ``points_m``. Never raises on bad
+        clouds: an empty ``clusters`` list carries the ``reason``.
+    """
+    cfg = cfg or SegmentConfig()
+    if cfg.table not in ("auto", "require", "none"):
+        raise UserError(f"segment.table must be auto, require or none, got {cfg.table!r}")
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    valid = np.flatnonzero(crop_range(p, cfg.min_z_m, cfg.max_z_m)) if cfg.table != "none" else \
+        np.flatnonzero(np.all(np.isfinite(p), axis=1))
+    if len(valid) == 0 and cfg.table == "auto":
+        # an object-frame cloud (e.g. centred on the object): no camera range to crop
+        valid = np.flatnonzero(np.all(np.isfinite(p), axis=1))
+    if len(valid) == 0:
+        return Segmentation([], None, CAMERA_UP, "no finite points in range", 0)
+    q = p[valid]
+    plane = None
+    keep = np.arange(len(q))
+    if cfg.table != "none":
+        search = q
+        if cfg.plane_voxel_m > 0 and len(q) > 5000:
+            _, search = voxel_grid(q, cfg.plane_voxel_m)
+        search = search[:: max(1, len(search) // MAX_RANSAC_POINTS)]
+        fit = fit_plane_ransac(search, cfg.plane_threshold_m, cfg.plane_iterations, cfg.seed)
+        if fit is not None:
+            cand = orient_plane_towards(fit[0], viewpoint_m)
+            d_all = plane_distances(q, cand)
+            inl = np.flatnonzero(np.abs(d_all) <= cfg.plane_threshold_m)
+            if _is_table(q, cand, inl, cfg):
+                plane = cand
+                if cfg.table_model == "quadric":
+                    d_all = quadric_heights(q, cand, cfg.quadric_bands_m,
+                                            ground_cell_m=cfg.ground_cell_m)
+                elif cfg.table_model != "plane":
+                    raise UserError(f"segment.table_model must be plane or quadric, got {cfg.table_model!r}")
+                keep = np.flatnonzero((d_all > cfg.min_height_m) & (d_all < cfg.max_height_m))
+        if plane is None and cfg.table == "require":
+            return Segmentation([], None, CAMERA_UP, "no table plane found", len(valid))
+    up = plane[:3].copy() if plane is not None else object_up(q)
+    if len(keep) < cfg.min_cluster_points:
+        return Segmentation([], plane, up, f"only {len(keep)} points above the table", len(valid))
+    clusters = cluster_points(q[keep], cfg.cluster_tolerance_m, cfg.min_cluster_points,
+                              cfg.cluster_voxel_m)
+    out = []
+    for c in clusters:
+        if len(c) > cfg.max_cluster_points:
+            continue
+        idx = keep[c]
+        inl = remove_radius_outliers(q[idx], cfg.outlier_radius_m, cfg.outlier_min_neighbors)
+        if len(inl) >= cfg.min_cluster_points:
+            out.append(valid[idx[inl]])
+    reason = None if out else f"no cluster of at least {cfg.min_cluster_points} points"
+    return Segmentation(out, plane, up / np.linalg.norm(up), reason, len(valid))

@@ -1,0 +1,190 @@
+"""Every tunable of the synthetic scene generator, as dataclasses (YAML: ``configs/synth.yaml``).
+
+Ranges are ``[low, high]`` lists sampled uniformly. Lengths are metres (``_m``), angles degrees
+(``_deg``), pixel quantities ``_px``; colours and albedos are in ``[0, 1]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from toolkit.errors import UserError
+
+# Object library: category -> (shape class, parameter ranges). Every category belongs to one
+# parametric shape class of :mod:`toolkit.synth.shapes`; its parameters are sampled once per
+# object (an object appears in several scenes, as in Cornell).
+DEFAULT_CATEGORIES: dict[str, dict] = {
+    "remote": {"shape": "box", "length_m": [0.14, 0.20], "width_m": [0.040, 0.055], "height_m": [0.018, 0.026]},
+    "phone": {"shape": "box", "length_m": [0.11, 0.15], "width_m": [0.055, 0.075], "height_m": [0.008, 0.012]},
+    "book": {"shape": "box", "length_m": [0.12, 0.17], "width_m": [0.060, 0.085], "height_m": [0.015, 0.030]},
+    "marker": {"shape": "cylinder_lying", "radius_m": [0.008, 0.011], "length_m": [0.11, 0.14]},
+    "can": {"shape": "cylinder_lying", "radius_m": [0.026, 0.033], "length_m": [0.09, 0.12]},
+    "cup": {"shape": "cylinder_standing", "radius_m": [0.030, 0.040], "height_m": [0.07, 0.10]},
+    "bottle": {"shape": "bottle", "radius_m": [0.024, 0.034], "height_m": [0.14, 0.20]},
+    "ball": {"shape": "sphere", "radius_m": [0.026, 0.040]},
+    "mug": {"shape": "mug", "radius_m": [0.034, 0.044], "height_m": [0.08, 0.10],
+            "handle_radius_m": [0.022, 0.028], "handle_thickness_m": [0.005, 0.008]},
+    "tape": {"shape": "ring", "radius_m": [0.042, 0.055], "wall_m": [0.011, 0.018], "height_m": [0.020, 0.045]},
+    "triangle block": {"shape": "prism", "radius_m": [0.035, 0.055], "height_m": [0.02, 0.04]},
+    "bracket": {"shape": "l_shape", "length_m": [0.08, 0.13], "width_m": [0.020, 0.035], "height_m": [0.010, 0.030]},
+    "soap": {"shape": "ellipse", "length_m": [0.08, 0.11], "width_m": [0.050, 0.070], "height_m": [0.020, 0.035]},
+    "pen": {"shape": "stick", "length_m": [0.12, 0.15], "radius_m": [0.0045, 0.0065]},
+    "spoon": {"shape": "spoon", "length_m": [0.13, 0.17], "width_m": [0.010, 0.014], "bowl_m": [0.035, 0.045],
+              "height_m": [0.005, 0.008]},
+    "toy block": {"shape": "convex_polygon", "radius_m": [0.030, 0.048], "height_m": [0.015, 0.040]},
+    "toy star": {"shape": "nonconvex_polygon", "radius_m": [0.035, 0.055], "height_m": [0.012, 0.030]},
+    "sponge": {"shape": "rounded_rect", "length_m": [0.09, 0.12], "width_m": [0.050, 0.070], "height_m": [0.020, 0.040],
+               "corner_radius_m": [0.008, 0.016]},
+}
+
+
+@dataclass
+class CameraConfig:
+    """Pinhole camera over the table (Kinect-like)."""
+
+    width_px: int = 640
+    height_px: int = 480
+    focal_px: list[float] = field(default_factory=lambda: [570.0, 600.0])
+    distance_m: list[float] = field(default_factory=lambda: [0.68, 0.80])  # camera centre to look-at point
+    tilt_deg: list[float] = field(default_factory=lambda: [4.0, 14.0])  # optical axis from vertical
+    roll_deg: list[float] = field(default_factory=lambda: [-6.0, 6.0])
+    principal_jitter_px: float = 4.0
+
+
+@dataclass
+class TableConfig:
+    """White table board on a darker floor, one light, the object placement."""
+
+    size_x_m: list[float] = field(default_factory=lambda: [0.72, 0.90])
+    size_y_m: list[float] = field(default_factory=lambda: [0.55, 0.70])
+    offset_m: list[float] = field(default_factory=lambda: [0.06, 0.05])  # board centre jitter (x, y)
+    thickness_m: float = 0.012
+    table_albedo: list[float] = field(default_factory=lambda: [0.90, 0.97])
+    table_tint: float = 0.03  # per-channel jitter of the white
+    floor_albedo: list[float] = field(default_factory=lambda: [0.22, 0.42])
+    floor_texture: float = 0.25  # relative amplitude of the floor's blotchy texture
+    light_elevation_deg: list[float] = field(default_factory=lambda: [55.0, 80.0])
+    ambient: float = 0.42
+    diffuse: float = 0.62
+    specular: float = 0.18
+    shininess: float = 30.0
+    shadow_strength: float = 0.28
+    shadow_blur_px: float = 5.0
+    vignetting: float = 0.18
+    placement_m: list[float] = field(default_factory=lambda: [0.09, 0.06])  # object centre jitter (x, y)
+    image_margin_px: int = 30  # the object silhouette keeps this far from the image border
+    scenes_per_background: int = 5  # scenes sharing one camera/table/light "session"
+
+
+@dataclass
+class NoiseConfig:
+    """Sensor noise and depth holes."""
+
+    rgb_sigma: float = 2.5  # gaussian noise, 0..255 units
+    rgb_blur_px: float = 0.7  # gaussian blur sigma before noise
+    depth_sigma_m: float = 0.0012  # at 0.4 m
+    depth_sigma_quad: float = 0.0019  # extra sigma per (z - 0.4 m)^2
+    edge_hole_prob: float = 0.45  # object border pixels without depth
+    shadow_band_px: int = 4  # Kinect parallax band left of the object with no depth
+    shadow_band_prob: float = 0.8
+    dropout_prob: float = 0.002  # isolated missing pixels anywhere
+
+
+@dataclass
+class ObjectConfig:
+    """The object library: which categories, how often, how many scenes per object."""
+
+    category_weights: dict = field(default_factory=lambda: {k: 1.0 for k in DEFAULT_CATEGORIES})
+    categories: dict = field(default_factory=dict)  # per-category overrides of DEFAULT_CATEGORIES
+    scenes_per_object: int = 4
+    size_scale: list[float] = field(default_factory=lambda: [0.92, 1.08])  # per-object scale
+    saturation: list[float] = field(default_factory=lambda: [0.25, 0.9])
+    value: list[float] = field(default_factory=lambda: [0.12, 0.85])
+    pattern_weights: dict = field(default_factory=lambda: {"plain": 0.4, "label": 0.25, "stripes": 0.15,
+                                                           "two_tone": 0.2})
+
+
+@dataclass
+class GraspConfig:
+    """Ground-truth grasp rectangles."""
+
+    max_opening_m: float = 0.10  # gripper stroke: wider rectangles are negatives ("too_wide")
+    margin_frac: list[float] = field(default_factory=lambda: [0.15, 0.35])  # of the object width, per side
+    margin_min_px: float = 4.0
+    jaw_ratio: list[float] = field(default_factory=lambda: [0.3, 0.5])  # jaw size / opening
+    parallel_tol_deg: float = 12.0  # faces this close to antiparallel count as parallel
+    positives_per_scene: list[int] = field(default_factory=lambda: [3, 8])  # drawn per scene
+    variant_angle_deg: float = 10.0  # extra positives: a candidate turned by up to this
+    max_negatives: int = 4
+
+
+@dataclass
+class TruthConfig:
+    """Edges and corners extracted from the exact silhouette polygon."""
+
+    min_edge_px: float = 12.0  # straight outline pieces at least this long are edges
+    sharp_corner_deg: float = 25.0  # a polygon vertex turning at least this much is a corner
+    curved_corner_max_deg: float = 135.0  # a smooth bend between two edges up to this is a corner
+    chord_px: float = 4.0  # tessellation of curved surfaces (chord length in the image)
+    corner_merge_px: float = 3.0  # corners closer than this are one corner
+
+
+@dataclass
+class OutputConfig:
+    """File formats."""
+
+    cloud_decimals: int = 3
+    cloud_floor: bool = False  # floor pixels become points too (Cornell-like but bigger files)
+    write_clouds: bool = True  # pcdXXXX.txt (~12 MB each); false: images, depth and labels only
+    rect_decimals: int = 2
+    crlf: bool = True  # cpos/cneg line ends, like Cornell
+    scenes_per_folder: int = 100
+    first_number: int = 100  # pcd0100 is the first scene, like Cornell
+    preview_scenes: int = 12
+
+
+@dataclass
+class SynthConfig:
+    """All settings of :func:`toolkit.synth.generate_dataset` (``configs/synth.yaml``)."""
+
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    table: TableConfig = field(default_factory=TableConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    objects: ObjectConfig = field(default_factory=ObjectConfig)
+    grasps: GraspConfig = field(default_factory=GraspConfig)
+    truth: TruthConfig = field(default_factory=TruthConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+    def __post_init__(self) -> None:
+        from toolkit.synth.shapes import SHAPES
+
+        cats = self.category_table()
+        unknown = sorted(set(self.objects.category_weights) - set(cats))
+        if unknown:
+            raise UserError(f"synth objects.category_weights: unknown categories {unknown}; valid: {sorted(cats)}")
+        for name, spec in cats.items():
+            if spec.get("shape") not in SHAPES:
+                raise UserError(f"synth category {name!r}: unknown shape {spec.get('shape')!r}; valid: {sorted(SHAPES)}")
+            for key, lo_hi in spec.items():
+                ok = (key == "shape" or (isinstance(lo_hi, (list, tuple)) and len(lo_hi) == 2
+                      and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in lo_hi)
+                      and 0 < lo_hi[0] <= lo_hi[1]))
+                if not ok:
+                    raise UserError(f"synth category {name!r}: {key} must be [low, high] with 0 < low <= high, got {lo_hi!r}")
+        bad = sorted(set(self.objects.pattern_weights) - {"plain", "label", "stripes", "two_tone"})
+        pw = [float(w) for w in self.objects.pattern_weights.values()]
+        if bad or not pw or min(pw) < 0 or sum(pw) <= 0:
+            raise UserError(f"synth objects.pattern_weights: need non-negative weights with a positive sum "
+                            f"over plain, label, stripes, two_tone (unknown: {bad})")
+        weights = [float(w) for w in self.objects.category_weights.values()]
+        if not weights or min(weights) < 0 or sum(weights) <= 0:
+            raise UserError("synth objects.category_weights: need non-negative weights with a positive sum")
+        if self.output.scenes_per_folder < 1 or self.output.scenes_per_folder > 100:
+            raise UserError("synth output.scenes_per_folder must be 1..100")
+
+    def category_table(self) -> dict[str, dict]:
+        """DEFAULT_CATEGORIES merged with ``objects.categories`` overrides (per key)."""
+        out = {k: dict(v) for k, v in DEFAULT_CATEGORIES.items()}
+        for name, spec in (self.objects.categories or {}).items():
+            out.setdefault(name, {}).update(spec or {})
+        return out
