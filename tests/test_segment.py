@@ -1,0 +1,151 @@
+"""Segmentation: drawn scenes with known masks per source, component choice, Cornell sample."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from toolkit.segment import (
+    SegmentConfig,
+    largest_object_component,
+    segment_background,
+    segment_depth,
+    segment_rgb,
+    segment_scene,
+)
+
+H, W = 480, 640
+
+
+def iou(a, b):
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+def table_rgb(seed=0):
+    """Light table top with a lightness gradient, dark surround at the sides, noise."""
+    rng = np.random.default_rng(seed)
+    img = np.zeros((H, W, 3), np.float64)
+    grad = np.linspace(215, 240, W)[None, :, None]
+    img[:] = grad
+    img[:, :40] = 60
+    img[:, -40:] = 70
+    img += rng.normal(0, 2.0, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def object_mask():
+    m = np.zeros((H, W), np.uint8)
+    cv2.rectangle(m, (280, 200), (379, 259), 1, -1)  # 100 x 60
+    return m.astype(bool)
+
+
+def with_object(img, mask, colour=(40, 60, 150)):
+    out = img.copy()
+    out[mask] = colour
+    return out
+
+
+def tilted_range(mask=None, height_m=0.03):
+    """Range image of a tilted plane (about 1 m away) with a box standing on it."""
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    r = 1.0 + 0.0004 * (v - 240) + 0.0001 * (u - 320) + 2e-7 * (u - 320) ** 2
+    if mask is not None:
+        r = np.where(mask, r - height_m, r)
+    return r.astype(np.float32)
+
+
+class FakeScene:
+    def __init__(self, rgb, depth=None, background=None):
+        self._rgb, self._depth, self._bg = rgb, depth, background
+
+    def rgb(self):
+        return self._rgb
+
+    def depth(self):
+        return self._depth
+
+    def cloud(self):
+        return None
+
+    def background_rgb(self):
+        return self._bg
+
+
+def test_rgb_alone_finds_the_object():
+    truth = object_mask()
+    m = segment_rgb(with_object(table_rgb(), truth))
+    assert iou(m, truth) > 0.95
+
+
+def test_depth_finds_box_on_tilted_plane():
+    truth = object_mask()
+    m = segment_depth(tilted_range(truth))
+    assert iou(m, truth) > 0.97
+
+
+def test_background_difference():
+    truth = object_mask()
+    bg = table_rgb(1)
+    m = segment_background(with_object(bg, truth), bg)
+    assert iou(m, truth) > 0.97
+
+
+def test_scene_prefers_background_then_depth_then_rgb():
+    truth = object_mask()
+    rgb = with_object(table_rgb(), truth)
+    assert segment_scene(FakeScene(rgb, tilted_range(truth), table_rgb())).source == "background"
+    seg = segment_scene(FakeScene(rgb, tilted_range(truth)))
+    assert seg.source == "depth" and iou(seg.mask, truth) > 0.95
+    seg = segment_scene(FakeScene(rgb))
+    assert seg.source == "rgb" and iou(seg.mask, truth) > 0.95
+    # a depth image with nothing above the table hands over to RGB
+    seg = segment_scene(FakeScene(rgb, tilted_range()))
+    assert seg.source == "rgb" and "rejected" in seg.info["tried"]["depth"]
+
+
+def test_component_choice_and_hole_filling():
+    m = np.zeros((H, W), bool)
+    m[:, :30] = True  # the surround at the border
+    m[0:40, 100:600] = True  # the wall at the top border
+    m[300:310, 500:510] = True  # speck far off-centre
+    m[200:260, 280:380] = True  # the object, with a hole
+    m[220:230, 300:310] = False
+    out = largest_object_component(m, SegmentConfig())
+    expected = np.zeros((H, W), bool)
+    expected[200:260, 280:380] = True
+    assert iou(out, expected) > 0.99
+
+
+def test_empty_mask_gives_none_source():
+    seg = segment_scene(FakeScene(table_rgb()))
+    assert seg.source == "none" and not seg.mask.any()
+
+
+def test_cornell_sample_grasp_centres_inside_mask(cornell_sample):
+    from toolkit.cornell import CornellDataset
+
+    ds = CornellDataset(cornell_sample)
+    inside = total = 0
+    for image_id in ds.ids[::3]:
+        scene = ds.scene(image_id)
+        seg = segment_scene(scene)
+        g = scene.positives().data
+        cols = np.clip(np.round(g[:, 0]).astype(int), 0, W - 1)
+        rows = np.clip(np.round(g[:, 1]).astype(int), 0, H - 1)
+        inside += int(seg.mask[rows, cols].sum())
+        total += len(g)
+    assert total > 0
+    assert inside / total >= 0.9
+
+
+def test_hole_policy():
+    ring = np.zeros((H, W), np.uint8)
+    cv2.circle(ring, (320, 240), 60, 1, -1)
+    cv2.circle(ring, (320, 240), 30, 0, -1)  # a 2800 px opening (a roll of tape)
+    ring = ring.astype(bool)
+    speck = ring.copy()
+    speck[240 + 40:240 + 44, 320:324] = False  # a 16 px noise hole in the ring itself
+    filled_all = largest_object_component(speck, SegmentConfig())
+    assert filled_all[240, 320] and filled_all[242 + 40, 322]
+    keep_big = largest_object_component(speck, SegmentConfig(max_hole_px=400))
+    assert not keep_big[240, 320] and keep_big[242 + 40, 322]

@@ -1,0 +1,225 @@
+"""``grasptk bench labels``: label quality against synthetic truth, Cornell mask coverage, speed.
+
+Rows:
+
+* ``synth_mask_iou``: median IoU of :func:`toolkit.segment.segment_scene` masks against the
+  synthetic ``pcdXXXXmask.png`` truth (target >= 0.9).
+* ``synth_edges_*`` / ``synth_corners_*``: precision and recall of
+  :func:`toolkit.labels.edges.extract_features` on the segmented masks against ``synth.json``'s
+  edges (centre = segment midpoint, angle = segment direction) and corners (position; the truth
+  has no corner angle, so corners match on position only; truth corners closer than 3 px are
+  one corner). A match is one-to-one (greedy by
+  distance), centre within 5 px and, for edges, angle within 10 degrees (target >= 0.9 each).
+  The same figures on the *true* masks (``*_truemask``) separate extraction from segmentation.
+* ``cornell_grasp_centres_in_mask``: share of the real sample's cpos centres inside the mask
+  (``../shared/data/cornell-sample``; target >= 0.95).
+* ``convert_edges_scenes_per_s``: the whole ``convert edges`` (read, segment, extract, write) on the
+  Cornell sample with 2 workers (target >= 20).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HELP = "label quality (mask IoU, edge/corner P/R on synthetic truth), Cornell mask coverage, speed"
+
+MATCH_PX = 5.0
+MATCH_DEG = 10.0
+
+
+def _greedy_match(pred_xy: np.ndarray, true_xy: np.ndarray, ok: np.ndarray) -> int:
+    """Number of one-to-one matches (closest pairs first) among allowed pairs.
+
+    Args:
+        pred_xy: ``(P, 2)``; true_xy: ``(T, 2)``; ok: ``(P, T)`` bool allowed pairs.
+    """
+    if len(pred_xy) == 0 or len(true_xy) == 0:
+        return 0
+    d = np.linalg.norm(pred_xy[:, None] - true_xy[None], axis=2)
+    d = np.where(ok & (d <= MATCH_PX), d, np.inf)
+    used_p, used_t, n = set(), set(), 0
+    for flat in np.argsort(d, axis=None):
+        p, t = np.unravel_index(flat, d.shape)
+        if not np.isfinite(d[p, t]):
+            break
+        if p in used_p or t in used_t:
+            continue
+        used_p.add(p)
+        used_t.add(t)
+        n += 1
+    return n
+
+
+def dedupe_points(xy: np.ndarray, tol_px: float = 3.0) -> np.ndarray:
+    """Merge points closer than ``tol_px`` (the truth polygon sometimes splits one corner into two
+    vertices a pixel apart, each turning part of the way): ``(N, 2)`` -> ``(M, 2)``."""
+    kept: list[np.ndarray] = []
+    for p in xy:
+        if all(np.hypot(*(p - q)) >= tol_px for q in kept):
+            kept.append(p)
+    return np.asarray(kept).reshape(-1, 2)
+
+
+def feature_matches(boxes, truth_edges: list[dict], truth_corners: list[dict]) -> dict[str, int]:
+    """Counts ``tp/pred/true`` for edges and corners of one scene (module docstring rule)."""
+    from toolkit.geometry import angle_diff
+
+    e = [b for b in boxes if b.class_name == "edge"]
+    c = [b for b in boxes if b.class_name == "corner"]
+    pe = np.array([[b.cx, b.cy] for b in e]).reshape(-1, 2)
+    pa = np.array([b.angle_rad for b in e])
+    te = np.array([[(d["p0"][0] + d["p1"][0]) / 2, (d["p0"][1] + d["p1"][1]) / 2] for d in truth_edges]).reshape(-1, 2)
+    ta = np.array([math.atan2(d["p1"][1] - d["p0"][1], d["p1"][0] - d["p0"][0]) for d in truth_edges])
+    ok_e = (angle_diff(pa[:, None], ta[None]) <= math.radians(MATCH_DEG)) if len(pa) and len(ta) else \
+        np.zeros((len(pa), len(ta)), bool)
+    pc = np.array([[b.cx, b.cy] for b in c]).reshape(-1, 2)
+    tc = dedupe_points(np.array([[d["x"], d["y"]] for d in truth_corners]).reshape(-1, 2))
+    return {"edge_tp": _greedy_match(pe, te, np.asarray(ok_e, bool).reshape(len(pe), len(te))),
+            "edge_pred": len(pe), "edge_true": len(te),
+            "corner_tp": _greedy_match(pc, tc, np.ones((len(pc), len(tc)), bool)),
+            "corner_pred": len(pc), "corner_true": len(tc)}
+
+
+def _pr(tot: dict, kind: str) -> tuple[float, float]:
+    p = tot[f"{kind}_tp"] / tot[f"{kind}_pred"] if tot[f"{kind}_pred"] else 1.0
+    r = tot[f"{kind}_tp"] / tot[f"{kind}_true"] if tot[f"{kind}_true"] else 1.0
+    return p, r
+
+
+def synth_quality(root: Path) -> dict:
+    """Mask IoU and feature P/R over a generated synthetic set (``synth.json`` beside the scenes)."""
+    import cv2
+
+    from toolkit.cornell import CornellDataset
+    from toolkit.labels.edges import extract_features
+    from toolkit.segment import segment_scene
+
+    meta = json.loads((root / "synth.json").read_text(encoding="utf-8"))
+    ds = CornellDataset(root)
+    ious, sources = [], {}
+    tot = {k: 0 for k in ("edge_tp", "edge_pred", "edge_true", "corner_tp", "corner_pred", "corner_true")}
+    tot_true = dict(tot)
+    per_category: dict[str, list[float]] = {}
+    per_cat: dict[str, dict[str, int]] = {}
+    for image_id, rec in meta["scenes"].items():
+        truth = cv2.imread(str(root / rec["mask"]), cv2.IMREAD_GRAYSCALE) > 127
+        seg = segment_scene(ds.scene(image_id))
+        sources[seg.source] = sources.get(seg.source, 0) + 1
+        iou = float((seg.mask & truth).sum() / max((seg.mask | truth).sum(), 1))
+        ious.append(iou)
+        per_category.setdefault(rec.get("category", "?"), []).append(iou)
+        cat = per_cat.setdefault(rec.get("category", "?"), {k: 0 for k in tot})
+        for boxes, accs in ((extract_features(seg.mask), (tot, cat)), (extract_features(truth), (tot_true,))):
+            for k, v in feature_matches(boxes, rec["edges"], rec["corners"]).items():
+                for acc in accs:
+                    acc[k] += v
+    return {"n": len(ious), "iou_median": float(np.median(ious)), "iou_mean": float(np.mean(ious)),
+            "sources": sources, "seg": tot, "true": tot_true, "per_category": per_cat,
+            "worst_categories": sorted(((float(np.median(v)), k) for k, v in per_category.items()))[:3]}
+
+
+def cornell_coverage(sample: Path) -> dict:
+    """Share of positive-rectangle centres inside the segmented mask, and mask sources."""
+    from toolkit.cornell import CornellDataset
+    from toolkit.segment import segment_scene
+
+    ds = CornellDataset(sample)
+    inside = total = 0
+    sources: dict[str, int] = {}
+    for image_id in ds.ids:
+        scene = ds.scene(image_id)
+        seg = segment_scene(scene)
+        sources[seg.source] = sources.get(seg.source, 0) + 1
+        g = scene.positives().data
+        h, w = seg.mask.shape
+        cols = np.clip(np.floor(g[:, 0]).astype(int), 0, w - 1)
+        rows = np.clip(np.floor(g[:, 1]).astype(int), 0, h - 1)
+        inside += int(seg.mask[rows, cols].sum())
+        total += len(g)
+    return {"share": inside / max(total, 1), "n_grasps": total, "n_scenes": len(ds.ids), "sources": sources}
+
+
+def convert_speed(sample: Path, workers: int = 2) -> dict:
+    """``convert edges`` throughput (read, segment, extract, write; no overlays).
+
+    Returns wall-clock scenes/s with ``workers`` processes (pool start included) and the CPU
+    time per scene of an in-process run, with the 1-minute load average: on a shared machine
+    the wall figure drops with the load, the CPU figure much less (``2000 / cpu_ms`` is what
+    two free cores would give).
+    """
+    from toolkit.labels.dataset import run_conversion
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run_conversion("edges", sample, Path(tmp) / "warm", part="all")  # imports, page cache
+        c0 = time.process_time()
+        m = run_conversion("edges", sample, Path(tmp) / "cpu", part="all")
+        cpu_ms = (time.process_time() - c0) / max(m["n_scenes"], 1) * 1000
+        t0 = time.perf_counter()
+        m = run_conversion("edges", sample, Path(tmp) / "ds", workers=workers, overwrite=True, part="all")
+        dt = time.perf_counter() - t0
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {"scenes_per_s": m["n_scenes"] / dt, "n": m["n_scenes"], "seconds": dt, "cpu_ms": cpu_ms,
+            "load": load}
+
+
+def _shared_data() -> Path:
+    return Path(os.environ.get("GRASPTK_SHARED_DATA", Path(__file__).resolve().parents[3] / "shared" / "data"))
+
+
+def run(args) -> list[dict]:
+    rows: list[dict] = []
+    quick = bool(getattr(args, "quick", False))
+    try:
+        from toolkit.synth import generate_dataset
+    except ImportError:
+        generate_dataset = None
+    if generate_dataset is not None:
+        n = 12 if quick else 60
+        with tempfile.TemporaryDirectory() as tmp:
+            root = generate_dataset(Path(tmp) / "synth", n_scenes=n, seed=0, workers=1)
+            q = synth_quality(root)
+        rows.append({"name": "synth_mask_iou_median", "value": q["iou_median"], "n_scenes": q["n"],
+                     "target": ">= 0.9", "ok": q["iou_median"] >= 0.9,
+                     "note": f"sources {q['sources']}; worst {q['worst_categories']}"})
+        for which, label in (("seg", ""), ("true", "_truemask")):
+            for kind in ("edge", "corner"):
+                p, r = _pr(q[which], kind)
+                t = q[which]
+                rows.append({"name": f"synth_{kind}s_precision{label}", "value": p, "n_scenes": q["n"],
+                             "target": ">= 0.9", "ok": p >= 0.9,
+                             "note": f"tp {t[kind + '_tp']} / pred {t[kind + '_pred']}"})
+                worst = sorted((c[f"{kind}_tp"] / c[f"{kind}_true"], name, c[f"{kind}_tp"], c[f"{kind}_true"])
+                               for name, c in q["per_category"].items() if c[f"{kind}_true"])[:2]
+                worst_txt = ", ".join(f"{n} {tp}/{tr}" for _, n, tp, tr in worst)
+                rows.append({"name": f"synth_{kind}s_recall{label}", "value": r, "n_scenes": q["n"],
+                             "target": ">= 0.9", "ok": r >= 0.9,
+                             "note": f"tp {t[kind + '_tp']} / true {t[kind + '_true']}"
+                                     + (f"; lowest (segmented masks): {worst_txt}" if which == "seg" else "")})
+    else:
+        rows.append({"name": "synth_quality", "value": float("nan"), "target": "", "ok": None,
+                     "note": "toolkit.synth not available"})
+    sample = _shared_data() / "cornell-sample"
+    if sample.is_dir():
+        c = cornell_coverage(sample)
+        rows.append({"name": "cornell_grasp_centres_in_mask", "value": c["share"], "n_scenes": c["n_scenes"],
+                     "target": ">= 0.95", "ok": c["share"] >= 0.95,
+                     "note": f"{c['n_grasps']} grasps; sources {c['sources']}"})
+        s = convert_speed(sample, workers=2)
+        rows.append({"name": "convert_edges_scenes_per_s", "value": s["scenes_per_s"], "n_scenes": s["n"],
+                     "target": ">= 20", "ok": s["scenes_per_s"] >= 20,
+                     "note": f"wall clock, 2 workers, {s['seconds']:.2f} s incl. pool start; "
+                             f"load average {s['load']:.1f} on {os.cpu_count()} CPUs"})
+        rows.append({"name": "convert_edges_cpu_ms_per_scene", "value": s["cpu_ms"], "n_scenes": s["n"],
+                     "target": "<= 100 (20 scenes/s on 2 cores)", "ok": s["cpu_ms"] <= 100,
+                     "note": f"in-process CPU time; 2 free cores -> {2000 / s['cpu_ms']:.0f} scenes/s"})
+    else:
+        rows.append({"name": "cornell", "value": float("nan"), "target": "", "ok": None,
+                     "note": f"no Cornell sample at {sample}"})
+    return rows

@@ -1,0 +1,528 @@
+"""Object masks for table-top scenes: background difference, depth (table surface), RGB alone.
+
+One object mask per scene, from the best source the scene has, in this order:
+
+1. ``background``: the mapped empty-scene image exists. Pixels whose colour differs from it
+   (Lab distance, lightness down-weighted so soft shadows stay background) seed GrabCut, which
+   recovers object parts whose colour is close to the table's (pale stripes, a lit rim).
+2. ``depth`` / ``cloud``: a depth image (``d.tiff``, a *range* image in metres) or a point cloud
+   turned into one. The table is the dominant smooth surface: a quadratic surface ``r(u, v)``
+   is fitted to the range image by iteratively trimmed least squares, starting from the image
+   centre (a plane seen through a pinhole camera is a smooth function of the pixel, and a
+   quadratic follows it, slight tilt and lens included, to about 2 mm on Cornell, with no
+   intrinsics needed). Pixels at least ``min_height_m`` nearer the camera than the surface are
+   above the table. Thin parts (glasses' arms, a pen lying flat) are below depth resolution
+   and pale parts are hard in colour, so with ``fuse_rgb`` the depth mask is joined by the
+   colour candidates (step 3) that touch it, and ``grabcut_fused`` snaps the union to the
+   image's colour edges (the inpainted depth outline is blocky). The source stays ``depth``.
+3. ``rgb``: Cornell's light table top. The table's colour is modelled the same way (a quadratic
+   surface per Lab channel fitted robustly to the bright, low-chroma pixels), pixels far from it
+   are candidates, and GrabCut, seeded from the chosen candidate component, refines the outline
+   inside a small window around it.
+
+Every source gives a candidate mask; :func:`largest_object_component` then keeps the object:
+components touching the image border (the table edge, the dark surround, the wall) or larger
+than ``max_area_frac`` of the image are dropped, the best of the rest is picked by area weighted
+by nearness to the image centre, pieces within ``merge_dist_px`` of it are kept with it (glasses,
+a shoe's laces), and holes are filled (all of them by default, see ``max_hole_px``). A source
+whose result fails the sanity checks (no component, too small) hands over to the next one;
+``Segmentation.info["tried"]`` records what was tried and why a source was rejected.
+
+All functions are pure, deterministic and picklable (numpy + OpenCV only); a 640x480 Cornell
+scene takes about 60 ms of CPU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+__all__ = [
+    "SegmentConfig",
+    "Segmentation",
+    "segment_scene",
+    "segment_background",
+    "segment_depth",
+    "segment_rgb",
+    "largest_object_component",
+    "fill_holes",
+    "fit_smooth_surface",
+]
+
+SOURCES = ("background", "depth", "cloud", "rgb")
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """Segmentation thresholds (``configs/convert/edges.yaml`` section ``segment``).
+
+    Attributes:
+        sources: order in which sources are tried (those a scene lacks are skipped).
+        min_height_m: a pixel is above the table when this much nearer than the fitted surface.
+        max_height_m: pixels nearer than this above the surface are ignored (sensor junk).
+        fit_stride_px: the surface fit samples every n-th pixel.
+        fit_iters: trimmed least-squares rounds.
+        fit_inlier_m: inlier band around the fitted table surface (floor of the adaptive band).
+        background_thresh: Lab distance to the background image that marks an object pixel.
+        rgb_thresh: Lab distance to the fitted table colour that marks an object pixel.
+        lightness_weight: weight of the L channel in Lab distances (< 1 keeps shadows background).
+        grabcut: refine RGB and background-difference masks with GrabCut.
+        grabcut_iters: GrabCut iterations.
+        grabcut_margin_px: window margin around the seed component for GrabCut.
+        min_area_px: components smaller than this are ignored; a mask smaller fails the source.
+        max_area_frac: components larger than this share of the image are not the object.
+        border_margin_px: components touching a band this wide at the image border are dropped.
+        centre_sigma_frac: width of the nearness-to-centre weight, as a share of min(H, W).
+        merge_dist_px: components this close to the chosen one are kept with it.
+        open_px: morphological opening radius applied to candidate masks (removes speckle).
+        close_px: closing radius applied to the final mask (bridges small gaps).
+        max_hole_px: -1 (default) fills every hole; N >= 0 fills only holes up to N px and
+            keeps larger ones (a roll of tape's opening). Filling all is the better default on
+            Cornell: glasses' clear lenses and pale parts inside dark outlines are object, and
+            grasp centres fall there (on the Cornell sample N = 400 put 1.4 % fewer grasp
+            centres inside the mask).
+        grabcut_fused: snap a fused depth + colour mask to the image's colour edges with
+            GrabCut (depth outlines are blocky after inpainting; colour candidates stay in).
+        fuse_rgb: with a depth/cloud mask, also add the RGB candidates that touch it (thin
+            parts such as glasses' arms or a pen lying flat are below depth resolution, and
+            pale objects are hard in colour; the union of both is kept, source stays ``depth``).
+    """
+
+    sources: tuple[str, ...] = ("background", "depth", "cloud", "rgb")
+    min_height_m: float = 0.006
+    max_height_m: float = 0.5
+    fit_stride_px: int = 8
+    fit_iters: int = 8
+    fit_inlier_m: float = 0.005
+    background_thresh: float = 18.0
+    rgb_thresh: float = 22.0
+    lightness_weight: float = 0.5
+    grabcut: bool = True
+    grabcut_iters: int = 3
+    grabcut_margin_px: int = 20
+    min_area_px: int = 60
+    max_area_frac: float = 0.25
+    border_margin_px: int = 2
+    centre_sigma_frac: float = 0.35
+    merge_dist_px: int = 6
+    open_px: int = 1
+    close_px: int = 2
+    fuse_rgb: bool = True
+    grabcut_fused: bool = True
+    max_hole_px: int = -1
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.sources if s not in SOURCES]
+        if bad:
+            raise ValueError(f"unknown segmentation source(s) {bad}; valid: {list(SOURCES)}")
+        object.__setattr__(self, "sources", tuple(self.sources))
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """An object mask and where it came from.
+
+    Attributes:
+        mask: ``(H, W)`` bool, True on the object.
+        source: ``"background"``, ``"depth"``, ``"cloud"`` or ``"rgb"`` (``"none"`` if all failed).
+        info: diagnostics (``tried``: per source the outcome; ``area_px``; fit residuals).
+    """
+
+    mask: np.ndarray
+    source: str
+    info: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+
+
+def _disk(radius_px: int) -> np.ndarray:
+    r = max(int(radius_px), 0)
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def fill_holes(mask: np.ndarray, max_hole_px: int | None = None) -> np.ndarray:
+    """Fill the holes of every component: ``(H, W)`` bool -> ``(H, W)`` bool.
+
+    Args:
+        mask: ``(H, W)`` bool.
+        max_hole_px: only holes up to this area are filled (None: all). Larger ones are real
+            openings (a roll of tape, a mug's handle) and stay background.
+    """
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    if max_hole_px is None:
+        contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        out = np.zeros_like(m)
+        if contours:
+            cv2.drawContours(out, contours, -1, 1, thickness=cv2.FILLED)
+        return out.astype(bool)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(1 - m, connectivity=4)
+    h, w = m.shape
+    x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    x1, y1 = x0 + stats[:, cv2.CC_STAT_WIDTH], y0 + stats[:, cv2.CC_STAT_HEIGHT]
+    border = (x0 == 0) | (y0 == 0) | (x1 == w) | (y1 == h)
+    small = (~border) & (stats[:, cv2.CC_STAT_AREA] <= max_hole_px)
+    small[0] = False  # label 0 is the object itself
+    return mask.astype(bool) | (small[labels] & (m == 0))
+
+
+def _quadratic_terms(un: np.ndarray, vn: np.ndarray) -> list[np.ndarray]:
+    """The six terms ``1, u, v, u^2, uv, v^2`` of the quadratic surface (broadcastable)."""
+    return [np.ones_like(un * vn), un, vn, un * un, un * vn, vn * vn]
+
+
+def fit_smooth_surface(values: np.ndarray, valid: np.ndarray, stride_px: int = 4, iters: int = 8,
+                       inlier_floor: float = 0.005, centre_frac: float = 0.3) -> tuple[np.ndarray, dict]:
+    """Robust quadratic surface through the dominant smooth layer of an image.
+
+    Iteratively trimmed least squares on a subsampled grid: the first fit uses the central
+    ``centre_frac`` of the image, later fits the samples within ``max(inlier_floor, 3 * MAD)``
+    of the previous surface (MAD = median absolute residual of the current inliers). Solved by
+    the 6x6 normal equations; the surface is evaluated separably, so a 640x480 fit costs a
+    few milliseconds.
+
+    Args:
+        values: ``(H, W)`` or ``(H, W, C)`` float image (range in m, Lab colour, ...).
+        valid: ``(H, W)`` bool, pixels that may be used.
+        stride_px: sampling stride.
+        iters: number of trimmed rounds.
+        inlier_floor: minimum half-width of the inlier band, in the values' unit.
+        centre_frac: half-size of the initial central window as a share of the image size.
+
+    Returns:
+        ``surface`` (float32, the shape of ``values``) and ``info`` (``inlier_frac``, ``mad``).
+    """
+    vals = values if values.ndim == 3 else values[..., None]
+    h, w = vals.shape[:2]
+    un_full = (np.arange(w, dtype=np.float64) - w / 2.0) / w
+    vn_full = (np.arange(h, dtype=np.float64) - h / 2.0) / h
+    un, vn = un_full[::stride_px][None, :], vn_full[::stride_px][:, None]
+    shape = (len(vn), un.shape[1])
+    a = np.stack([np.broadcast_to(t, shape).reshape(-1) for t in _quadratic_terms(un, vn)], axis=1)
+    y = vals[::stride_px, ::stride_px].reshape(-1, vals.shape[2]).astype(np.float64)
+    ok = valid[::stride_px, ::stride_px].reshape(-1)
+    centre = ((np.abs(un) < centre_frac) & (np.abs(vn) < centre_frac)).reshape(-1)
+    y = y[: len(centre)]
+    use = ok & centre
+    coef = np.zeros((6, vals.shape[2]))
+    mad = 0.0
+    for _ in range(max(int(iters), 1)):
+        if use.sum() < 12:
+            break
+        au = a[use]
+        try:
+            coef = np.linalg.solve(au.T @ au, au.T @ y[use])
+        except np.linalg.LinAlgError:
+            break
+        res = np.linalg.norm(y - a @ coef, axis=1)
+        mad = float(np.median(res[use]))
+        use = ok & (res < max(inlier_floor, 3.0 * mad))
+    # evaluate on a 4x coarser grid (sample j at pixel 4j + 1.5, where cv2.resize's bilinear
+    # upsampling puts it) and upsample: a quadratic is reproduced to float precision inside,
+    # and this is several times cheaper than a full-resolution evaluation
+    f = 4
+    uc = ((np.arange(-(-w // f)) * f + (f - 1) / 2.0 - w / 2.0) / w)[None, :, None]
+    vc = ((np.arange(-(-h // f)) * f + (f - 1) / 2.0 - h / 2.0) / h)[:, None, None]
+    coarse = (coef[0] + coef[1] * uc + coef[3] * uc * uc) + (coef[2] + coef[5] * vc) * vc + (coef[4] * uc) * vc
+    surface = cv2.resize(coarse.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+    surface = surface.reshape(h, w, -1)
+    surface = surface if values.ndim == 3 else surface[..., 0]
+    return surface, {"inlier_frac": float(use.mean()), "mad": mad}
+
+
+def _lab(rgb: np.ndarray) -> np.ndarray:
+    """``(H, W, 3)`` uint8 RGB -> float32 Lab with L in [0, 100]."""
+    return cv2.cvtColor(rgb.astype(np.float32) / 255.0, cv2.COLOR_RGB2Lab)
+
+
+def _lab_distance(a: np.ndarray, b: np.ndarray, lightness_weight: float) -> np.ndarray:
+    d = a - b
+    return np.sqrt((lightness_weight * d[..., 0]) ** 2 + d[..., 1] ** 2 + d[..., 2] ** 2)
+
+
+def _clean(mask: np.ndarray, open_px: int) -> np.ndarray:
+    m = mask.astype(np.uint8)
+    if open_px > 0:
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _disk(open_px))
+    return m.astype(bool)
+
+
+# --------------------------------------------------------------------------------------------
+# component choice
+
+
+def largest_object_component(mask: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
+    """The object among the mask's components (see module docstring), holes filled.
+
+    Args:
+        mask: ``(H, W)`` bool candidate pixels.
+        config: thresholds (``min_area_px``, ``max_area_frac``, ``border_margin_px``,
+            ``centre_sigma_frac``, ``merge_dist_px``, ``close_px``).
+
+    Returns:
+        ``(H, W)`` bool; all False when no component qualifies.
+    """
+    cfg = config or SegmentConfig()
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    h, w = m.shape
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 1:
+        return np.zeros((h, w), bool)
+    x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
+    x1 = x0 + stats[1:, cv2.CC_STAT_WIDTH] - 1
+    y1 = y0 + stats[1:, cv2.CC_STAT_HEIGHT] - 1
+    area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
+    b = cfg.border_margin_px
+    touches = (x0 < b) | (y0 < b) | (x1 >= w - b) | (y1 >= h - b)
+    ok = (~touches) & (area >= cfg.min_area_px) & (area <= cfg.max_area_frac * h * w)
+    if not np.any(ok):
+        return np.zeros((h, w), bool)
+    sigma = cfg.centre_sigma_frac * min(h, w)
+    dist2 = (cents[1:, 0] - w / 2.0) ** 2 + (cents[1:, 1] - h / 2.0) ** 2
+    score = np.where(ok, area * np.exp(-dist2 / (2.0 * sigma * sigma)), -1.0)
+    best = int(np.argmax(score)) + 1
+    chosen = labels == best
+    if cfg.merge_dist_px > 0:
+        near = cv2.dilate(chosen.astype(np.uint8), _disk(cfg.merge_dist_px)).astype(bool)
+        keep = np.unique(labels[near & (labels > 0)])
+        keep = [k for k in keep if ok[k - 1] or area[k - 1] >= 4]
+        keep = [k for k in keep if not touches[k - 1]]
+        chosen = np.isin(labels, keep) | chosen
+    if cfg.close_px > 0:
+        chosen = cv2.morphologyEx(chosen.astype(np.uint8), cv2.MORPH_CLOSE, _disk(cfg.close_px)).astype(bool)
+    return fill_holes(chosen, cfg.max_hole_px if cfg.max_hole_px >= 0 else None)
+
+
+# --------------------------------------------------------------------------------------------
+# per-source candidate masks
+
+
+def segment_background(rgb: np.ndarray, background_rgb: np.ndarray,
+                       config: SegmentConfig | None = None) -> np.ndarray:
+    """Object mask from the difference against the empty scene.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8 scene.
+        background_rgb: ``(H, W, 3)`` uint8 empty scene, same camera.
+
+    Returns:
+        ``(H, W)`` bool object mask (chosen component, holes filled).
+    """
+    cfg = config or SegmentConfig()
+    if rgb.shape != background_rgb.shape:
+        raise ValueError(f"background shape {background_rgb.shape} != image shape {rgb.shape}")
+    a = cv2.GaussianBlur(_lab(rgb), (5, 5), 0)
+    b = cv2.GaussianBlur(_lab(background_rgb), (5, 5), 0)
+    cand = _lab_distance(a, b, cfg.lightness_weight) > cfg.background_thresh
+    mask = largest_object_component(_clean(cand, cfg.open_px), cfg)
+    if cfg.grabcut and mask.any():
+        # object parts close to the table's colour (pale stripes, a lit rim) are recovered from
+        # the object's own colour model
+        refined = largest_object_component(_grabcut_refine(rgb, mask, cfg), cfg)
+        if refined.sum() >= cfg.min_area_px:
+            mask = refined
+    return mask
+
+
+def depth_candidates(depth_m: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
+    """Pixels above the fitted table surface, before the component choice.
+
+    Args:
+        depth_m: ``(H, W)`` float range (or z) image in metres; 0, negative or NaN = no data.
+
+    Returns:
+        ``(H, W)`` bool candidates and fit info.
+    """
+    cfg = config or SegmentConfig()
+    d = np.asarray(depth_m, dtype=np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    d0 = np.where(valid, d, 0.0)
+    surface, info = fit_smooth_surface(d0, valid, cfg.fit_stride_px, cfg.fit_iters, cfg.fit_inlier_m)
+    height = surface - d0
+    cand = valid & (height > cfg.min_height_m) & (height < cfg.max_height_m)
+    return _clean(cand, cfg.open_px), info
+
+
+def segment_depth(depth_m: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
+    """Object mask from a depth/range image: points above the robustly fitted table surface.
+
+    Args:
+        depth_m: ``(H, W)`` float metres.
+
+    Returns:
+        ``(H, W)`` bool.
+    """
+    cand, _ = depth_candidates(depth_m, config)
+    return largest_object_component(cand, config)
+
+
+def rgb_candidates(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
+    """Pixels whose colour is far from the fitted table-top colour, before the component choice.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8.
+
+    Returns:
+        ``(H, W)`` bool candidates and fit info.
+    """
+    cfg = config or SegmentConfig()
+    lab = cv2.GaussianBlur(_lab(rgb), (5, 5), 0)
+    chroma = np.hypot(lab[..., 1], lab[..., 2])
+    light = lab[..., 0]
+    # the table top: the brightest low-chroma layer; seed with pixels above the median lightness
+    valid = (chroma < 20.0) & (light >= np.percentile(light[::4, ::4], 40))
+    surface, info = fit_smooth_surface(lab, valid, cfg.fit_stride_px, 6, inlier_floor=6.0)
+    dist = _lab_distance(lab, surface, cfg.lightness_weight)
+    return dist > cfg.rgb_thresh, info
+
+
+def _grabcut_refine(rgb: np.ndarray, seed: np.ndarray, cfg: SegmentConfig) -> np.ndarray:
+    """GrabCut in a window around ``seed`` (``(H, W)`` bool), seeded from it."""
+    ys, xs = np.nonzero(seed)
+    h, w = seed.shape
+    m = cfg.grabcut_margin_px
+    x0, x1 = max(xs.min() - m, 0), min(xs.max() + m + 1, w)
+    y0, y1 = max(ys.min() - m, 0), min(ys.max() + m + 1, h)
+    s = seed[y0:y1, x0:x1].astype(np.uint8)
+    gc = np.full(s.shape, cv2.GC_BGD, np.uint8)
+    grow = cv2.dilate(s, _disk(max(m // 2, 2)))
+    gc[grow > 0] = cv2.GC_PR_BGD
+    gc[s > 0] = cv2.GC_PR_FGD
+    gc[cv2.erode(s, _disk(2)) > 0] = cv2.GC_FGD
+    if not np.any(gc == cv2.GC_BGD) or not np.any((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)):
+        return seed
+    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    img = np.ascontiguousarray(rgb[y0:y1, x0:x1, ::-1])
+    cv2.setRNGSeed(0)
+    try:
+        cv2.grabCut(img, gc, None, bgd, fgd, cfg.grabcut_iters, cv2.GC_INIT_WITH_MASK)
+    except cv2.error:
+        return seed
+    out = np.zeros_like(seed)
+    out[y0:y1, x0:x1] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+    return out
+
+
+def segment_rgb(rgb: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
+    """Object mask from RGB alone on a light, smooth table top (GrabCut refined).
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8.
+
+    Returns:
+        ``(H, W)`` bool.
+    """
+    cfg = config or SegmentConfig()
+    cand, _ = rgb_candidates(rgb, cfg)
+    seed = largest_object_component(cand, cfg)
+    if cfg.grabcut and seed.any():
+        # GrabCut may shave thin, strongly coloured parts (glasses' arms): keep the seed's
+        # pixels that are candidates too
+        refined = largest_object_component(_grabcut_refine(rgb, seed, cfg) | (seed & cand), cfg)
+        if refined.sum() >= cfg.min_area_px:
+            seed = refined
+    return seed
+
+
+# --------------------------------------------------------------------------------------------
+# scene level
+
+
+def _fuse_rgb(rgb: np.ndarray, mask: np.ndarray, cfg: SegmentConfig) -> np.ndarray:
+    """Union of a depth mask with the colour candidates that touch it (``(H, W)`` bool)."""
+    cand, _ = rgb_candidates(rgb, cfg)
+    n, labels = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
+    near = cv2.dilate(mask.astype(np.uint8), _disk(cfg.merge_dist_px)).astype(bool)
+    keep = np.unique(labels[near & (labels > 0)])
+    fused = mask | (np.isin(labels, keep) & cand)
+    out = largest_object_component(fused, cfg)
+    if not out.any():
+        return mask
+    if cfg.grabcut and cfg.grabcut_fused:
+        refined = largest_object_component(_grabcut_refine(rgb, out, cfg) | (out & cand), cfg)
+        if refined.sum() >= cfg.min_area_px:
+            out = refined
+    return out
+
+
+def _cloud_range(cloud, shape: tuple[int, int]) -> np.ndarray | None:
+    """Range image in metres from a CornellCloud-like object (``points_mm``, ``index``)."""
+    if callable(getattr(cloud, "range_image_m", None)):
+        return np.asarray(cloud.range_image_m(*shape), dtype=np.float64)
+    pts = getattr(cloud, "points_mm", None)
+    idx = getattr(cloud, "index", None)
+    if pts is None or idx is None or len(pts) == 0:
+        return None
+    h, w = shape
+    out = np.zeros(h * w, np.float64)
+    idx = np.asarray(idx, dtype=np.int64)
+    keep = (idx >= 0) & (idx < h * w) & np.all(np.isfinite(pts), axis=1)
+    out[idx[keep]] = np.linalg.norm(np.asarray(pts, np.float64)[keep], axis=1) / 1000.0
+    return out.reshape(h, w)
+
+
+def segment_scene(scene, config: SegmentConfig | None = None, rgb: np.ndarray | None = None) -> Segmentation:
+    """Object mask of a scene from its best available source (module docstring).
+
+    Args:
+        scene: a :class:`toolkit.cornell.Scene` (or anything with ``rgb()``, and optionally
+            ``background_rgb()``, ``depth()``, ``cloud()`` returning None when absent).
+        config: thresholds.
+        rgb: the scene's ``(H, W, 3)`` uint8 RGB when the caller has decoded it already.
+
+    Returns:
+        A :class:`Segmentation`; ``source == "none"`` and an empty mask when every source failed.
+    """
+    cfg = config or SegmentConfig()
+
+    def call(name):
+        fn = getattr(scene, name, None)
+        return fn() if callable(fn) else None
+
+    rgb = call("rgb") if rgb is None else rgb
+    if rgb is None:
+        raise ValueError("scene has no RGB image")
+    shape = rgb.shape[:2]
+    tried: dict[str, str] = {}
+    depth_done = False
+    for source in cfg.sources:
+        if source == "background":
+            bg = call("background_rgb")
+            if bg is None:
+                tried[source] = "absent"
+                continue
+            mask = segment_background(rgb, bg, cfg)
+        elif source in ("depth", "cloud"):
+            if depth_done:
+                continue
+            depth = call("depth") if source == "depth" else None
+            src = "depth"
+            if depth is None:
+                cloud = call("cloud")
+                depth = _cloud_range(cloud, shape) if cloud is not None else None
+                src = "cloud"
+            if depth is not None:
+                depth = np.nan_to_num(np.asarray(depth, dtype=np.float64), nan=0.0)
+            if depth is None:
+                tried[source] = "absent"
+                continue
+            depth_done = True
+            if depth.shape != shape:
+                tried[src] = f"shape {depth.shape} != image {shape}"
+                continue
+            cand, _ = depth_candidates(depth, cfg)
+            mask = largest_object_component(cand, cfg)
+            if cfg.fuse_rgb and mask.any():
+                mask = _fuse_rgb(rgb, mask, cfg)
+            source = src
+        else:
+            mask = segment_rgb(rgb, cfg)
+        area = int(mask.sum())
+        if area >= cfg.min_area_px:
+            tried[source] = "used"
+            return Segmentation(mask, source, {"tried": tried, "area_px": area})
+        tried[source] = f"rejected (area {area} px)"
+    return Segmentation(np.zeros(shape, bool), "none", {"tried": tried, "area_px": 0})
