@@ -39,6 +39,7 @@ class RunSpec:
     planner: str
     source: str | None = None
     extra: tuple[str, ...] = ()  # extra --set overrides for this run only
+    folds: tuple[int, ...] | None = None  # only these folds (a model trained on one fold's train part)
 
     @property
     def label(self) -> str:
@@ -188,7 +189,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
             skipped.append({"run": spec.label, "planner": spec.planner, "source": spec.source, "reason": reason})
             continue
         rr = RunResult(spec)
-        for k in folds:
+        for k in (spec.folds if spec.folds is not None else folds):
             ids = split.part(k, part)
             if not ids:
                 raise UserError(f"fold {k} part {part!r} of the split is empty")

@@ -1,0 +1,145 @@
+"""``grasptk demo [--quick] [--cornell ROOT] [--out DIR]``: the whole toolkit end to end.
+
+What ``make demo`` runs. With no ``--cornell`` it generates a seeded synthetic scene set in the
+Cornell layout (the embedded default); then it checks the set (``info``), makes an object-wise
+split, converts the label datasets (edges/corners, household objects, grasps), trains the
+edge/corner model, the grasp model and the household detector with small CPU configs and exports
+them as ONNX bundles (skipped with ``--quick``), runs all four planners with their training-free
+sources (and the model sources when models were trained) on the held-out folds, and writes the
+evaluation report. Every step prints what it does; a step that cannot run is reported as skipped
+with the reason, and the run goes on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from toolkit.config import add_config_args, resolve
+from toolkit.errors import UserError
+
+HELP = "run the toolkit end to end (synthetic scenes by default) and write the evaluation report"
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    out: str = "eval/demo"
+    cornell: str = ""
+    scenes: int = 120
+    seed: int = 0
+    folds: int = 5
+    quick: bool = False
+    train: bool = True
+    workers: int = 2
+    epochs: int = 0  # 0: the training configs' own value
+
+
+QUICK = {"scenes": 40, "folds": 3, "train": False}
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", default=None,
+                        help="small run (40 scenes, 3 folds, no training): a smoke test in under 5 minutes")
+    parser.add_argument("--cornell", help="run on this Cornell-layout root instead of synthetic scenes")
+    parser.add_argument("--out", help="output folder (default eval/demo)")
+    parser.add_argument("--scenes", type=int, help="synthetic scenes to generate (default 120)")
+    parser.add_argument("--seed", type=int, help="seed for scenes and split (default 0)")
+    parser.add_argument("--workers", type=int, help="processes (default 2)")
+    parser.add_argument("--no-train", dest="train", action="store_false", default=None, help="skip training")
+    add_config_args(parser)
+
+
+class Steps:
+    """Prints numbered steps with timings and records skipped ones."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.skipped: list[tuple[str, str]] = []
+        self.t_start = time.perf_counter()
+
+    def start(self, what: str) -> float:
+        self.n += 1
+        print(f"[{self.n}] {what} ...", flush=True)
+        return time.perf_counter()
+
+    def done(self, t0: float, note: str = "") -> None:
+        print(f"    done in {time.perf_counter() - t0:.1f} s{': ' + note if note else ''}", flush=True)
+
+    def skip(self, what: str, reason: str) -> None:
+        self.skipped.append((what, reason))
+        print(f"    skipped: {reason}", flush=True)
+
+
+def _scenes(opts: DemoOptions, out: Path, steps: Steps) -> Path:
+    if opts.cornell:
+        root = Path(opts.cornell)
+        if not root.exists():
+            raise UserError(f"{root}: no such Cornell root")
+        return root
+    t0 = steps.start(f"generating {opts.scenes} synthetic Cornell-layout scenes (seed {opts.seed})")
+    from toolkit.synth import generate_dataset
+
+    root = out / "scenes"
+    generate_dataset(root, n_scenes=opts.scenes, seed=opts.seed, workers=opts.workers)
+    steps.done(t0, str(root))
+    return root
+
+
+def run(args: argparse.Namespace) -> int:
+    base = dict(QUICK) if args.quick else {}
+    fields = {k: getattr(args, k, None) for k in ("out", "cornell", "scenes", "seed", "workers", "train", "quick")}
+    data = {**base, **{k: v for k, v in fields.items() if v is not None}}
+    opts = resolve(DemoOptions, argparse.Namespace(config=args.config, overrides=args.overrides), data)
+    out = Path(opts.out)
+    out.mkdir(parents=True, exist_ok=True)
+    steps = Steps()
+
+    root = _scenes(opts, out, steps)
+
+    t0 = steps.start(f"checking {root} (grasptk info)")
+    from toolkit.commands.info import format_summary
+    from toolkit.cornell import CornellDataset
+    from toolkit.cornell.validate import inspect_dataset
+
+    ds = CornellDataset(root)
+    info = inspect_dataset(ds, decode_images=False)
+    print("    " + format_summary(info).replace("\n", "\n    "))
+    steps.done(t0)
+
+    t0 = steps.start(f"object-wise {opts.folds}-fold split (seed {opts.seed})")
+    from toolkit.cornell.splits import make_object_split, save_split
+
+    split = make_object_split(ds, folds=opts.folds, seed=opts.seed)
+    save_split(split, out / "split.json")
+    for line in split.summary_lines():
+        print("    " + line)
+    steps.done(t0, str(out / "split.json"))
+
+    from toolkit.demo_steps import convert_and_train
+
+    model_specs = convert_and_train(root, out, split, opts, steps)
+
+    t0 = steps.start("planning and scoring all four planners on the held-out folds")
+    from toolkit.commands.bench import format_table
+    from toolkit.evaluation import RunSpec, evaluate_planners
+
+    specs = [RunSpec("features", "labeller"), RunSpec("sbconvnet", "geometric"),
+             RunSpec("primitives"), RunSpec("cutting_plane")]
+    specs += model_specs
+    metrics = evaluate_planners(root, specs, split, list(range(len(split.folds))), out / "report",
+                                protocols=("full",), iou_modes=("exact",), workers=opts.workers)
+    steps.done(t0)
+    for s in metrics["skipped"]:
+        steps.skipped.append((s["run"], s["reason"]))
+    print()
+    print(format_table(metrics["summary"]) if metrics["summary"] else "no planner could run")
+    if steps.skipped:
+        print("\nskipped:")
+        for what, why in steps.skipped:
+            print(f"  {what}: {why}")
+    total = time.perf_counter() - steps.t_start
+    print(f"\nreport: {(out / 'report' / 'report.html').resolve()}")
+    print(f"summary: {(out / 'report' / 'summary.md').resolve()}  (demo took {total / 60:.1f} min)")
+    return 0
