@@ -1,0 +1,42 @@
+"""``grasptk export RUN_DIR --format onnx [--imgsz N]``: write ``RUN_DIR/export/`` (model.onnx + model.json).
+
+Options can also come from ``--config FILE`` (keys run_dir, format, imgsz, opset) and ``--set``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+from toolkit.config import add_config_args, resolve
+from toolkit.errors import UserError
+from toolkit.export import FORMATS
+
+HELP = "export a training run to an ONNX bundle (model.onnx + model.json) usable without ultralytics"
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    run_dir: str = ""
+    format: str = "onnx"
+    imgsz: int | None = None
+    opset: int | None = None
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_dir", nargs="?", metavar="RUN_DIR", help="a training/<run> folder")
+    parser.add_argument("--format", choices=FORMATS, help="export format (default onnx)")
+    parser.add_argument("--imgsz", type=int, help="square input size (default: training imgsz)")
+    parser.add_argument("--opset", type=int, help="ONNX opset (default: Ultralytics' choice)")
+    add_config_args(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from toolkit.export import export_run
+
+    opts = resolve(ExportOptions, args, {k: getattr(args, k, None) for k in ("run_dir", "format", "imgsz", "opset")})
+    if not opts.run_dir:
+        raise UserError("RUN_DIR is required: grasptk export training/<run>")
+    out = export_run(opts.run_dir, opts.format, opts.imgsz, opts.opset)
+    print(f"wrote {out / 'model.onnx'} and {out / 'model.json'}")
+    return 0
