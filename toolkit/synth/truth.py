@@ -72,10 +72,7 @@ def _ring_features(xy: np.ndarray, solid_sign: float, cfg) -> tuple[list[dict], 
     straight = np.flatnonzero(seg_len >= cfg.min_edge_px)
     edges = [{"p0": xy[k].tolist(), "p1": xy[(k + 1) % n].tolist(), "length_px": float(seg_len[k])}
              for k in straight]
-    # A sharp turn between two short sides is a facet of a tessellated curve (a mug handle's
-    # torus), not a corner: it joins the curved-corner chains below instead.
-    short_both = (seg_len < cfg.min_edge_px) & (np.roll(seg_len, 1) < cfg.min_edge_px)
-    sharp = (np.abs(turn) >= cfg.sharp_corner_deg) & ~short_both
+    sharp = np.abs(turn) >= cfg.sharp_corner_deg
     corners = [{"x": float(xy[k, 0]), "y": float(xy[k, 1]), "curved": False, "turn_deg": float(turn[k]),
                 "convex": bool(turn[k] * solid_sign > 0)} for k in np.flatnonzero(sharp)]
     for a, b in zip(straight, np.roll(straight, -1)):
