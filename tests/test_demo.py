@@ -1,0 +1,28 @@
+"""Smoke test of `grasptk demo --quick` (what `make demo` runs, without training)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from toolkit.cli import main
+
+
+@pytest.mark.slow
+def test_demo_quick_end_to_end(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(out), "--scenes", "24", "--workers", "2"]) == 0
+    printed = capsys.readouterr().out
+    m = json.loads((out / "report" / "metrics.json").read_text())
+    planners = {r["planner"] for r in m["runs"]}
+    assert planners == {"features", "sbconvnet", "primitives", "cutting_plane"}
+    assert m["n_images"] == 24 and 0.0 <= m["accuracy"] <= 1.0
+    for run in m["runs"]:
+        assert len(run["modes"]["full/exact"]["folds"]) == 3
+    html = (out / "report" / "report.html").read_text()
+    assert html.count("data:image/jpeg;base64") >= 8 and "data:image/png;base64" in html
+    assert (out / "report" / "summary.md").read_text().count("| full | exact |") == 4
+    for kind in ("edges", "objects", "grasps"):
+        assert (out / "datasets" / kind / "data.yaml").is_file()
+    assert "report:" in printed and "training" in printed
