@@ -609,6 +609,16 @@ class Segmentation:
 CAMERA_UP = np.array([0.0, -1.0, 0.0])  # camera y points down
 
 
+
+def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors ``(a, b)`` spanning the plane with unit ``normal`` (3,), ``b = n x a``."""
+    n = np.asarray(normal, dtype=np.float64)
+    a = np.cross(n, [1.0, 0.0, 0.0])
+    if np.linalg.norm(a) < 0.1:
+        a = np.cross(n, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    return a, np.cross(n, a)
+
 def _footprint_area(points_m: np.ndarray, plane: np.ndarray) -> float:
     """Area (m^2) of the convex hull of points projected onto the plane."""
     import cv2
@@ -617,11 +627,7 @@ def _footprint_area(points_m: np.ndarray, plane: np.ndarray) -> float:
         return 0.0
     points_m = points_m[:: max(1, len(points_m) // 4000)]  # a hull of a strided subset is enough
     n = plane[:3]
-    a = np.cross(n, [1.0, 0.0, 0.0])
-    if np.linalg.norm(a) < 0.1:
-        a = np.cross(n, [0.0, 1.0, 0.0])
-    a /= np.linalg.norm(a)
-    b = np.cross(n, a)
+    a, b = plane_basis(n)
     uv = np.column_stack([points_m @ a, points_m @ b]).astype(np.float32)
     hull = cv2.convexHull(uv)
     return float(cv2.contourArea(hull))
@@ -667,11 +673,7 @@ def quadric_heights(points_m: np.ndarray, plane: np.ndarray, bands_m=(0.05, 0.02
     remaining local offset of the table (:func:`local_ground`) is removed too.
     """
     n = plane[:3]
-    a = np.cross(n, [1.0, 0.0, 0.0])
-    if np.linalg.norm(a) < 0.1:
-        a = np.cross(n, [0.0, 1.0, 0.0])
-    a /= np.linalg.norm(a)
-    b = np.cross(n, a)
+    a, b = plane_basis(n)
     c = points_m.mean(axis=0)
     q = points_m - c
     u, v = q @ a, q @ b
