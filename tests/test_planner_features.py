@@ -371,6 +371,6 @@ def test_random_masks_and_features_never_crash():
         mask = m.astype(bool) if rng.random() > 0.1 else None
         r = plan_features(mask, feats, FeaturesConfig())
         assert r.grasps or r.reason
-        for g, e in zip(r.grasps, r.extras):
+        for e in r.extras[: len(r.grasps)]:
             assert np.all(np.isfinite(e["contacts"])) and e["branch"] in (
                 "parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")

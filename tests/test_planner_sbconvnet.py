@@ -203,7 +203,7 @@ def test_plan_scene_model_source_and_detector(monkeypatch):
     from toolkit.geometry import OrientedBox
 
     class FakePredictor:
-        def predict_grasps(self, image_rgb, conf=0.25):
+        def predict_grasps(self, image_rgb, conf=0.25, depth=None, center_xy=None):
             return [Grasp2D(326.0, 250.0, 0.05, 45.0, 20.0, 0.8), Grasp2D(320.0, 200.0, 0.0, 45.0, 20.0, 0.3)]
 
         def predict(self, image_rgb, conf=0.25):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+from pathlib import Path
 
 from toolkit.config import add_config_args, resolve
 from toolkit.errors import UserError
@@ -37,6 +38,14 @@ def run(args: argparse.Namespace) -> int:
     opts = resolve(ExportOptions, args, {k: getattr(args, k, None) for k in ("run_dir", "format", "imgsz", "opset")})
     if not opts.run_dir:
         raise UserError("RUN_DIR is required: grasptk export training/<run>")
-    out = export_run(opts.run_dir, opts.format, opts.imgsz, opts.opset)
+    from toolkit.grasp_network import export_bundle, is_grasp_network_checkpoint
+
+    best = Path(opts.run_dir) / "weights" / "best.pt"
+    if best.is_file() and is_grasp_network_checkpoint(best):
+        if opts.format != "onnx":
+            raise UserError(f"grasp-network runs export to onnx only, not {opts.format!r}")
+        out = export_bundle(opts.run_dir, opset=opts.opset or 17)
+    else:
+        out = export_run(opts.run_dir, opts.format, opts.imgsz, opts.opset)
     print(f"wrote {out / 'model.onnx'} and {out / 'model.json'}")
     return 0

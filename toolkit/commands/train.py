@@ -17,7 +17,7 @@ import yaml
 from toolkit.config import apply_overrides, load_yaml
 from toolkit.errors import UserError
 
-HELP = "train an OBB/detection model from a YAML config (runs land in training/<run>/)"
+HELP = "train an OBB/detection model or the grasp network from a YAML config (runs land in training/<run>/)"
 
 #: keys a saved run config carries beyond the training config itself
 _RUN_KEYS = ("run_dir", "dataset", "toolkit_version")
@@ -56,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     config, where, default_name, from_run = load_config(source, args.overrides)
     if from_run and not args.resume:
         raise UserError(f"{source}: a run folder; add --resume to continue it, or give a config YAML")
+    if config.get("task") == "grasp-network":
+        return _train_grasp_network(config, args.resume)
     from toolkit.train import train
 
     result = train(config, where=where, default_name=default_name, resume=args.resume)
@@ -65,4 +67,18 @@ def run(args: argparse.Namespace) -> int:
         line += f", Cornell accuracy (val) {m['cornell']['accuracy']:.3f}"
     print(line)
     print(yaml.safe_dump({"metrics": str(result.run_dir / "metrics.json")}, sort_keys=False).strip())
+    return 0
+
+
+def _train_grasp_network(config: dict, resume: bool) -> int:
+    """``task: grasp-network`` configs: the toolkit's own GR-ConvNet-style run (toolkit.grasp_network)."""
+    from toolkit.grasp_network import default_run_dir, train_run
+
+    run_dir = default_run_dir(config)
+    m = train_run(config, run_dir, resume=resume)
+    test = (m.get("test") or {}).get("accuracy")
+    print(f"run {run_dir}: Cornell accuracy (val, {m['protocol']} protocol, exact IoU, top-1) "
+          f"{m['best_val_accuracy']:.3f} at epoch {m['best_epoch']}"
+          + (f"; test part, scored once: {test:.3f}" if test is not None else ""))
+    print(yaml.safe_dump({"metrics": str(Path(run_dir) / "metrics.json")}, sort_keys=False).strip())
     return 0

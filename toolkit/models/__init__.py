@@ -43,7 +43,10 @@ class Predictor(Protocol):
 
     def predict(self, image_rgb: np.ndarray, conf: float = 0.25) -> list[OrientedBox]: ...
 
-    def predict_grasps(self, image_rgb: np.ndarray, conf: float = 0.25) -> list[Grasp2D]: ...
+    def predict_grasps(self, image_rgb: np.ndarray, conf: float = 0.25, depth: np.ndarray | None = None,
+                       center_xy=None) -> list[Grasp2D]:
+        """Ranked grasps. ``depth`` (H, W) metres feeds depth/RGB-D grasp networks; ``center_xy``
+        centres a crop-protocol network's window; models that need neither ignore them."""
 
 
 def grasp_class_names() -> tuple[str, ...]:
@@ -94,11 +97,21 @@ def load(path: str | os.PathLike, imgsz: int | None = None, device: str | None =
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: model not found")
+    from toolkit.grasp_network import (
+        is_grasp_network_bundle,
+        is_grasp_network_checkpoint,
+        load_bundle,
+    )
+
     if p.is_dir() or p.suffix.lower() == ".onnx":
+        if is_grasp_network_bundle(p):
+            return load_bundle(p)
         from toolkit.models.onnx_predictor import OnnxPredictor
 
         return OnnxPredictor(p, threads=threads)
     if p.suffix.lower() == ".pt":
+        if is_grasp_network_checkpoint(p):
+            return load_bundle(p, device=device)
         from toolkit.models.ultralytics_adapter import UltralyticsPredictor
 
         return UltralyticsPredictor(p, imgsz=imgsz, device=device)

@@ -194,8 +194,10 @@ class OnnxPredictor:
         return [OrientedBox(*(float(v) for v in b[:4]), float(b[4]), int(c), float(sc), self.names[int(c)])
                 for b, sc, c in zip(boxes, scores[keep], cls[keep])]
 
-    def predict_grasps(self, image_rgb: np.ndarray, conf: float = 0.25):
-        """Grasp2D list (grasp task only), best first; see :func:`toolkit.models.boxes_to_grasps`."""
+    def predict_grasps(self, image_rgb: np.ndarray, conf: float = 0.25, depth=None, center_xy=None):
+        """Grasp2D list (grasp task only), best first; see :func:`toolkit.models.boxes_to_grasps`.
+        ``depth`` and ``center_xy`` are accepted for interface parity with the grasp network and
+        ignored (these models see the whole RGB image)."""
         from toolkit.models import boxes_to_grasps
 
         return boxes_to_grasps(self.task, self.predict(image_rgb, conf))

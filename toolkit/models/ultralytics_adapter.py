@@ -179,8 +179,10 @@ class UltralyticsPredictor:
                                      device=self.device, verbose=False, save=False)
         return results_to_boxes(results[0], self.names)
 
-    def predict_grasps(self, image_rgb: np.ndarray, conf: float = 0.25):
-        """Grasp2D list (grasp task only), best first; see :func:`toolkit.models.boxes_to_grasps`."""
+    def predict_grasps(self, image_rgb: np.ndarray, conf: float = 0.25, depth=None, center_xy=None):
+        """Grasp2D list (grasp task only), best first; see :func:`toolkit.models.boxes_to_grasps`.
+        ``depth`` and ``center_xy`` are accepted for interface parity with the grasp network and
+        ignored (these models see the whole RGB image)."""
         from toolkit.models import boxes_to_grasps
 
         return boxes_to_grasps(self.task, self.predict(image_rgb, conf))
