@@ -52,9 +52,35 @@ def train_and_export(kind: str, config_name: str, dataset: Path, out: Path, epoc
     t0 = steps.start(f"training {raw.get('name', kind)} ({raw['task']}, {raw['epochs']} epochs, imgsz {raw['imgsz']})")
     result = train(raw, where=str(TRAIN_CONFIGS / config_name), default_name=kind)
     m = result.metrics
-    steps.done(t0, f"mAP50 {m.get('mAP50', float('nan')):.3f} -> {result.run_dir}")
+    steps.done(t0, f"mAP50 (val) {m.get('map50', float('nan')):.3f} -> {result.run_dir}")
     t0 = steps.start(f"exporting {result.run_dir.name} to ONNX")
     bundle = export_run(result.run_dir, "onnx")
+    steps.done(t0, str(bundle))
+    return bundle
+
+
+#: the demo's grasp-network run: full-image protocol (a planner has no ground truth to centre a
+#: crop on), RGB-D, small enough for a few CPU minutes.
+GRASP_NETWORK_DEMO = {"protocol": "full", "imgsz": 160, "epochs": 12}
+
+
+def train_grasp_network(root: Path, split_path: Path, out: Path, epochs: int, steps) -> Path:
+    """Train the grasp network on fold 0 of the split and export its bundle."""
+    from toolkit.config import load_yaml
+    from toolkit.grasp_network import export_bundle, train_run
+
+    raw: dict[str, Any] = load_yaml(TRAIN_CONFIGS / "grasp-network.yaml")
+    raw.update(GRASP_NETWORK_DEMO)
+    raw.update({"data": str(root), "split": str(split_path), "fold": 0, "project": str(out / "training")})
+    if epochs:
+        raw["epochs"] = epochs
+    run_dir = out / "training" / raw["name"]
+    t0 = steps.start(f"training the grasp network ({raw['input']}, {raw['protocol']} image, {raw['epochs']} epochs, "
+                     f"imgsz {raw['imgsz']})")
+    m = train_run(raw, run_dir)
+    steps.done(t0, f"val Cornell accuracy {m['best_val_accuracy']:.3f} (epoch {m['best_epoch']}) -> {run_dir}")
+    t0 = steps.start("exporting the grasp network to ONNX")
+    bundle = export_bundle(run_dir)
     steps.done(t0, str(bundle))
     return bundle
 
@@ -83,7 +109,16 @@ def convert_and_train(root: Path, out: Path, split, opts, steps) -> list:
             bundles[kind] = train_and_export(kind, config_name, datasets[kind], out, opts.epochs, steps)
         except Exception as exc:  # a failed training is reported; the demo goes on without the model
             steps.skip(f"training {kind}", f"{type(exc).__name__}: {exc} (after {time.perf_counter() - t_start:.0f} s)")
+    t_start = time.perf_counter()
+    try:
+        bundles["grasp-network"] = train_grasp_network(root, split_path, out, opts.epochs, steps)
+    except Exception as exc:  # reported, and the demo goes on
+        steps.skip("training grasp-network", f"{type(exc).__name__}: {exc} (after {time.perf_counter() - t_start:.0f} s)")
     specs = []
+    if "grasp-network" in bundles:
+        # conf=0: the top-1 peak is scored however low its quality after a few CPU epochs
+        specs.append(RunSpec("sbconvnet", f"model:{bundles['grasp-network'] / 'model.onnx'}", extra=("conf=0",),
+                             folds=(0,)))
     if "edges" in bundles:
         specs.append(RunSpec("features", f"model:{bundles['edges'] / 'model.onnx'}", folds=(0,)))
     if "grasps" in bundles:

@@ -273,7 +273,7 @@ def summary_rows(metrics: dict) -> list[dict[str, Any]]:
     for run in metrics["runs"]:
         lat = run.get("latency", {}).get("total", {}).get("median_ms")
         for mode in run["modes"].values():
-            rows.append({"planner": run["planner"], "source": run["source"] or "default",
+            rows.append({"planner": run["planner"], "source": run["run"].split("/", 1)[1] if "/" in run["run"] else "default",
                          "protocol": mode["protocol"], "iou": mode["iou_mode"],
                          "accuracy": mode["accuracy_mean"], "std": mode["accuracy_std"],
                          "folds": len(mode["folds"]), "images": mode["n_images"],
