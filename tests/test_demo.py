@@ -26,3 +26,11 @@ def test_demo_quick_end_to_end(tmp_path, capsys):
     for kind in ("edges", "objects", "grasps"):
         assert (out / "datasets" / kind / "data.yaml").is_file()
     assert "report:" in printed and "training" in printed
+    # the per-image verdicts of every fold agree with re-scoring its saved predictions file
+    from toolkit.evaluation import rescore_predictions_file
+    from toolkit.metrics import MetricConfig
+
+    for run in m["runs"]:
+        for fold in run["modes"]["full/exact"]["folds"].values():
+            ids = sorted(fold["per_image"])
+            assert rescore_predictions_file(fold["predictions_file"], out / "scenes", ids, MetricConfig()) == fold["per_image"]
