@@ -82,22 +82,6 @@ def options_from_args(args: argparse.Namespace) -> EvalOptions:
     return opts
 
 
-def scored_ids(dataset, split_path: str, fold: int, part: str) -> list[str]:
-    """Image ids to score: a split part, or every scene of the dataset."""
-    if not split_path:
-        return list(dataset.ids)
-    from toolkit.cornell.splits import load_split
-
-    ids = load_split(split_path).part(fold, part)
-    unknown = [i for i in ids if i not in dataset]
-    if unknown:
-        raise UserError(f"{split_path}: {len(unknown)} image(s) of fold {fold} {part} are not in {dataset.root} "
-                        f"(first: {unknown[0]})")
-    if not ids:
-        raise UserError(f"{split_path}: fold {fold} part {part!r} is empty")
-    return ids
-
-
 def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[str]:
     v = value or default
     return list(allowed) if v == "both" else [v]
@@ -163,7 +147,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     dataset = CornellDataset(opts.cornell)
     predictions = read_predictions(opts.predictions, known_ids=dataset.ids)
-    ids = scored_ids(dataset, opts.split, opts.fold, opts.part)
+    from toolkit.cornell.splits import select_ids
+
+    ids = select_ids(dataset, opts.split or None, opts.fold, opts.part)
+    if not ids:
+        raise UserError(f"{opts.split}: fold {opts.fold} part {opts.part!r} is empty")
     ground_truth = {i: dataset.scene(i).positive_corners() for i in ids}
     result = evaluate(predictions, ground_truth, cfg, image_ids=ids)
     out = Path(opts.out)

@@ -38,7 +38,6 @@ from toolkit.predictions import jsonable, write_predictions
 
 HELP = "run a grasp planner on Cornell scenes (predictions.jsonl) or on a point cloud (--cloud)"
 
-SPLIT_KINDS = ("image", "object", "legacy")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -54,7 +53,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--detector", default=None, metavar="PATH",
                         help="household detector seeding GrabCut (sbconvnet)")
     parser.add_argument("--split", default=None, metavar="S",
-                        help=f"split file or kind ({', '.join(SPLIT_KINDS)}); default: every scene")
+                        help="split file or kind (image, object, legacy); default: every scene")
     parser.add_argument("--fold", type=int, default=0, help="fold of the split (default 0)")
     parser.add_argument("--part", default="test", choices=("train", "val", "test", "all"),
                         help="part of the fold (default test)")
@@ -80,24 +79,6 @@ def resolve_planner_config(cls: type, args: argparse.Namespace):
             raise UserError(f"--{key} does not apply to planner {cls.name!r} (its options: "
                             f"{', '.join(sorted(fields))})")
     return resolve(cls.Config, args, {k: v for k, v in cli.items() if k in fields})
-
-
-def select_ids(ds, split: str | None, fold: int, part: str) -> list[str]:
-    """Scene ids to plan: all of ``ds`` or a part of a split (file or kind)."""
-    if split is None:
-        return list(ds.ids)
-    from toolkit.cornell import splits as splits_mod
-
-    if split in SPLIT_KINDS and not Path(split).exists():
-        sp = splits_mod.make_split(ds, split)
-    else:
-        sp = splits_mod.load_split(split)
-    ids = sp.part(fold, part)
-    known = set(ds.ids)
-    missing = [i for i in ids if i not in known]
-    if missing:
-        raise UserError(f"{split}: {len(missing)} split id(s) not under the Cornell root, e.g. {missing[0]}")
-    return ids
 
 
 # --------------------------------------------------------------------------------------------
@@ -207,6 +188,8 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.cornell import CornellDataset
 
     ds = CornellDataset(args.cornell)
+    from toolkit.cornell.splits import select_ids
+
     ids = select_ids(ds, args.split, args.fold, args.part)
     if args.limit is not None:
         ids = ids[: max(0, args.limit)]

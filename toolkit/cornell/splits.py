@@ -36,6 +36,7 @@ import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -412,3 +413,29 @@ def load_split(path: str | os.PathLike) -> Split:
     except json.JSONDecodeError as exc:
         raise UserError(f"{path}:{exc.lineno}: not valid JSON: {exc.msg}") from None
     return split_from_dict(data, str(path))
+
+
+SPLIT_KINDS = ("image", "object", "legacy")
+
+
+def select_ids(dataset, split: str | None, fold: int = 0, part: str = "test") -> list[str]:
+    """Scene ids of ``dataset`` selected by a split part: every scene when ``split`` is None;
+    else a split file, or a split kind (``image``/``object``/``legacy``, made on the fly with 5
+    folds and seed 0) when no file of that name exists.
+
+    Raises:
+        UserError: bad fold/part, or split ids that are not under the dataset's root.
+    """
+    if split is None or split == "":
+        return list(dataset.ids)
+    if split in SPLIT_KINDS and not Path(split).exists():
+        sp = make_split(dataset, split)
+    else:
+        sp = load_split(split)
+    ids = sp.part(fold, part)
+    known = set(dataset.ids)
+    missing = [i for i in ids if i not in known]
+    if missing:
+        raise UserError(f"{split}: {len(missing)} split id(s) of fold {fold} {part} are not under "
+                        f"{dataset.root} (first: {missing[0]})")
+    return ids

@@ -19,6 +19,10 @@ from toolkit.config import apply_overrides, from_dict, load_yaml
 from toolkit.planners import get_planner
 from toolkit.planners.base import PlanResult
 
+# per-process caches: one planner instance per name, one indexed dataset per root
+_INSTANCES: dict[str, Any] = {}
+_DATASETS: dict[str, Any] = {}
+
 
 def planner_config(name: str, config_file: str | None = None, overrides: Sequence[str] | None = None,
                    values: dict[str, Any] | None = None):
@@ -50,10 +54,6 @@ def _plan_one(name: str, config, root: str, image_id: str) -> tuple[str, PlanRes
     timing = dict(result.timing_ms)
     timing.setdefault("total", (time.perf_counter() - t0) * 1000.0)
     return image_id, PlanResult(result.grasps, result.extras, result.reason, timing, result.info)
-
-
-_INSTANCES: dict[str, Any] = {}
-_DATASETS: dict[str, Any] = {}
 
 
 def _planner_instance(name: str):
