@@ -407,19 +407,23 @@ def _detector_box(path: str, rgb: np.ndarray, conf: float):
 
 
 
-def model_base_grasps(predictor, scene, rgb: np.ndarray, conf: float) -> list[Grasp2D]:
+def model_base_grasps(predictor, scene, rgb: np.ndarray, conf: float,
+                      scene_mask: np.ndarray | None = None) -> list[Grasp2D]:
     """Base rectangles from a grasp model: an OBB grasp model sees the RGB image; the grasp
     network also gets the scene's depth when it was trained on depth, and a crop-protocol network
     gets its window centred on the segmented object (never on the ground truth). ``conf <= 0``
-    keeps every output (the top-1 is scored, so low-quality peaks still count)."""
+    keeps every output (the top-1 is scored, so low-quality peaks still count). ``scene_mask``
+    is the scene's segmentation when the caller already has it (else it is computed here, only
+    for a crop-protocol network)."""
     depth = scene.depth_or_derived() if getattr(predictor, "input_kind", "rgb") != "rgb" else None
     centre = None
     if getattr(predictor, "protocol", "full") == "crop":
-        mask, _, _ = common.segment_scene(scene)
+        mask = scene_mask if scene_mask is not None else common.segment_scene(scene)[0]
         if mask is not None and mask.any():
             ys, xs = np.nonzero(mask)
             centre = (float(xs.mean()), float(ys.mean()))
     return list(predictor.predict_grasps(rgb, conf=conf if conf > 0 else None, depth=depth, center_xy=centre))
+
 
 class SBConvNetPlanner:
     """Registry entry ``sbconvnet``: base rectangle + GrabCut + :func:`plan_sbconvnet`."""
@@ -448,7 +452,7 @@ class SBConvNetPlanner:
         timing["segmentation"] += (t1 - t0) * 1e3
         # detection: base rectangles (and the detector box)
         if model_path is not None:
-            bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf)
+            bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf, scene_mask)
             bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
         else:
             g = geometric_base(scene_mask, cfg)
