@@ -95,11 +95,11 @@ grasps:
   variant_angle_deg: 10.0
   max_negatives: 4
 truth:
-  min_edge_px: 12.0
+  min_edge_px: 16.0        # = convert edges min_edge_len_px: the labeller and the truth share the definition
   sharp_corner_deg: 25.0
   curved_corner_max_deg: 135.0
   chord_px: 4.0
-  corner_merge_px: 3.0
+  corner_merge_px: 6.0     # sharp vertices joined by a shorter side (a bevel) are one corner
 output:
   cloud_decimals: 3
   cloud_floor: false

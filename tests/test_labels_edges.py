@@ -111,3 +111,64 @@ def test_deterministic():
     a = [b.to_dict() for b in extract_features(m)]
     b = [b.to_dict() for b in extract_features(m.copy())]
     assert a == b
+
+
+def stadium(cx, cy, length, r, angle_rad, end_bulge=None) -> np.ndarray:
+    """Outline of a bar ``length`` long and ``2 r`` wide whose ends are half-discs (a handle's
+    round tip), or, with ``end_bulge``, shallow arcs bulging that far (a lying can's thin ends)."""
+    pts = []
+    for sx, a0 in ((1, -90), (-1, 90)):
+        t = np.radians(np.linspace(a0, a0 + 180, 60))
+        bulge = r if end_bulge is None else end_bulge
+        pts += list(zip(sx * length / 2 + np.cos(t) * bulge, np.sin(t) * r))
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.asarray(pts) @ np.array([[c, s], [-s, c]]) + [cx, cy]
+
+
+@pytest.mark.parametrize("r", [14.0, 20.0, 45.0])
+@pytest.mark.parametrize("angle_deg", [0.0, 23.0, 52.0, 81.0])
+def test_round_ends_are_no_corners(r, angle_deg):
+    """Sides running tangentially into half-discs: two edges, no corner (the ends' digitised flat
+    runs are no edges either)."""
+    edges, corners = split(extract_features(polygon_mask(stadium(320, 240, 120, r, math.radians(angle_deg)))))
+    assert len(edges) == 2 and corners == [], [(c.cx, c.cy) for c in corners]
+
+
+@pytest.mark.parametrize("a", [0.0, 0.2, 0.7])
+def test_thin_bulging_ends_have_kink_corners(a):
+    """A lying can seen from above: sides meeting thin elliptic ends, whose curvature concentrates
+    where they meet the sides -> 4 corners at the sides' ends."""
+    edges, corners = split(extract_features(polygon_mask(stadium(320, 240, 140, 30, a, end_bulge=4))))
+    assert len(edges) == 2 and len(corners) == 4
+    u, v = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+    match(corners, [np.array([320, 240]) + sx * 70 * u + sy * 30 * v for sx in (-1, 1) for sy in (-1, 1)], 3.0)
+
+
+def test_narrow_square_end_has_two_corners():
+    """A stick 8 px wide with square ends: both corners of each end (8 px apart) are found."""
+    m = np.zeros((H, W), bool)
+    m[200:208, 100:300] = True
+    edges, corners = split(extract_features(m))
+    assert len(edges) == 2
+    match(corners, [(100, 200), (100, 208), (300, 200), (300, 208)], 2.0)
+
+
+def test_bench_matching_counts_difficult_edges_apart():
+    from toolkit.benchmarks.labels import feature_matches
+    from toolkit.geometry import OrientedBox
+
+    truth_edges = [{"p0": [100.0, 100.0], "p1": [160.0, 100.0], "length_px": 60.0}]
+    difficult = np.array([[[100.0, 100.0], [160.0, 100.0]], [[200.0, 100.0], [230.0, 130.0]]])
+
+    def edge(cx, cy, ang):
+        return OrientedBox(cx, cy, 20.0, 8.0, ang, 0, 1.0, "edge")
+
+    hit = edge(130.5, 100.2, 0.0)
+    mislocated = edge(148.0, 100.0, 0.0)  # on the exact edge, 18 px off its middle: a false alarm
+    on_bowed = edge(215.0, 115.0, math.pi / 4)  # on a nearly straight stretch only: difficult
+    m = feature_matches([hit, mislocated, on_bowed], truth_edges, [], difficult)
+    assert (m["edge_tp"], m["edge_pred"], m["edge_difficult"], m["edge_pred_all"]) == (1, 2, 1, 3)
+    m = feature_matches([hit, mislocated, on_bowed], truth_edges, [])  # strict
+    assert (m["edge_tp"], m["edge_pred"], m["edge_difficult"]) == (1, 3, 0)
+    across = edge(215.0, 115.0, -math.pi / 4)  # on the stretch but across it: a false alarm
+    assert feature_matches([across], truth_edges, [], difficult)["edge_pred"] == 1

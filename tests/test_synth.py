@@ -204,7 +204,9 @@ def _boundary_distance(mask: np.ndarray) -> np.ndarray:
 
 
 def _assert_features_on_boundary(mask: np.ndarray, rec: dict) -> int:
-    """Every edge (12 samples along it) and corner within 2 px of the mask boundary; returns #edges."""
+    """Every edge (12 samples along it) within 2 px of the mask boundary, every corner within 6 px
+    (``truth.corner_merge_px``: a bevelled corner sits where the sides meet, off the cut);
+    returns #edges."""
     dist = _boundary_distance(mask)
     for e in rec["edges"]:
         p0, p1 = np.array(e["p0"]), np.array(e["p1"])
@@ -212,7 +214,7 @@ def _assert_features_on_boundary(mask: np.ndarray, rec: dict) -> int:
         col, row = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
         assert dist[row, col].max() <= 2.0, (rec["id"], e)
     for c in rec["corners"]:
-        assert dist[int(c["y"]), int(c["x"])] <= 2.0, (rec["id"], c)
+        assert dist[int(c["y"]), int(c["x"])] <= 6.0, (rec["id"], c)
     return len(rec["edges"])
 
 
@@ -282,6 +284,9 @@ def test_every_category_renders_with_valid_positives(category):
         assert sum(not c["curved"] for c in res.record["corners"]) >= 4
     if category == "mug":
         assert any(r["kind"] == "handle" for r in res.record["negatives"])
+        # the round body and the handle's round tip have no corner: only where the handle meets
+        # the body (concave), however the torus is tessellated
+        assert res.record["corners"] and all(not c["convex"] for c in res.record["corners"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -342,3 +347,44 @@ def test_regenerating_a_smaller_set_leaves_no_stale_scenes(tmp_path):
     with pytest.raises(UserError, match="not empty"):
         generate_dataset(other, n_scenes=1)
     assert (other / "keep.txt").read_text() == "user data"
+
+
+# --------------------------------------------------------------------------------------------
+# truth features on exact polygons
+
+
+def test_truth_bevel_is_one_corner_where_the_sides_meet():
+    import shapely
+
+    from toolkit.synth.config import TruthConfig
+    from toolkit.synth.truth import outline_features
+
+    # a 100 px square whose corner (200, 100) is cut by a 3 px bevel (a prism's short side)
+    poly = shapely.Polygon([(100, 100), (197, 100), (200, 103), (200, 200), (100, 200)])
+    edges, corners = outline_features(poly, TruthConfig())
+    assert len(edges) == 4 and len(corners) == 4
+    c = min(corners, key=lambda c: math.hypot(c["x"] - 200, c["y"] - 100))
+    assert math.hypot(c["x"] - 200, c["y"] - 100) < 1e-6 and abs(c["turn_deg"]) == pytest.approx(90, abs=1e-6)
+    # a side longer than corner_merge_px keeps two corners
+    poly = shapely.Polygon([(100, 100), (190, 100), (200, 110), (200, 200), (100, 200)])
+    assert len(outline_features(poly, TruthConfig())[1]) == 5
+
+
+def test_nearly_straight_stretches():
+    import shapely
+
+    from toolkit.synth.config import TruthConfig
+    from toolkit.synth.truth import nearly_straight, outline_features
+
+    # the top side: an arc of radius 400 px, 30 px long, in 5 px steps (each turning 0.7 degrees):
+    # bowing 0.28 px, it is not exactly straight but straight to within half a pixel; the other
+    # three sides are exact edges
+    t = np.linspace(-15, 15, 7)
+    top = np.column_stack([115 + t, 100 - (np.sqrt(400**2 - t**2) - np.sqrt(400**2 - 15**2))])
+    ring = np.vstack([top, [[130, 160], [100, 160]]])
+    edges, _ = outline_features(shapely.Polygon(ring), TruthConfig())
+    assert len(edges) == 3 and all(max(e["p0"][1], e["p1"][1]) > 101 for e in edges)
+    segs = nearly_straight({"exterior": ring.tolist(), "holes": []}, 16.0)
+    assert len(segs) == 4
+    assert any(abs(s[0][1] - 100) < 0.01 and abs(s[1][1] - 100) < 0.01 and abs(s[1][0] - s[0][0]) == 30
+               for s in segs)

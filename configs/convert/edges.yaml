@@ -41,7 +41,8 @@ edges:                      # toolkit.labels.edges.EdgeConfig
   arc_check_max_len_px: 60.0
   arc_max_radius_px: 400.0
   arc_fit_rms_px: 0.45
-  junction_turn_deg: 30.0   # kink where the outline leaves an edge end: a corner
+  junction_turn_deg: 35.0   # concentrated turn where the outline leaves an edge end: a corner
+  kink_merge_px: 6.0        # ... unless a corner lies this close already
   min_area_px: 30
   smooth_sigma_px: 0.0      # Gaussian smoothing of the mask before tracing (0 = none)
 split:                      # default split when --split is not given

@@ -24,20 +24,22 @@ How the outline is cut (all thresholds are :class:`EdgeConfig` fields, defaults 
    ``2 * sqrt(2 r eps)`` that turn by ``chord / r`` from one to the next, so discs up to a radius
    of about ``min_edge_len_px**2 / (8 * split_eps_px)`` give no edge by length alone. Digitised
    circles also have flat runs (at 0, 45 and 90 degrees); a short straight piece that lies on
-   one circle together with its two neighbours (algebraic circle fit,
-   radius at most ``arc_max_radius_px``, RMS at most ``arc_fit_rms_px``) is such a run and is not an edge either.
+   one circle together with its two neighbours, or with as much outline again around it (a
+   round end's flat run between two long sides) (algebraic circle fit, radius at most
+   ``arc_max_radius_px``, RMS at most ``arc_fit_rms_px``) is such a run and is not an edge either.
 5. Corners: between two consecutive edges the outline turns by the angle between their
    directions. If that turn is at least ``corner_min_turn_deg`` and the stretch of outline in
    between is at most ``max_corner_span_px`` long, the stretch is a corner: sharp when it is
-   shorter than ``corner_size_px / 2`` (the box sits where the two edge lines meet), curved
-   otherwise (the box sits at the arc-length middle of the bend, on the outline). A curved
+   shorter than ``corner_size_px / 2`` and the two edge lines meet beside it (the box sits
+   there), curved otherwise (the box sits at the arc-length middle of the bend, on the outline). A curved
    bend turning more than ``curved_max_turn_deg`` (a lying cylinder's round end) is no corner.
    Away from edges, single vertices that turn by at least ``sharp_turn_deg`` between pieces at
    least ``min_edge_len_px / 2`` long are sharp corners too (irregular outlines); where the
-   outline leaves an edge's end with a kink (direction change of at least ``junction_turn_deg``
-   over the next ``corner_size_px / 2`` of outline: a lying cylinder's side meeting its elliptic
-   end) the edge's end is a corner. Corners closer than ``corner_size_px`` to one found
-   before are not repeated. A disc,
+   outline leaves an edge's end with a concentrated turn of at least ``junction_turn_deg`` (the
+   turn of the chord over the next ``corner_size_px / 2`` of outline, less the share a steady
+   bend would give, measured from the chord three times as long: a lying cylinder's side meeting
+   its thin elliptic end, or a bar's square end) the edge's end is a corner unless one lies
+   within ``kink_merge_px``; a side running tangentially into a round end gives none. A disc,
    having no edges and no sharp vertex, gives no feature at all.
 
 Everything is deterministic numpy/OpenCV; a 640x480 mask takes well under a millisecond per
@@ -89,9 +91,11 @@ class EdgeConfig:
         arc_max_radius_px: circles larger than this count as straight.
         arc_fit_rms_px: RMS distance within which the piece and its neighbours are one circle
             (a digitised circle stays within about 0.3 px RMS).
-        junction_turn_deg: where the outline leaves an edge's end turning by at least this
-            within ``corner_size_px / 2`` (a cylinder's side meeting its elliptic end), the
-            edge's end is a sharp corner.
+        junction_turn_deg: where the outline leaves an edge's end with a concentrated turn
+            of at least this (:func:`_kink_turn`: a cylinder's side meeting its thin elliptic
+            end), the edge's end is a sharp corner.
+        kink_merge_px: such an edge-end corner is not added within this of a corner already
+            found (``truth.corner_merge_px`` of the synthetic truth: corners closer are one).
         min_area_px: masks smaller than this give no features.
         smooth_sigma_px: Gaussian smoothing of the mask before tracing (0 = none); evens out
             ragged outlines of segmented masks at the cost of slightly rounder sharp corners.
@@ -114,7 +118,8 @@ class EdgeConfig:
     arc_check_max_len_px: float = 60.0
     arc_max_radius_px: float = 400.0
     arc_fit_rms_px: float = 0.45
-    junction_turn_deg: float = 30.0
+    junction_turn_deg: float = 35.0
+    kink_merge_px: float = 6.0
     min_area_px: int = 30
     smooth_sigma_px: float = 0.0
 
@@ -309,8 +314,14 @@ def _on_arc(contour: np.ndarray, prev: Piece, p: Piece, nxt: Piece, cfg: EdgeCon
         return False
     n = len(contour)
     idx = np.arange(prev.i0, prev.i0 + ((nxt.i1 - prev.i0) % n) + 1) % n
-    if len(idx) < 6:
-        return False
+    if len(idx) >= 6:
+        r, rms = _circle_rms(contour[idx])
+        if rms <= cfg.arc_fit_rms_px and r <= cfg.arc_max_radius_px:
+            return True
+    # the same test on the piece and as much outline again around it (half on each side): a
+    # round end's flat run between two long sides, whose neighbours are those sides
+    k = p.i1 - p.i0
+    idx = np.arange(p.i0 - k // 2, p.i1 + k // 2 + 1) % n
     r, rms = _circle_rms(contour[idx])
     return rms <= cfg.arc_fit_rms_px and r <= cfg.arc_max_radius_px
 
@@ -372,8 +383,10 @@ def _corner_between(contour: np.ndarray, a: Piece, b: Piece, cfg: EdgeConfig) ->
     if span > cfg.max_corner_span_px:
         return None
     meet = _line_intersection(a.p1, _unit(a.direction_rad), b.p0, _unit(b.direction_rad))
-    if span <= cfg.corner_size_px / 2.0 and meet is not None:
-        centre = meet
+    near = cfg.corner_size_px / 2.0
+    if span <= near and meet is not None and max(np.hypot(*(meet - contour[j0 % n])),
+                                                 np.hypot(*(meet - contour[j1 % n]))) <= near:
+        centre = meet  # the edges' lines meet at the short stretch: a sharp corner (or spike)
     elif abs(turn) > math.radians(cfg.curved_max_turn_deg) + 1e-9:
         return None
     else:
@@ -396,9 +409,28 @@ def _walk(contour: np.ndarray, start: int, step: int, length_px: float) -> np.nd
     return contour[i % n]
 
 
+def _kink_turn(contour: np.ndarray, start: int, step: int, dir_rad: float, near_px: float) -> float:
+    """Turn concentrated where the outline leaves an edge end (radians, signed as travelled).
+
+    The chord from the end to the point ``s`` px along the outline turns, relative to the edge,
+    by about ``tau + kappa s / 2`` for a kink ``tau`` followed by a bend of curvature ``kappa``.
+    Two chords (``near_px`` and ``3 near_px``) cancel the bend: ``tau ~ 1.5 (t1 - t3 / 3)``. A
+    cylinder's side meeting a thin elliptic end is a kink; a side running tangentially into a
+    round end (a fat ellipse, a handle's tip) is none, however tight the round end.
+    """
+    p0 = contour[start % len(contour)]
+    turns = []
+    for s in (near_px, 3.0 * near_px):
+        q = _walk(contour, start, step, s)
+        d = math.atan2(q[1] - p0[1], q[0] - p0[0]) if step > 0 else math.atan2(p0[1] - q[1], p0[0] - q[0])
+        turns.append(_turn(dir_rad, d) if step > 0 else _turn(d, dir_rad))
+    return 1.5 * (turns[0] - turns[1] / 3.0)
+
+
 def _edge_end_kinks(contour: np.ndarray, p: Piece, cfg: EdgeConfig) -> list[tuple[np.ndarray, float, float]]:
-    """Kinks at the two ends of edge ``p``: where the outline leaves the edge's direction by at
-    least ``junction_turn_deg`` within ``corner_size_px / 2`` of arc length.
+    """Kinks at the two ends of edge ``p``: where the outline leaves the edge's direction with a
+    concentrated turn of at least ``junction_turn_deg`` (:func:`_kink_turn`, near chord
+    ``corner_size_px / 2``).
 
     Returns:
         ``(centre, direction_in_rad, direction_out_rad)`` per kink (centre = the edge's end).
@@ -406,18 +438,13 @@ def _edge_end_kinks(contour: np.ndarray, p: Piece, cfg: EdgeConfig) -> list[tupl
     out = []
     thr = math.radians(cfg.junction_turn_deg)
     look = cfg.corner_size_px / 2.0
-    n = len(contour)
     u = p.direction_rad
-    # forward end: from the edge's last contour point onwards
-    q0, q1 = contour[p.i1 % n], _walk(contour, p.i1, +1, look)
-    d_out = math.atan2(q1[1] - q0[1], q1[0] - q0[0])
-    if abs(_turn(u, d_out)) >= thr:
-        out.append((p.p1, u, d_out))
-    # backward end: the outline arriving at the edge's first contour point
-    r0, r1 = _walk(contour, p.i0, -1, look), contour[p.i0 % n]
-    d_in = math.atan2(r1[1] - r0[1], r1[0] - r0[0])
-    if abs(_turn(d_in, u)) >= thr:
-        out.append((p.p0, d_in, u))
+    t_fwd = _kink_turn(contour, p.i1, +1, u, look)
+    if abs(t_fwd) >= thr:
+        out.append((p.p1, u, u + t_fwd))
+    t_back = _kink_turn(contour, p.i0, -1, u, look)
+    if abs(t_back) >= thr:
+        out.append((p.p0, u - t_back, u))
     return out
 
 
@@ -458,7 +485,7 @@ def extract_features(mask: np.ndarray, config: EdgeConfig | None = None) -> list
     # kinks where an edge meets a curve (a lying cylinder's side meeting its elliptic end)
     for p in edges:
         for centre, d_in, d_out in _edge_end_kinks(contour, p, cfg):
-            if not any(np.hypot(c.cx - centre[0], c.cy - centre[1]) < cfg.corner_size_px for c in corners):
+            if not any(np.hypot(c.cx - centre[0], c.cy - centre[1]) < cfg.kink_merge_px for c in corners):
                 corners.append(_corner_box(centre, d_in, d_out, cfg))
     # sharp vertices inside non-edge stretches (irregular outlines)
     sharp = math.radians(cfg.sharp_turn_deg)

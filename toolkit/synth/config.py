@@ -122,11 +122,11 @@ class GraspConfig:
 class TruthConfig:
     """Edges and corners extracted from the exact silhouette polygon."""
 
-    min_edge_px: float = 12.0  # straight outline pieces at least this long are edges
+    min_edge_px: float = 16.0  # straight outline pieces at least this long are edges (= convert edges min_edge_len_px)
     sharp_corner_deg: float = 25.0  # a polygon vertex turning at least this much is a corner
     curved_corner_max_deg: float = 135.0  # a smooth bend between two edges up to this is a corner
     chord_px: float = 4.0  # tessellation of curved surfaces (chord length in the image)
-    corner_merge_px: float = 3.0  # corners closer than this are one corner
+    corner_merge_px: float = 6.0  # sharp vertices joined by a shorter side (a bevel) are one corner
 
 
 @dataclass

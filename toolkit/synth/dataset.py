@@ -461,8 +461,9 @@ CONVENTIONS = {
              "p0->p1 is the gripper's closing direction (opening width), p1->p2 the jaw",
     "mask": "pcdXXXXmask.png: uint8 255 where the pixel centre's ray hits the object, else 0",
     "edges": "straight pieces of the exact projected silhouette, image pixels",
-    "corners": "silhouette vertices turning >= truth.sharp_corner_deg (curved=false), or smooth bends "
-               "between two edges (curved=true)",
+    "corners": "silhouette vertices turning >= truth.sharp_corner_deg (curved=false; runs joined by sides "
+               "shorter than truth.corner_merge_px are one corner), or smooth bends between two edges "
+               "(curved=true)",
     "poses": "4x4 matrices; world frame: metres, z up, table top z = 0; object frame: z up, resting on z = 0",
     "z.txt": "image number, object id, category (spaces as _), scene image path",
 }

@@ -264,7 +264,7 @@ def mug(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
     rh, th = min(p["handle_radius_m"], 0.42 * h), p["handle_thickness_m"]
     body = cylinder_standing({"radius_m": r, "height_m": h}, res, rng).parts
     handle = M.torus_arc((r, 0.0, h / 2), X, (0.0, 0.0, 1.0), rh, th, -math.pi / 2, math.pi / 2,
-                         max(16, res(rh) // 2), 12)
+                         max(16, res(rh) // 2), res(th))
     grasps = [_g(0, 0, h, (math.cos(a), math.sin(a)), "body") for a in np.radians([90.0, 60.0, 120.0, 75.0])]
     return ObjectModel(body + [handle], grasps, handle=_g(r + rh, 0, h / 2, Y, "handle"),
                        height_m=h, radius_m=r + rh + th)

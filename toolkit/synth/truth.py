@@ -5,12 +5,19 @@ The silhouette is the union of the projected mesh (convex hull of the projected 
 parts flagged ``convex``, union of projected triangles otherwise), so it agrees with the ray-cast
 mask up to pixel sampling. Edges and corners are read off that polygon:
 
-* an **edge** is a straight outline piece (collinear polygon sides merged) at least
-  ``min_edge_px`` long;
-* a **sharp corner** is an outline vertex turning at least ``sharp_corner_deg``;
+* an **edge** is a straight outline piece (polygon sides turning less than 0.5 degrees from one
+  to the next merged) at least ``min_edge_px`` long; curved surfaces are tessellated finely
+  enough (``chord_px``, at least 24 segments a circle, so 15 degrees a vertex) that their facets
+  are neither edges nor corners;
+* a **sharp corner** is an outline vertex turning at least ``sharp_corner_deg``; sharp vertices
+  joined by sides shorter than ``corner_merge_px`` (a bevel) are one corner, placed where the
+  sides entering and leaving the run meet;
 * a **curved corner** is a smooth bend between two consecutive edges whose total turn lies in
   ``[sharp_corner_deg, curved_corner_max_deg]`` (a rounded rectangle's corner; a cylinder's
   round end turns ~180 degrees and is no corner). It sits at the bend's arc-length middle.
+
+:func:`nearly_straight` lists the stretches that are straight only to within half a pixel (a mug
+handle's side): evaluations count an edge predicted there as neither hit nor false alarm.
 """
 
 from __future__ import annotations
@@ -73,8 +80,7 @@ def _ring_features(xy: np.ndarray, solid_sign: float, cfg) -> tuple[list[dict], 
     edges = [{"p0": xy[k].tolist(), "p1": xy[(k + 1) % n].tolist(), "length_px": float(seg_len[k])}
              for k in straight]
     sharp = np.abs(turn) >= cfg.sharp_corner_deg
-    corners = [{"x": float(xy[k, 0]), "y": float(xy[k, 1]), "curved": False, "turn_deg": float(turn[k]),
-                "convex": bool(turn[k] * solid_sign > 0)} for k in np.flatnonzero(sharp)]
+    corners = [_sharp_corner(xy, turn, group, solid_sign) for group in _sharp_groups(sharp, seg_len, cfg.corner_merge_px)]
     for a, b in zip(straight, np.roll(straight, -1)):
         if len(straight) < 2 and a == b:
             break
@@ -90,6 +96,49 @@ def _ring_features(xy: np.ndarray, solid_sign: float, cfg) -> tuple[list[dict], 
         corners.append({"x": float(pts[k, 0]), "y": float(pts[k, 1]), "curved": True, "turn_deg": total,
                         "convex": bool(total * solid_sign > 0)})
     return edges, corners
+
+
+def _sharp_groups(sharp: np.ndarray, seg_len: np.ndarray, merge_px: float) -> list[list[int]]:
+    """Runs of sharp vertices joined by sides shorter than ``merge_px`` (a bevel: the short
+    vertical edge of a prism seen obliquely splits one corner into two vertices a few pixels
+    apart). ``sharp``: ``(n,)`` bool per vertex; ``seg_len``: ``(n,)`` length of side k -> k+1."""
+    n = len(sharp)
+    idx = np.flatnonzero(sharp)
+    if len(idx) == 0:
+        return []
+    joined = lambda k: sharp[k] and sharp[(k + 1) % n] and seg_len[k] < merge_px  # noqa: E731
+    starts = [int(k) for k in idx if not joined((k - 1) % n)]
+    if not starts:  # every sharp vertex chained to the next: one tiny polygon, one corner
+        return [[int(k) for k in idx]]
+    groups = []
+    for k in starts:
+        g = [k]
+        while joined(g[-1]) and len(g) < n:
+            g.append((g[-1] + 1) % n)
+        groups.append(g)
+    return groups
+
+
+def _sharp_corner(xy: np.ndarray, turn: np.ndarray, group: list[int], solid_sign: float) -> dict:
+    """One sharp corner from a run of vertices: where the side entering the run's first vertex
+    meets the side leaving its last one (the run's turn-weighted mean if that point is off)."""
+    n = len(xy)
+    pts = xy[group]
+    w = np.abs(turn[group])
+    centre = (pts * w[:, None]).sum(axis=0) / w.sum()
+    if len(group) > 1:
+        a0, a1 = xy[(group[0] - 1) % n], xy[group[0]]
+        b0, b1 = xy[group[-1]], xy[(group[-1] + 1) % n]
+        u, v = a1 - a0, b1 - b0
+        den = u[0] * v[1] - u[1] * v[0]
+        if abs(den) > 1e-9:
+            s = ((b0[0] - a0[0]) * v[1] - (b0[1] - a0[1]) * v[0]) / den
+            meet = a0 + s * u
+            if np.hypot(*(meet - centre)) <= np.hypot(*(pts[-1] - pts[0])):
+                centre = meet
+    total = float(np.sum(turn[group]))
+    return {"x": float(centre[0]), "y": float(centre[1]), "curved": False, "turn_deg": total,
+            "convex": bool(total * solid_sign > 0)}
 
 
 def outline_features(poly, cfg) -> tuple[list[dict], list[dict]]:
@@ -114,6 +163,33 @@ def outline_features(poly, cfg) -> tuple[list[dict], list[dict]]:
             edges += e
             corners += c
     return edges, _merge_close(corners, cfg.corner_merge_px)
+
+
+def nearly_straight(silhouette: dict, min_len_px: float, tol_px: float = 0.5) -> np.ndarray:
+    """Outline stretches that are straight to within ``tol_px`` but need not be exactly straight.
+
+    The exact truth calls a stretch an edge only when the polygon is straight (a mug handle's
+    side bowing 0.2 px over 20 px is not). At pixel resolution such a stretch cannot be told
+    from a straight one, so an evaluation treats an edge predicted on it as *difficult* (neither
+    hit nor false alarm, like PASCAL VOC's difficult objects). Found by Ramer-Douglas-Peucker
+    with ``tol_px`` on every ring: the sides of at least ``min_len_px``.
+
+    Args:
+        silhouette: ``synth.json``'s ``{"exterior": [[x, y], ...], "holes": [[[x, y], ...], ...]}``.
+
+    Returns:
+        ``(K, 2, 2)`` segment endpoints in pixels.
+    """
+    out = []
+    for ring in [silhouette["exterior"], *silhouette.get("holes", [])]:
+        xy = np.asarray(ring, float)
+        if len(xy) < 3:
+            continue
+        simple = np.asarray(shapely.simplify(shapely.LinearRing(xy), tol_px).coords)
+        for a, b in zip(simple[:-1], simple[1:]):
+            if np.hypot(*(b - a)) >= min_len_px:
+                out.append((a, b))
+    return np.asarray(out, float).reshape(-1, 2, 2)
 
 
 def _merge_close(corners: list[dict], radius_px: float) -> list[dict]:
