@@ -30,3 +30,23 @@ def test_convert_edges_on_synth_uses_background_and_maps_categories(synth_root, 
     classes = {r["class"] for r in m["scenes"].values()}
     assert "other" not in classes  # every synthetic category is in datasets/household.yaml
     assert np.all([sum(r["counts"].values()) == 1 for r in m["scenes"].values()])
+
+
+def test_bench_labels_quick(cornell_sample, monkeypatch):
+    """The bench's rows on a small held-out set and the real sample: every figure present, the
+    quality figures are shares, the difficult edges are reported apart."""
+    from argparse import Namespace
+
+    from toolkit.benchmarks.labels import run
+
+    monkeypatch.setenv("GRASPTK_SHARED_DATA", str(cornell_sample.parent))
+    rows = {r["name"]: r for r in run(Namespace(quick=True))}
+    assert {"synth_mask_iou_median", "synth_edges_precision", "synth_edges_recall", "synth_corners_precision",
+            "synth_corners_recall", "cornell_grasp_centres_in_mask", "convert_edges_scenes_per_s"} <= set(rows)
+    for name, r in rows.items():
+        assert isinstance(r["ok"], bool), name
+        if not name.startswith("convert"):
+            assert 0.0 <= r["value"] <= 1.0, (name, r["value"])
+    assert rows["synth_mask_iou_median"]["n_scenes"] == 12
+    assert "nearly straight" in rows["synth_edges_precision"]["note"]
+    assert rows["convert_edges_scenes_per_s"]["value"] > 0
