@@ -106,7 +106,10 @@ def _sharp_groups(sharp: np.ndarray, seg_len: np.ndarray, merge_px: float) -> li
     idx = np.flatnonzero(sharp)
     if len(idx) == 0:
         return []
-    joined = lambda k: sharp[k] and sharp[(k + 1) % n] and seg_len[k] < merge_px  # noqa: E731
+
+    def joined(k: int) -> bool:  # vertex k and k + 1 are one corner
+        return bool(sharp[k] and sharp[(k + 1) % n] and seg_len[k] < merge_px)
+
     starts = [int(k) for k in idx if not joined((k - 1) % n)]
     if not starts:  # every sharp vertex chained to the next: one tiny polygon, one corner
         return [[int(k) for k in idx]]
