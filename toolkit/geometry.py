@@ -54,6 +54,7 @@ __all__ = [
     "Grasp3D",
     "wrap_angle",
     "angle_diff",
+    "line_intersection",
     "rect_to_corners",
     "corners_to_rect",
     "normalised_to_pixels",
@@ -95,6 +96,16 @@ def angle_diff(a_rad, b_rad):
     """
     d = np.abs(np.mod(np.asarray(a_rad, dtype=np.float64) - b_rad + HALF_PI, math.pi) - HALF_PI)
     return float(d) if np.ndim(d) == 0 else d
+
+
+def line_intersection(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+    """Intersection ``(2,)`` of the image lines ``p + s u`` and ``q + t v`` (all ``(2,)``; unit
+    directions make the parallel test an angle test); None when nearly parallel."""
+    den = u[0] * v[1] - u[1] * v[0]
+    if abs(den) < 1e-6:
+        return None
+    s = ((q[0] - p[0]) * v[1] - (q[1] - p[1]) * v[0]) / den
+    return p + s * u
 
 
 # --------------------------------------------------------------------------------------------

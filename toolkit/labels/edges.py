@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from toolkit.geometry import OrientedBox, wrap_angle
+from toolkit.geometry import OrientedBox, line_intersection, wrap_angle
 
 __all__ = ["EdgeConfig", "FEATURE_CLASS_NAMES", "extract_features", "outline", "Piece"]
 
@@ -337,15 +337,6 @@ def _edge_flags(contour: np.ndarray, pieces: list[Piece], cfg: EdgeConfig) -> li
             for k, f in enumerate(flags)]
 
 
-def _line_intersection(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-    """Intersection of lines ``p + s u`` and ``q + t v`` (None when nearly parallel)."""
-    den = u[0] * v[1] - u[1] * v[0]
-    if abs(den) < 1e-6:
-        return None
-    s = ((q[0] - p[0]) * v[1] - (q[1] - p[1]) * v[0]) / den
-    return p + s * u
-
-
 def _unit(a_rad: float) -> np.ndarray:
     return np.array([math.cos(a_rad), math.sin(a_rad)])
 
@@ -382,7 +373,7 @@ def _corner_between(contour: np.ndarray, a: Piece, b: Piece, cfg: EdgeConfig) ->
     span = _span_length(contour, j0, j1)
     if span > cfg.max_corner_span_px:
         return None
-    meet = _line_intersection(a.p1, _unit(a.direction_rad), b.p0, _unit(b.direction_rad))
+    meet = line_intersection(a.p1, _unit(a.direction_rad), b.p0, _unit(b.direction_rad))
     near = cfg.corner_size_px / 2.0
     if span <= near and meet is not None and max(np.hypot(*(meet - contour[j0 % n])),
                                                  np.hypot(*(meet - contour[j1 % n]))) <= near:
@@ -396,17 +387,21 @@ def _corner_between(contour: np.ndarray, a: Piece, b: Piece, cfg: EdgeConfig) ->
     return _corner_box(centre, a.direction_rad, b.direction_rad, cfg)
 
 
-def _walk(contour: np.ndarray, start: int, step: int, length_px: float) -> np.ndarray:
-    """The contour point about ``length_px`` of arc length from index ``start`` (``step`` +-1)."""
+def _walk(contour: np.ndarray, start: int, step: int, lengths_px) -> list[np.ndarray]:
+    """The contour points about each of ``lengths_px`` (ascending) of arc length from index
+    ``start`` (``step`` +-1), in one pass."""
     n = len(contour)
     acc, i = 0.0, start
+    out: list[np.ndarray] = []
     for _ in range(n - 1):
         j = i + step
         acc += float(np.hypot(*(contour[j % n] - contour[i % n])))
         i = j
-        if acc >= length_px:
-            break
-    return contour[i % n]
+        while len(out) < len(lengths_px) and acc >= lengths_px[len(out)]:
+            out.append(contour[i % n])
+        if len(out) == len(lengths_px):
+            return out
+    return out + [contour[i % n]] * (len(lengths_px) - len(out))
 
 
 def _kink_turn(contour: np.ndarray, start: int, step: int, dir_rad: float, near_px: float) -> float:
@@ -420,8 +415,7 @@ def _kink_turn(contour: np.ndarray, start: int, step: int, dir_rad: float, near_
     """
     p0 = contour[start % len(contour)]
     turns = []
-    for s in (near_px, 3.0 * near_px):
-        q = _walk(contour, start, step, s)
+    for q in _walk(contour, start, step, (near_px, 3.0 * near_px)):
         d = math.atan2(q[1] - p0[1], q[0] - p0[0]) if step > 0 else math.atan2(p0[1] - q[1], p0[0] - q[0])
         turns.append(_turn(dir_rad, d) if step > 0 else _turn(d, dir_rad))
     return 1.5 * (turns[0] - turns[1] / 3.0)
@@ -497,7 +491,7 @@ def extract_features(mask: np.ndarray, config: EdgeConfig | None = None) -> list
         if min(a.length_px, b.length_px) < cfg.min_edge_len_px / 2.0:
             continue
         if abs(_turn(a.direction_rad, b.direction_rad)) >= sharp:
-            centre = _line_intersection(a.p1, _unit(a.direction_rad), b.p0, _unit(b.direction_rad))
+            centre = line_intersection(a.p1, _unit(a.direction_rad), b.p0, _unit(b.direction_rad))
             if centre is None:
                 continue
             if any(np.hypot(c.cx - centre[0], c.cy - centre[1]) < cfg.corner_size_px / 2 for c in corners):

@@ -27,7 +27,7 @@ import math
 import numpy as np
 import shapely
 
-from toolkit.geometry import Grasp2D
+from toolkit.geometry import Grasp2D, line_intersection
 from toolkit.synth.render import Camera
 from toolkit.synth.shapes import GraspCandidate, ObjectModel
 
@@ -133,12 +133,9 @@ def _sharp_corner(xy: np.ndarray, turn: np.ndarray, group: list[int], solid_sign
         a0, a1 = xy[(group[0] - 1) % n], xy[group[0]]
         b0, b1 = xy[group[-1]], xy[(group[-1] + 1) % n]
         u, v = a1 - a0, b1 - b0
-        den = u[0] * v[1] - u[1] * v[0]
-        if abs(den) > 1e-9:
-            s = ((b0[0] - a0[0]) * v[1] - (b0[1] - a0[1]) * v[0]) / den
-            meet = a0 + s * u
-            if np.hypot(*(meet - centre)) <= np.hypot(*(pts[-1] - pts[0])):
-                centre = meet
+        meet = line_intersection(a0, u / np.linalg.norm(u), b0, v / np.linalg.norm(v))
+        if meet is not None and np.hypot(*(meet - centre)) <= np.hypot(*(pts[-1] - pts[0])):
+            centre = meet
     total = float(np.sum(turn[group]))
     return {"x": float(centre[0]), "y": float(centre[1]), "curved": False, "turn_deg": total,
             "convex": bool(total * solid_sign > 0)}
