@@ -51,9 +51,8 @@ SYNTH_SEED = 7
 @pytest.fixture(scope="session")
 def synth_root(tmp_path_factory) -> Path:
     """A seeded synthetic set (``SYNTH_SCENES`` scenes, seed ``SYNTH_SEED``), made once per session."""
-    synth = pytest.importorskip("toolkit.synth", reason="synthetic generator not available")
-    if not hasattr(synth, "generate_dataset"):
-        pytest.skip("toolkit.synth.generate_dataset not available")
+    from toolkit import synth
+
     out = tmp_path_factory.mktemp("synth") / "cornell"
     synth.generate_dataset(out, n_scenes=SYNTH_SCENES, seed=SYNTH_SEED)
     return out

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from toolkit.cli import main
-from toolkit.commands.compare import compare_verdicts, mcnemar_exact
+from toolkit.compare import compare_verdicts, mcnemar_exact
 
 
 def test_mcnemar_hand_computed():

@@ -508,7 +508,7 @@ def test_bad_z_txt_line_is_a_problem_not_a_crash(tmp_path):
 
 def test_synthetic_set_reads_cleanly(request):
     """The synthetic generator's output is a valid Cornell layout for the reader."""
-    synth = pytest.importorskip("toolkit.synth")
+    import toolkit.synth as synth
     if not hasattr(synth, "generate_dataset"):
         pytest.skip("toolkit.synth.generate_dataset not available yet")
     ds = CornellDataset(request.getfixturevalue("synth_root"))

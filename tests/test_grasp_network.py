@@ -139,7 +139,7 @@ def test_targets_decode_back_to_the_rectangle(x, y, angle_deg, w, h):
 def test_crop_window_matches_the_metric_crop():
     corners = rect_to_corners(600.0, 50.0, 0.3, 40.0, 20.0)[None]
     win = crop_window(corners.reshape(-1, 2).mean(axis=0), (480, 640), 224, 224)
-    origin = crop_origin(corners, MetricConfig(protocol="crop"))
+    origin = crop_origin(corners, MetricConfig(protocol="crop"), (640, 480))
     assert origin.tolist() == [416.0, 0.0]  # clamped: 640 - 224, and 0
     np.testing.assert_allclose(win.to_input(origin), [0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(win.to_original([224.0, 224.0]), origin + 224.0, atol=1e-9)

@@ -88,15 +88,58 @@ def test_raster_mode_and_exact_mode_can_differ_on_a_boundary_case():
 
 def test_crop_protocol_window_and_discarding():
     cfg = MetricConfig(protocol="crop")
-    np.testing.assert_allclose(crop_origin(GT["a"], cfg), [0, 0])  # clamped at the image corner
+    vga = (640, 480)
+    np.testing.assert_allclose(crop_origin(GT["a"], cfg, vga), [0, 0])  # clamped at the image corner
     gt = {"a": rect_to_corners(320, 240, 0, 40, 20)[None]}
-    np.testing.assert_allclose(crop_origin(gt["a"], cfg), [208, 128])
+    np.testing.assert_allclose(crop_origin(gt["a"], cfg, vga), [208, 128])
     far = Grasp2D(600, 20, 0, 40, 20, score=1.0)  # outside the window: discarded
     near = Grasp2D(320, 240, 0, 40, 20, score=0.5)
-    assert evaluate({"a": [far, near]}, gt, cfg).verdicts["a"].success
+    sizes = {"a": vga}
+    assert evaluate({"a": [far, near]}, gt, cfg, image_sizes_wh=sizes).verdicts["a"].success
     assert not evaluate({"a": [far, near]}, gt).verdicts["a"].success  # full image: far is top-1
-    only_far = evaluate({"a": [far]}, gt, cfg).verdicts["a"]
+    only_far = evaluate({"a": [far]}, gt, cfg, image_sizes_wh=sizes).verdicts["a"]
     assert only_far.reason == "no prediction inside the crop window"
+    with pytest.raises(ValueError, match="image size"):
+        evaluate({"a": [near]}, gt, cfg)  # the crop protocol never guesses the image size
+
+
+def test_crop_window_is_clamped_inside_each_image_by_its_own_size():
+    """A ground truth near the right edge of a 1280 x 960 image: the window's left edge is
+    1280 - 224 there, but 640 - 224 had the size been assumed to be Cornell's."""
+    cfg = MetricConfig(protocol="crop")
+    gt = {"big": rect_to_corners(1250, 900, 0, 40, 20)[None], "vga": rect_to_corners(630, 470, 0, 40, 20)[None]}
+    np.testing.assert_allclose(crop_origin(gt["big"], cfg, (1280, 960)), [1056, 736])
+    np.testing.assert_allclose(crop_origin(gt["vga"], cfg, (640, 480)), [416, 256])
+    # a prediction 80 px left of the truth is inside the big image's window only with its own size
+    pred = {"big": [Grasp2D(1250, 900, 0, 40, 20)]}
+    sizes = {"big": (1280, 960), "vga": (640, 480)}
+    res = evaluate({**pred, "vga": [Grasp2D(630, 470, 0, 40, 20)]}, gt, cfg, image_sizes_wh=sizes)
+    assert res.verdicts["big"].success and res.verdicts["vga"].success
+    wrong = evaluate(pred, {"big": gt["big"]}, cfg, image_sizes_wh={"big": (640, 480)})
+    assert not wrong.verdicts["big"].success  # with the wrong size the window misses the grasp
+
+
+def test_threshold_curves_from_one_pass_equal_rescoring_at_each_threshold():
+    from dataclasses import replace
+
+    from toolkit.metrics import threshold_curves
+
+    rng = np.random.default_rng(3)
+    gt, preds = {}, {}
+    for k in range(60):
+        c = rng.uniform(100, 500, 2)
+        gt[f"i{k}"] = rect_to_corners(c[0], c[1], rng.uniform(-1.5, 1.5), 50, 20)[None]
+        preds[f"i{k}"] = [Grasp2D(c[0] + rng.normal(0, 12), c[1] + rng.normal(0, 12), rng.uniform(-1.5, 1.5),
+                                  rng.uniform(30, 70), 20)]
+    for mode in ("exact", "raster"):
+        cfg = MetricConfig(iou_mode=mode)
+        curves = threshold_curves(evaluate(preds, gt, cfg, keep_pairs=True))
+        for t, acc in curves["iou"]:
+            assert acc == evaluate(preds, gt, replace(cfg, iou_threshold=t)).accuracy
+        for a, acc in curves["angle_deg"]:
+            assert acc == evaluate(preds, gt, replace(cfg, angle_threshold_deg=a)).accuracy
+    with pytest.raises(ValueError, match="keep_pairs"):
+        threshold_curves(evaluate(preds, gt))
 
 
 def test_accepts_grasp_array_and_thresholds_configurable():

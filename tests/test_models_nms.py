@@ -206,7 +206,6 @@ def test_infer_task():
 
 
 def test_boxes_to_grasps_uses_the_label_rule():
-    pytest.importorskip("toolkit.labels.grasps")
     long_box = OrientedBox(50, 40, 30, 10, 0.0, class_id=0, score=0.9)   # closing along the long side
     short_box = OrientedBox(50, 40, 30, 10, 0.0, class_id=1, score=0.8)  # closing along the short side
     g0, g1 = boxes_to_grasps("grasp", [long_box, short_box])

@@ -60,7 +60,7 @@ def test_plan_writes_predictions_config_and_overlays(tiny_root, tmp_path, planne
 
 
 def test_plan_scores_with_the_cornell_metric(tiny_root, tmp_path):
-    metrics = pytest.importorskip("toolkit.metrics")
+    import toolkit.metrics as metrics
     from toolkit.cornell import CornellDataset
     from toolkit.predictions import read_predictions
 
@@ -147,7 +147,6 @@ def test_workers_and_split_kind(tiny_root, tmp_path):
 
 
 def test_bench_timing_rows_on_drawn_masks():
-    pytest.importorskip("toolkit.labels.edges")
     from toolkit.benchmarks import planners as bench
 
     rows = bench._timing_rows(bench._inputs(None, 3), repeat=1)

@@ -310,7 +310,6 @@ def test_model_source_uses_the_loaded_predictor(monkeypatch):
 
 
 def test_labeller_source_on_a_drawn_box():
-    pytest.importorskip("toolkit.labels.edges")
     mask = poly_mask(box_points(320, 240, 140, 40))
     feats = detect_features("labeller", mask, None)
     assert any(f.class_name == "edge" for f in feats)

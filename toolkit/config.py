@@ -5,12 +5,20 @@ overrides. Precedence, lowest first: the dataclass defaults, the YAML file, expl
 flags, ``--set``. Values given to ``--set`` are parsed as YAML scalars (``--set seed=3`` is an int,
 ``--set iou=raster`` a string, ``--set thresholds=[0.1,0.2]`` a list). Unknown keys are an error
 naming the key and the valid ones, so a typo never silently does nothing.
+
+Default configs ship inside the package (``toolkit/configs/``, read with :mod:`importlib.resources`;
+the checkout's top-level ``configs/`` links to it), so an installed wheel run from any folder finds
+them. Every command builds its config through :func:`build` (or :func:`resolve`, its argparse
+form): the packaged default named for the command, replaced as a whole by the user's ``--config``
+file when one is given, then flags, then ``--set``. A ``--config`` file that does not exist, is a
+folder or is not a YAML mapping is a :class:`UserError` (exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.resources
 import types
 import typing
 from pathlib import Path
@@ -23,13 +31,52 @@ from toolkit.errors import UserError
 T = TypeVar("T")
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping; an unreadable or non-mapping file is a UserError naming it."""
-    p = Path(path)
+def packaged_config_dir():
+    """The folder of configs shipped with the package (a :mod:`importlib.resources` Traversable)."""
+    return importlib.resources.files("toolkit") / "configs"
+
+
+def packaged_config_names() -> list[str]:
+    """Names of every shipped config, e.g. ``["convert/edges", ..., "plan/features", "synth"]``."""
+    names: list[str] = []
+
+    def walk(node, prefix: str) -> None:
+        for child in node.iterdir():
+            if child.is_dir():
+                walk(child, f"{prefix}{child.name}/")
+            elif child.name.endswith(".yaml"):
+                names.append(prefix + child.name[: -len(".yaml")])
+
+    walk(packaged_config_dir(), "")
+    return sorted(names)
+
+
+def packaged_config(name: str):
+    """The shipped config ``name`` (``"plan/features"``, ``"convert/edges"``, ``"synth"``).
+
+    Raises:
+        UserError: no shipped config has that name (the valid names are listed).
+    """
+    node = packaged_config_dir().joinpath(*f"{name}.yaml".split("/"))
+    if not node.is_file():
+        raise UserError(f"no shipped config {name!r}; shipped: {', '.join(packaged_config_names())}")
+    return node
+
+
+def load_yaml(path) -> dict[str, Any]:
+    """Read a YAML mapping from a path or a packaged resource; an unreadable or non-mapping file
+    is a UserError naming it."""
+    p = path if hasattr(path, "read_text") and not isinstance(path, str) else Path(path)
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UserError(f"{p}: config file not found") from None
+    except IsADirectoryError:
+        raise UserError(f"{p}: is a folder, not a config file") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not UTF-8 text") from None
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read ({exc.strerror or exc})") from None
     except yaml.YAMLError as exc:
         raise UserError(f"{p}: not valid YAML: {str(exc).splitlines()[0]}") from None
     if data is None:
@@ -169,15 +216,68 @@ def add_config_args(parser: argparse.ArgumentParser) -> None:
                         help="override one config value (repeatable), e.g. --set thresholds.iou=0.3")
 
 
-def resolve(cls: type[T], args: argparse.Namespace, cli_fields: dict[str, Any] | None = None) -> T:
-    """Defaults < ``--config`` < explicitly given CLI flags (``cli_fields``, None = not given) < ``--set``."""
-    data: dict[str, Any] = load_yaml(args.config) if getattr(args, "config", None) else {}
-    for key, value in (cli_fields or {}).items():
+def config_data(config_file: str | Path | None = None, default: str | None = None,
+                section: str | None = None, sections_only: bool = False) -> tuple[dict[str, Any], str]:
+    """The YAML mapping a command starts from, and where it came from (for error messages).
+
+    Args:
+        config_file: the user's ``--config`` file; it must exist (None = not given).
+        default: the shipped config used when no file is given (``"plan/features"``), or None.
+        section: when the user's file has this top-level key holding a mapping, only that
+            mapping is used (one file can hold a section per planner for ``eval --planner``).
+        sections_only: the file is read only for its ``section``; without one, ``default``
+            applies (a file of sections for several planners).
+
+    Returns:
+        ``(data, where)``: ``where`` is the file's path or ``"<name> (shipped default)"``.
+    """
+    if config_file:
+        data = load_yaml(config_file)
+        if section and isinstance(data.get(section), dict):
+            return data[section], f"{config_file} [{section}]"
+        if not sections_only:
+            return data, str(config_file)
+    if default:
+        return load_yaml(packaged_config(default)), f"{default} (shipped default)"
+    return {}, "options"
+
+
+def _set_path(data: dict[str, Any], key: str, value: Any) -> None:
+    node = data
+    parts = key.split(".")
+    for k in parts[:-1]:
+        nxt = node.get(k)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            node[k] = nxt
+        node = nxt
+    node[parts[-1]] = value
+
+
+def build(cls: type[T], *, default: str | None = None, config_file: str | Path | None = None,
+          values: dict[str, Any] | None = None, overrides: list[str] | tuple[str, ...] | None = None,
+          section: str | None = None, sections_only: bool = False) -> T:
+    """The one config path: dataclass defaults < shipped ``default`` or the user's
+    ``config_file`` < ``values`` (explicit flags; dotted keys, None = not given) < ``overrides``
+    (``--set key.sub=value`` strings). ``section``, ``sections_only``: see :func:`config_data`.
+
+    Raises:
+        UserError: a missing/unreadable file, unknown keys or wrong types, naming the source
+            (the file, or ``--set`` for an override).
+    """
+    data, where = config_data(config_file, default, section, sections_only)
+    for key, value in (values or {}).items():
         if value is not None:
-            node = data
-            parts = key.split(".")
-            for k in parts[:-1]:
-                node = node.setdefault(k, {})
-            node[parts[-1]] = value
-    data = apply_overrides(data, getattr(args, "overrides", None))
-    return from_dict(cls, data, where=str(getattr(args, "config", None) or "options"))
+            _set_path(data, key, value)
+    if overrides:
+        data = apply_overrides(data, list(overrides))
+        where = f"{where} or --set" if config_file else "--set"
+    return from_dict(cls, data, where=where)
+
+
+def resolve(cls: type[T], args: argparse.Namespace, cli_fields: dict[str, Any] | None = None,
+            default: str | None = None) -> T:
+    """:func:`build` from parsed arguments: ``args.config`` (``--config``) and ``args.overrides``
+    (``--set``); ``cli_fields`` are the explicitly given flags (None = not given)."""
+    return build(cls, default=default, config_file=getattr(args, "config", None), values=cli_fields,
+                 overrides=getattr(args, "overrides", None))

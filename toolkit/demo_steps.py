@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
-TRAIN_CONFIGS = REPO / "configs" / "train"
+#: the shipped training configs (``toolkit/configs/train``)
+TRAIN_CONFIGS = Path(__file__).resolve().parent / "configs" / "train"
 
 #: (dataset kind, training config, planner that uses the model, how it uses it)
 MODELS = (

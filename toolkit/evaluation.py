@@ -29,8 +29,6 @@ from toolkit.io import atomic_write_json, atomic_write_text
 from toolkit.metrics import MetricConfig, evaluate
 from toolkit.predictions import record_line, write_predictions
 
-REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "plan"
-
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -156,35 +154,35 @@ def object_breakdown(verdicts: dict[str, Any], objects: dict[str, Any] | None) -
 def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: Sequence[int], out_dir: str | Path,
                       protocols: Sequence[str] = ("full",), iou_modes: Sequence[str] = ("exact",),
                       overrides: Sequence[str] = (), workers: int = 1, progress: bool = True,
-                      part: str = "test", top_k: int = 1, metric_overrides: dict | None = None) -> dict[str, Any]:
+                      part: str = "test", top_k: int = 1, metric_overrides: dict | None = None,
+                      config_file: str | None = None, configs: dict | None = None) -> dict[str, Any]:
     """Plan and score ``specs`` on ``folds`` of ``split``; write predictions, metrics.json,
-    summary.md and report.html under ``out_dir``; return the metrics dict."""
-    from toolkit.cornell import CornellDataset
-    from toolkit.planners.run import plan_scenes, planner_config
+    summary.md and report.html under ``out_dir``; return the metrics dict.
+
+    Each run's planner config comes from :func:`toolkit.planners.run.planner_config`, as for
+    ``grasptk plan``: the ``<planner>:`` section of ``config_file`` or else the shipped default
+    (a file without sections is one planner's flat config, as ``plan --config`` takes; it
+    needs exactly one planner),
+    the run's source, then ``overrides`` (``--set``; ``<planner>.key=v`` for one planner only) and
+    the run's own extras (:func:`resolve_run_configs`; ``configs`` passes them pre-resolved).
+    A config error is a UserError (exit 2) raised before anything is planned; a run whose model
+    file is missing is skipped with the reason."""
+    from toolkit.data import open_dataset
+    from toolkit.planners.run import plan_scenes
 
     root = Path(root)
     out = Path(out_dir)
-    ds = CornellDataset(root)
-    gt_cache: dict[str, np.ndarray] = {}
-
-    def gt(i):
-        if i not in gt_cache:
-            gt_cache[i] = ds.scene(i).positive_corners()
-        return gt_cache[i]
+    ds = open_dataset(root)
+    truth = SceneTruth(ds)
+    gt = truth.corners
 
     combos = [(p, m) for p in protocols for m in iou_modes]
+    if configs is None:
+        configs = resolve_run_configs(specs, config_file, overrides)
     runs_json, skipped, run_results = [], [], []
     for spec in specs:
+        cfg = configs[spec]
         reason = _missing_model(spec.source)
-        cfg = None
-        if reason is None:
-            try:
-                cfg_file = REPO_CONFIGS / f"{spec.planner}.yaml"
-                values = {"source": spec.source} if spec.source else {}
-                cfg = planner_config(spec.planner, str(cfg_file) if cfg_file.exists() else None,
-                                     list(overrides) + list(spec.extra), values)
-            except UserError as exc:
-                reason = str(exc)
         if reason is not None:
             skipped.append({"run": spec.label, "planner": spec.planner, "source": spec.source, "reason": reason})
             continue
@@ -202,21 +200,111 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
             write_predictions(pred_path, lines)
             rr.folds[k] = {"ids": ids, "plans": plans, "wall_s": wall, "predictions_file": str(pred_path)}
         run_results.append(rr)
-        runs_json.append(_score_run(rr, combos, gt, ds.objects, top_k, metric_overrides or {}))
+        runs_json.append(_score_run(rr, combos, truth, ds.objects, top_k, metric_overrides or {}))
     metrics = _assemble(runs_json, skipped, root, split, folds, part, combos)
     atomic_write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "summary.md", summary_markdown(metrics))
     from toolkit.report import write_evaluation_report
 
-    write_evaluation_report(out, metrics, run_results, gt, lambda i: ds.scene(i).rgb())
+    write_evaluation_report(out, metrics, [_report_run(rr, combos[0], truth, top_k) for rr in run_results],
+                            gt, lambda i: ds.scene(i).rgb())
     return metrics
+
+
+def resolve_run_configs(specs: Sequence[RunSpec], config_file: str | None = None,
+                        overrides: Sequence[str] = ()) -> dict[RunSpec, Any]:
+    """Each run's planner config (see :func:`evaluate_planners`), all resolved up front.
+
+    Raises:
+        UserError: a missing or bad config file, an unknown key or a wrong value, naming the run.
+    """
+    from toolkit.planners.run import overrides_for, planner_config
+
+    names = sorted({s.planner for s in specs})
+    sections_only = _config_has_sections(config_file, names)
+    out = {}
+    for spec in specs:
+        values = {"source": spec.source} if spec.source else {}
+        mine = overrides_for(spec.planner, names, overrides)
+        try:
+            out[spec] = planner_config(spec.planner, config_file, mine + list(spec.extra), values,
+                                       sections_only=sections_only)
+        except UserError as exc:
+            hint = (" (with several planners, prefix a --set key with the planner's name: "
+                    f"--set {spec.planner}.KEY=VALUE)") if len(names) > 1 and mine else ""
+            raise UserError(f"{spec.label}: {exc}{hint}") from None
+    return out
+
+
+def _config_has_sections(config_file: str | None, planners: Sequence[str]) -> bool:
+    """Whether ``config_file`` holds per-planner sections (``features: {...}``); a flat file is
+    only valid with one planner.
+
+    Raises:
+        UserError: a flat file given for several planners, or an unreadable file.
+    """
+    if not config_file:
+        return False
+    from toolkit.config import load_yaml
+    from toolkit.planners import PLANNERS
+
+    data = load_yaml(config_file)
+    sections = [k for k in data if k in PLANNERS]
+    if sections:
+        flat = sorted(k for k in data if k not in PLANNERS)
+        if flat:
+            raise UserError(f"{config_file}: mixes planner sections ({', '.join(sections)}) with "
+                            f"other keys ({', '.join(map(str, flat))})")
+        return True
+    if len(planners) > 1 and data:
+        raise UserError(f"{config_file}: with several planners the config needs one section per "
+                        f"planner ({', '.join(f'{p}: {{...}}' for p in planners)})")
+    return False
 
 
 def _metric_config(protocol: str, iou_mode: str, top_k: int, extra: dict) -> MetricConfig:
     return MetricConfig(protocol=protocol, iou_mode=iou_mode, top_k=top_k, **extra)
 
 
-def _score_run(rr: RunResult, combos, gt, objects, top_k: int, metric_extra: dict) -> dict[str, Any]:
+class SceneTruth:
+    """Ground-truth corners and image sizes of a dataset's scenes, each read once."""
+
+    def __init__(self, dataset) -> None:
+        self.dataset = dataset
+        self._corners: dict[str, np.ndarray] = {}
+        self._sizes: dict[str, tuple[int, int]] = {}
+
+    def corners(self, image_id: str) -> np.ndarray:
+        """``(N, 4, 2)`` positive corners of one scene."""
+        if image_id not in self._corners:
+            self._corners[image_id] = self.dataset.scene(image_id).positive_corners()
+        return self._corners[image_id]
+
+    def sizes(self, ids: Sequence[str]) -> dict[str, tuple[int, int]]:
+        """``{id: (width, height)}`` px (the crop protocol clamps its window inside each image)."""
+        for i in ids:
+            if i not in self._sizes:
+                self._sizes[i] = self.dataset.scene(i).image_size_wh
+        return {i: self._sizes[i] for i in ids}
+
+    def score(self, predictions, ids: Sequence[str], config: MetricConfig, keep_pairs: bool = False):
+        """:func:`toolkit.metrics.evaluate` on ``ids`` with this dataset's truth and image sizes."""
+        sizes = self.sizes(ids) if config.protocol == "crop" else None
+        return evaluate(predictions, {i: self.corners(i) for i in ids}, config, image_ids=list(ids),
+                        image_sizes_wh=sizes, keep_pairs=keep_pairs)
+
+
+def _report_run(rr: RunResult, combo: tuple[str, str], truth: SceneTruth, top_k: int):
+    """A run's folds pooled and scored in the first protocol/IoU mode, for the report."""
+    from toolkit.report import ScoredRun
+
+    plans = {i: r for f in rr.folds.values() for i, r in f["plans"].items()}
+    preds = predictions_of(plans)
+    result = truth.score(preds, list(plans), _metric_config(combo[0], combo[1], top_k, {}), keep_pairs=True)
+    return ScoredRun(rr.spec.label, result, preds, {i: r.reason for i, r in plans.items() if r.reason})
+
+
+def _score_run(rr: RunResult, combos, truth: SceneTruth, objects, top_k: int, metric_extra: dict) -> dict[str, Any]:
     spec = rr.spec
     run: dict[str, Any] = {"run": spec.label, "planner": spec.planner, "source": spec.source, "modes": {}}
     all_plans = {i: r for f in rr.folds.values() for i, r in f["plans"].items()}
@@ -224,7 +312,7 @@ def _score_run(rr: RunResult, combos, gt, objects, top_k: int, metric_extra: dic
         cfg = _metric_config(protocol, iou_mode, top_k, metric_extra)
         per_fold, pooled_verdicts = {}, {}
         for k, f in rr.folds.items():
-            res = evaluate(predictions_of(f["plans"]), {i: gt(i) for i in f["ids"]}, cfg, image_ids=f["ids"])
+            res = truth.score(predictions_of(f["plans"]), f["ids"], cfg)
             per_fold[str(k)] = {"accuracy": res.accuracy, "n_images": res.n_images, "n_success": res.n_success,
                                 f"accuracy_top{top_k}": res.accuracy_top_k, "per_image": res.to_json()["per_image"],
                                 "missing_predictions": res.missing_predictions,
@@ -296,12 +384,55 @@ def summary_markdown(metrics: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def score_predictions_file(predictions_path: str | Path, root: str | Path, out_dir: str | Path, config: MetricConfig,
+                           split: str | None = None, fold: int = 0, part: str = "test",
+                           options: dict | None = None):
+    """``grasptk eval --predictions``: score a predictions file against a dataset (all its scenes,
+    or one part of a split fold), write ``metrics.json`` and ``report.html`` into ``out_dir``.
+
+    Returns:
+        The :class:`toolkit.metrics.MetricsResult`.
+
+    Raises:
+        UserError: a bad predictions file (naming its line), an empty selection.
+    """
+    from toolkit.cornell.splits import select_ids
+    from toolkit.data import open_dataset
+    from toolkit.predictions import read_predictions
+    from toolkit.report import ScoredRun, write_scoring_report
+
+    dataset = open_dataset(root)
+    predictions = read_predictions(predictions_path, known_ids=dataset.ids)
+    ids = select_ids(dataset, split, fold, part)
+    if not ids:
+        raise UserError(f"{split}: fold {fold} part {part!r} is empty")
+    truth = SceneTruth(dataset)
+    result = truth.score(predictions, ids, config, keep_pairs=True)
+    out = Path(out_dir)
+    metrics = result.to_json()
+    metrics.update({
+        "predictions": str(Path(predictions_path).resolve()), "cornell": str(Path(root).resolve()),
+        "layout": dataset.layout, "split": split, "fold": fold if split else None,
+        "part": part if split else "all", "ignored_predictions": sorted(set(predictions) - set(ids)),
+        "options": options or {}, "toolkit_version": __version__,
+    })
+    atomic_write_json(out / "metrics.json", metrics)
+    where = f"split {split} fold {fold} {part}" if split else "all scenes"
+    facts = {"predictions": str(predictions_path), "dataset": f"{root} ({dataset.layout} layout)",
+             "images": f"{result.n_images} scored ({where})",
+             "metric": f"IoU > {config.iou_threshold} ({config.iou_mode}), angle <= {config.angle_threshold_deg} deg, "
+                       f"protocol {config.protocol}"}
+    write_scoring_report(out, ScoredRun(Path(predictions_path).stem, result, predictions), truth.corners,
+                         lambda i: dataset.scene(i).rgb(), facts)
+    return result
+
+
 def rescore_predictions_file(path: str | Path, root: str | Path, ids: Sequence[str], config: MetricConfig) -> dict[str, bool]:
     """Re-score a saved predictions file (used to check metrics.json against its inputs)."""
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
     from toolkit.predictions import read_predictions
 
-    ds = CornellDataset(root)
+    ds = open_dataset(root)
     preds = read_predictions(path, known_ids=ds.ids)
-    res = evaluate(preds, {i: ds.scene(i).positive_corners() for i in ids}, config, image_ids=ids)
+    res = SceneTruth(ds).score(preds, ids, config)
     return {k: v.success for k, v in res.verdicts.items()}

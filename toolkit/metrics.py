@@ -37,7 +37,6 @@ from toolkit.geometry import Grasp2D, GraspArray, angle_diff, corners_to_rect, i
 
 IOU_MODES = ("exact", "raster")
 PROTOCOLS = ("full", "crop")
-IMAGE_W, IMAGE_H = 640, 480
 
 
 @dataclass(frozen=True)
@@ -50,8 +49,9 @@ class MetricConfig:
     top_k: int = 1
     protocol: str = "full"
     crop_size_px: int = 224
-    image_width_px: int = IMAGE_W
-    image_height_px: int = IMAGE_H
+    #: image size for the crop protocol's clamping when :func:`evaluate` gets no per-image sizes
+    image_width_px: int | None = None
+    image_height_px: int | None = None
 
     def __post_init__(self) -> None:
         if self.iou_mode not in IOU_MODES:
@@ -64,6 +64,12 @@ class MetricConfig:
             raise ValueError(f"iou_threshold must be in [0, 1), got {self.iou_threshold}")
         if not 0.0 <= self.angle_threshold_deg <= 90.0:
             raise ValueError(f"angle_threshold_deg must be in [0, 90], got {self.angle_threshold_deg}")
+        if self.crop_size_px < 1:
+            raise ValueError(f"crop_size_px must be >= 1, got {self.crop_size_px}")
+        for name in ("image_width_px", "image_height_px"):
+            v = getattr(self, name)
+            if v is not None and v < 1:
+                raise ValueError(f"{name} must be >= 1, got {v}")
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,9 @@ class MetricsResult:
     verdicts: dict[str, ImageVerdict]
     missing_predictions: list[str] = field(default_factory=list)
     no_ground_truth: list[str] = field(default_factory=list)
+    #: with ``evaluate(..., keep_pairs=True)``: the top-1 prediction's pairs with every ground
+    #: truth of its image, ``{"image": (P,) index into verdicts' order, "iou": (P,), "angle_diff_rad": (P,)}``
+    pairs: dict | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_images(self) -> int:
@@ -131,19 +140,37 @@ def _as_grasp_array(preds) -> GraspArray:
     return GraspArray.from_grasps(list(preds))
 
 
-def crop_origins(centres_xy: np.ndarray, config: MetricConfig) -> np.ndarray:
+def crop_origins(centres_xy: np.ndarray, config: MetricConfig, sizes_wh: np.ndarray | None = None) -> np.ndarray:
     """Top-left ``(x, y)`` of reference crop windows centred on ``(N, 2)`` points, clamped inside
-    the image (GG-CNN/GR-ConvNet crop convention). Returns ``(N, 2)``."""
+    the image (GG-CNN/GR-ConvNet crop convention).
+
+    Args:
+        centres_xy: ``(N, 2)`` window centres.
+        config: the crop size, and the image size when ``sizes_wh`` is None.
+        sizes_wh: ``(N, 2)`` or ``(2,)`` image ``(width, height)`` per window.
+
+    Returns:
+        ``(N, 2)`` origins.
+
+    Raises:
+        ValueError: no image size given (neither ``sizes_wh`` nor the config's).
+    """
     c = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+    if sizes_wh is None:
+        if config.image_width_px is None or config.image_height_px is None:
+            raise ValueError("the crop protocol needs the image size (per image, or in the MetricConfig)")
+        sizes_wh = (config.image_width_px, config.image_height_px)
+    wh = np.broadcast_to(np.asarray(sizes_wh, dtype=np.float64).reshape(-1, 2), c.shape)
     half = config.crop_size_px // 2
-    x0 = np.clip(np.round(c[:, 0]) - half, 0, max(config.image_width_px - config.crop_size_px, 0))
-    y0 = np.clip(np.round(c[:, 1]) - half, 0, max(config.image_height_px - config.crop_size_px, 0))
+    x0 = np.clip(np.round(c[:, 0]) - half, 0, np.maximum(wh[:, 0] - config.crop_size_px, 0))
+    y0 = np.clip(np.round(c[:, 1]) - half, 0, np.maximum(wh[:, 1] - config.crop_size_px, 0))
     return np.column_stack([x0, y0])
 
 
-def crop_origin(gt_corners: np.ndarray, config: MetricConfig) -> np.ndarray:
+def crop_origin(gt_corners: np.ndarray, config: MetricConfig, size_wh: tuple[int, int] | None = None) -> np.ndarray:
     """Crop window origin ``(2,)`` for one image's ``(N, 4, 2)`` ground truth (mean corner centre)."""
-    return crop_origins(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2).mean(axis=0), config)[0]
+    return crop_origins(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2).mean(axis=0), config,
+                        size_wh)[0]
 
 
 def _ragged_arange(counts: np.ndarray) -> np.ndarray:
@@ -160,6 +187,8 @@ def evaluate(
     ground_truth: Mapping[str, np.ndarray],
     config: MetricConfig | None = None,
     image_ids: Sequence[str] | None = None,
+    image_sizes_wh: Mapping[str, tuple[int, int]] | None = None,
+    keep_pairs: bool = False,
 ) -> MetricsResult:
     """Score predictions against ground truth with the Cornell metric.
 
@@ -172,6 +201,10 @@ def evaluate(
         config: thresholds and modes.
         image_ids: the images to score (default: every image in ``ground_truth``). Predictions
             for other images are ignored.
+        image_sizes_wh: image id -> ``(width, height)`` px; the crop protocol clamps each window
+            inside its own image (without it, the config's image size; neither: ValueError).
+        keep_pairs: also compute the IoU of every top-1 pair whatever its angle and keep the
+            pairs in ``result.pairs`` (for :func:`threshold_curves`).
 
     Returns:
         MetricsResult with a verdict per scored image.
@@ -212,7 +245,8 @@ def evaluate(
     P_corners = GraspArray(P).corners() if len(P) else np.zeros((0, 4, 2))
     if config.protocol == "crop" and n_img:
         means = np.add.reduceat(G.reshape(-1, 8), g_start, axis=0).reshape(-1, 4, 2).mean(axis=1) / n_gt[:, None]
-        origin = crop_origins(means, config)
+        sizes = None if image_sizes_wh is None else np.array([image_sizes_wh[i] for i in scored], dtype=np.float64)
+        origin = crop_origins(means, config, sizes)
         G = G - origin[g_img][:, None]
         P_corners = P_corners - origin[p_img][:, None]
         centres = P_corners.mean(axis=1)
@@ -231,14 +265,15 @@ def evaluate(
     diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
     # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
     angle_ok = diff <= angle_thr + 1e-9
+    top1 = pair_rank == 0
+    need = angle_ok | top1 if keep_pairs else angle_ok
     iou = np.zeros(len(pair_pred))
-    if np.any(angle_ok):
+    if np.any(need):
         fn = iou_exact if config.iou_mode == "exact" else iou_raster
-        iou[angle_ok] = fn(P_corners[pair_pred[angle_ok]], G[pair_gt[angle_ok]])
+        iou[need] = fn(P_corners[pair_pred[need]], G[pair_gt[need]])
     correct = angle_ok & (iou > config.iou_threshold)
 
     # per-image reductions over the top-1 pairs and over all kept pairs
-    top1 = pair_rank == 0
     has_pairs = np.bincount(pair_img, minlength=n_img) > 0
     success = np.zeros(n_img, bool)
     np.logical_or.at(success, pair_img[top1 & correct], True)
@@ -269,4 +304,42 @@ def evaluate(
             best_iou, best_diff, matched = 0.0, float(diff[j]), None
         verdicts[image] = ImageVerdict(bool(success[i]), bool(success_k[i]), best_iou, math.degrees(best_diff),
                                        matched, int(n_pred[i]), int(n_gt[i]), None)
-    return MetricsResult(config, verdicts, missing, no_gt)
+    pairs = None
+    if keep_pairs:
+        pairs = {"image": pair_img[top1], "iou": iou[top1], "angle_diff_rad": diff[top1], "n_images": n_img}
+    return MetricsResult(config, verdicts, missing, no_gt, pairs)
+
+
+#: thresholds of the report's curves
+CURVE_IOU_THRESHOLDS = (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7)
+CURVE_ANGLE_THRESHOLDS_DEG = (5, 10, 15, 20, 25, 30, 35, 40, 45, 60)
+
+
+def threshold_curves(result: MetricsResult, iou_thresholds: Sequence[float] = CURVE_IOU_THRESHOLDS,
+                     angle_thresholds_deg: Sequence[float] = CURVE_ANGLE_THRESHOLDS_DEG) -> dict[str, list]:
+    """Top-1 accuracy against the IoU threshold (angle threshold fixed) and against the angle
+    threshold (IoU threshold fixed), from one scoring pass: each pair's IoU and angle difference
+    were computed once (``evaluate(..., keep_pairs=True)``) and are thresholded here.
+
+    Returns:
+        ``{"iou": [(threshold, accuracy), ...], "angle_deg": [(threshold, accuracy), ...]}``.
+
+    Raises:
+        ValueError: ``result`` was computed without ``keep_pairs``.
+    """
+    if result.pairs is None:
+        raise ValueError("threshold_curves needs evaluate(..., keep_pairs=True)")
+    cfg, p = result.config, result.pairs
+    n = p["n_images"]
+    img, iou, diff = p["image"], p["iou"], p["angle_diff_rad"]
+
+    def accuracy(ok: np.ndarray) -> float:
+        hit = np.zeros(n, bool)
+        hit[img[ok]] = True
+        return float(hit.sum() / n) if n else 0.0
+
+    angle_ok = diff <= math.radians(cfg.angle_threshold_deg) + 1e-9
+    iou_ok = iou > cfg.iou_threshold
+    return {"iou": [(float(t), accuracy(angle_ok & (iou > t))) for t in iou_thresholds],
+            "angle_deg": [(float(a), accuracy(iou_ok & (diff <= math.radians(a) + 1e-9)))
+                          for a in angle_thresholds_deg]}

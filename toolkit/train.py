@@ -479,31 +479,19 @@ def write_curves(results_csv: Path, out_png: Path) -> Path | None:
         rows = [{k.strip(): v for k, v in r.items()} for r in csv.DictReader(fh)]
     if not rows:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import io
-
-    import matplotlib.pyplot as plt
+    from toolkit.viz.plots import Panel, line_panels_png
 
     epochs = [float(r["epoch"]) for r in rows]
     cols = [k for k in rows[0] if k not in ("epoch", "time") and not k.startswith("lr/")]
-    ncol = 4
-    nrow = max(1, math.ceil(len(cols) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.4 * nrow), squeeze=False)
-    for ax, col in zip(axes.flat, cols):
-        ys = [float(r[col]) if r[col] not in ("", None) else float("nan") for r in rows]
-        ax.plot(epochs, ys, marker="o", ms=3)
-        ax.set_title(col, fontsize=9)
-        ax.set_xlabel("epoch", fontsize=8)
-        ax.tick_params(labelsize=7)
-    for ax in list(axes.flat)[len(cols):]:
-        ax.axis("off")
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return atomic_write_bytes(out_png, buf.getvalue())
+
+    def value(v) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return float("nan")
+
+    panels = [Panel({"": (epochs, [value(r[c]) for r in rows])}, c, "epoch", legend=False) for c in cols]
+    return atomic_write_bytes(out_png, line_panels_png(panels, cols=4, panel_wh=(320, 240)))
 
 
 # --------------------------------------------------------------------------------------------

@@ -132,13 +132,13 @@ def synth_quality(root: Path) -> dict:
     """Mask IoU and feature P/R over a generated synthetic set (``synth.json`` beside the scenes)."""
     import cv2
 
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
     from toolkit.labels.edges import extract_features
     from toolkit.segment import segment_scene
     from toolkit.synth.truth import nearly_straight
 
     meta = json.loads((root / "synth.json").read_text(encoding="utf-8"))
-    ds = CornellDataset(root)
+    ds = open_dataset(root)
     ious, sources = [], {}
     tot = {k: 0 for k in ("edge_tp", "edge_pred", "edge_true", "edge_difficult", "edge_pred_all",
                           "corner_tp", "corner_pred", "corner_true")}
@@ -166,10 +166,10 @@ def synth_quality(root: Path) -> dict:
 
 def cornell_coverage(sample: Path) -> dict:
     """Share of positive-rectangle centres inside the segmented mask, and mask sources."""
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
     from toolkit.segment import segment_scene
 
-    ds = CornellDataset(sample)
+    ds = open_dataset(sample)
     inside = total = 0
     sources: dict[str, int] = {}
     for image_id in ds.ids:

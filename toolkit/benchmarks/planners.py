@@ -78,9 +78,9 @@ def _inputs(root: Path | None, n: int):
 
     if root is None or not root.is_dir():
         return [(None, None, None, m) for m in _drawn_masks(n)]
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
 
-    ds = CornellDataset(root)
+    ds = open_dataset(root)
     out = []
     for i in ds.ids[:n]:
         scene = ds.scene(i)
@@ -132,12 +132,12 @@ def _timing_rows(inputs, repeat: int) -> list[dict]:
 
 def accuracy_rows(root: Path, label: str, limit: int | None = None) -> list[dict]:
     """Cornell accuracy (full image, exact IoU, top-1) of both planners on a Cornell root."""
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
     from toolkit.metrics import MetricConfig, evaluate
     from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
     from toolkit.planners.sbconvnet import SBConvNetConfig, SBConvNetPlanner
 
-    ds = CornellDataset(root)
+    ds = open_dataset(root)
     ids = ds.ids[:limit] if limit else ds.ids
     gts = {i: ds.scene(i).positive_corners() for i in ids}
     rows = []

@@ -14,18 +14,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from toolkit.config import add_config_args, resolve
+from toolkit.data import DATA_HELP
 
 HELP = "convert Cornell scenes into label datasets (edges, objects, grasps) and review formats"
 
-DEFAULT_CONFIGS = {"edges": "configs/convert/edges.yaml", "objects": "configs/convert/objects.yaml",
-                   "grasps": "configs/convert/grasps.yaml"}
-
 
 def _add_convert_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--cornell", required=True, metavar="ROOT", help="Cornell-layout root (folders 01..10 or flat)")
+    p.add_argument("--data", "--cornell", dest="cornell", required=True, metavar="ROOT", help=DATA_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help="output dataset folder")
     p.add_argument("--split", default=None, metavar="FILE", help="split file (grasptk split); default: seeded image-wise 80/10/10")
     p.add_argument("--fold", type=int, default=0, help="fold of the split file (default 0)")
@@ -58,11 +55,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def _config(args: argparse.Namespace):
     from toolkit.labels.dataset import ConvertConfig
 
-    if not getattr(args, "config", None):
-        default = Path(__file__).resolve().parents[2] / DEFAULT_CONFIGS[args.convert_kind]
-        if default.is_file():
-            args.config = str(default)
-    return resolve(ConvertConfig, args)
+    return resolve(ConvertConfig, args, default=f"convert/{args.convert_kind}")
 
 
 def run(args: argparse.Namespace) -> int:

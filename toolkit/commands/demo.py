@@ -42,7 +42,9 @@ QUICK = {"scenes": 40, "folds": 3, "train": False}
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", default=None,
                         help="small run (40 scenes, 3 folds, no training): a smoke test in under 5 minutes")
-    parser.add_argument("--cornell", help="run on this Cornell-layout root instead of synthetic scenes")
+    parser.add_argument("--data", "--cornell", dest="cornell", metavar="ROOT",
+                        help="run on this dataset root (Cornell, synthetic or own-data layout; --cornell "
+                             "is an alias) instead of generated synthetic scenes")
     parser.add_argument("--out", help="output folder (default eval/demo)")
     parser.add_argument("--scenes", type=int, help="synthetic scenes to generate (default 120)")
     parser.add_argument("--seed", type=int, help="seed for scenes and split (default 0)")
@@ -100,10 +102,10 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = steps.start(f"checking {root} (grasptk info)")
     from toolkit.commands.info import format_summary
-    from toolkit.cornell import CornellDataset
     from toolkit.cornell.validate import inspect_dataset
+    from toolkit.data import open_dataset
 
-    ds = CornellDataset(root)
+    ds = open_dataset(root)
     info = inspect_dataset(ds, decode_images=False)
     print("    " + format_summary(info).replace("\n", "\n    "))
     steps.done(t0)

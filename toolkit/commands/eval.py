@@ -28,10 +28,9 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from toolkit import __version__
 from toolkit.config import add_config_args, resolve, to_dict
+from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
-from toolkit.io import atomic_write_json
 
 HELP = "score predictions (JSON Lines) against Cornell ground truth; writes metrics.json and report.html"
 
@@ -54,7 +53,8 @@ class EvalOptions:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictions", help="predictions file (JSON Lines, one image per line)")
-    parser.add_argument("--cornell", help="Cornell-layout root with the ground truth")
+    parser.add_argument("--data", "--cornell", dest="cornell", metavar="ROOT",
+                        help="dataset root with the ground truth (" + DATA_HELP + ")")
     parser.add_argument("--split", help="split file (grasptk split); default: every image of the root")
     parser.add_argument("--fold", type=int, help="fold of the split (default 0)")
     parser.add_argument("--part", choices=["train", "val", "test", "all"], help="part of the fold (default test)")
@@ -89,18 +89,19 @@ def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[st
 
 def run_planners(args: argparse.Namespace) -> int:
     """``--planner`` mode: plan and score over folds (see the module docstring)."""
-    from toolkit.cornell import CornellDataset
     from toolkit.cornell.splits import load_split, make_object_split, save_split
-    from toolkit.evaluation import evaluate_planners, parse_run_specs
+    from toolkit.data import open_dataset
+    from toolkit.evaluation import evaluate_planners, parse_run_specs, resolve_run_configs
 
     if not args.cornell or not args.out:
         raise UserError("--cornell and --out are required")
     specs = parse_run_specs(args.planner, args.source)
+    configs = resolve_run_configs(specs, args.config, args.overrides)
     out = Path(args.out)
     if args.split:
         split = load_split(args.split)
     else:
-        ds = CornellDataset(args.cornell)
+        ds = open_dataset(args.cornell)
         split = make_object_split(ds, folds=5, seed=0)
         save_split(split, out / "split.json")
     n_folds = len(split.folds)
@@ -117,7 +118,8 @@ def run_planners(args: argparse.Namespace) -> int:
     ious = _modes(args.iou, ("exact", "raster"), "exact")
     metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
                                 overrides=args.overrides, workers=args.workers, progress=args.progress,
-                                part=args.part or "test", top_k=args.top_k or 1)
+                                part=args.part or "test", top_k=args.top_k or 1,
+                                configs=configs)
     from toolkit.commands.bench import format_table
 
     print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")
@@ -132,10 +134,8 @@ def run(args: argparse.Namespace) -> int:
         if args.predictions:
             raise UserError("give either --predictions (score a file) or --planner (plan and score), not both")
         return run_planners(args)
-    from toolkit.cornell import CornellDataset
-    from toolkit.metrics import MetricConfig, evaluate
-    from toolkit.predictions import read_predictions
-    from toolkit.report import write_scoring_report
+    from toolkit.evaluation import score_predictions_file
+    from toolkit.metrics import MetricConfig
 
     opts = options_from_args(args)
     if "both" in (opts.iou, opts.protocol):
@@ -145,34 +145,12 @@ def run(args: argparse.Namespace) -> int:
                            iou_mode=opts.iou, top_k=opts.top_k, protocol=opts.protocol, crop_size_px=opts.crop_size_px)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    dataset = CornellDataset(opts.cornell)
-    predictions = read_predictions(opts.predictions, known_ids=dataset.ids)
-    from toolkit.cornell.splits import select_ids
-
-    ids = select_ids(dataset, opts.split or None, opts.fold, opts.part)
-    if not ids:
-        raise UserError(f"{opts.split}: fold {opts.fold} part {opts.part!r} is empty")
-    ground_truth = {i: dataset.scene(i).positive_corners() for i in ids}
-    result = evaluate(predictions, ground_truth, cfg, image_ids=ids)
-    out = Path(opts.out)
-    metrics = result.to_json()
-    metrics.update({
-        "predictions": str(Path(opts.predictions).resolve()),
-        "cornell": str(Path(opts.cornell).resolve()),
-        "split": opts.split or None, "fold": opts.fold if opts.split else None,
-        "part": opts.part if opts.split else "all",
-        "ignored_predictions": sorted(set(predictions) - set(ids)),
-        "options": to_dict(opts), "toolkit_version": __version__,
-    })
-    atomic_write_json(out / "metrics.json", metrics)
-    facts = {"predictions": opts.predictions, "dataset": opts.cornell,
-             "images": f"{result.n_images} scored ({'split ' + opts.split + f' fold {opts.fold} {opts.part}' if opts.split else 'all scenes'})",
-             "metric": f"IoU > {cfg.iou_threshold} ({cfg.iou_mode}), angle <= {cfg.angle_threshold_deg} deg, protocol {cfg.protocol}"}
-    write_scoring_report(out, result, predictions, ground_truth, lambda i: dataset.scene(i).rgb(), facts,
-                         label=Path(opts.predictions).stem)
+    result = score_predictions_file(opts.predictions, opts.cornell, opts.out, cfg, split=opts.split or None,
+                                    fold=opts.fold, part=opts.part, options=to_dict(opts))
     print(f"accuracy {result.accuracy:.4f} ({result.n_success}/{result.n_images}, top-1, {cfg.iou_mode} IoU, "
           f"{cfg.protocol} protocol); top-{cfg.top_k}: {result.accuracy_top_k:.4f}")
     if result.missing_predictions:
         print(f"{len(result.missing_predictions)} image(s) had no prediction and count as failures")
+    out = Path(opts.out)
     print(f"wrote {out / 'metrics.json'} and {out / 'report.html'}")
     return 0

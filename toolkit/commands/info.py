@@ -38,10 +38,10 @@ def format_summary(info: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.cornell import CornellDataset
     from toolkit.cornell.validate import inspect_dataset
+    from toolkit.data import open_dataset
 
-    info = inspect_dataset(CornellDataset(args.root), decode_images=args.decode)
+    info = inspect_dataset(open_dataset(args.root), decode_images=args.decode)
     if args.json:
         print(json.dumps(info, indent=2))
     else:

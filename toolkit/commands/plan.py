@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from toolkit.config import add_config_args, resolve, to_dict
+from toolkit.config import add_config_args, to_dict
+from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
 from toolkit.io import atomic_write_image, atomic_write_json
 from toolkit.predictions import jsonable, write_predictions
@@ -45,7 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--planner", required=True, help=f"one of: {', '.join(PLANNERS)}")
     where = parser.add_mutually_exclusive_group(required=True)
-    where.add_argument("--cornell", metavar="ROOT", help="Cornell-layout root (folders 01..10 or flat)")
+    where.add_argument("--data", "--cornell", dest="cornell", metavar="ROOT", help=DATA_HELP)
     where.add_argument("--cloud", metavar="FILE", help="one point cloud (3D planners)")
     parser.add_argument("--source", default=None,
                         help="2D planners' input: labeller|model:PATH (features), "
@@ -71,14 +72,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def resolve_planner_config(cls: type, args: argparse.Namespace):
-    """The planner's ``Config`` from defaults < --config < --source/--detector < --set."""
+    """The planner's ``Config`` through :func:`toolkit.planners.run.planner_config` (the path
+    ``eval --planner`` takes too): shipped default or --config < --source/--detector < --set."""
+    from toolkit.planners.run import planner_config
+
     fields = {f.name for f in dataclasses.fields(cls.Config)}
     cli = {"source": getattr(args, "source", None), "detector": getattr(args, "detector", None)}
     for key, value in cli.items():
         if value is not None and key not in fields:
             raise UserError(f"--{key} does not apply to planner {cls.name!r} (its options: "
                             f"{', '.join(sorted(fields))})")
-    return resolve(cls.Config, args, {k: v for k, v in cli.items() if k in fields})
+    return planner_config(cls.name, getattr(args, "config", None), getattr(args, "overrides", None),
+                          {k: v for k, v in cli.items() if k in fields})
 
 
 # --------------------------------------------------------------------------------------------
@@ -104,28 +109,21 @@ def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: in
 
 
 def draw_overlay(rgb: np.ndarray, record: dict, top_k: int = 3) -> np.ndarray:
-    """BGR image with the record's top grasps: best in green, the rest in blue, contacts as dots."""
-    import cv2
-
+    """BGR image with the record's top grasps: best in green, the rest in blue (closing edge in
+    red), contacts as yellow dots, the scene id and branch (or reason) as a caption."""
     from toolkit.geometry import Grasp2D
+    from toolkit.viz.draw import caption, draw_points, draw_rectangles
 
     img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
     grasps = record.get("grasps", [])[:top_k]
     for rank in range(len(grasps) - 1, -1, -1):
         g = grasps[rank]
-        corners = Grasp2D.from_dict(g).corners()
-        colour = (0, 200, 0) if rank == 0 else (255, 120, 0)
-        pts = np.round(corners).astype(np.int32)
-        cv2.polylines(img, [pts], True, colour, 2 if rank == 0 else 1, cv2.LINE_AA)
-        cv2.line(img, tuple(pts[0]), tuple(pts[1]), (0, 0, 255), 1, cv2.LINE_AA)  # closing edge
-        for c in g.get("contacts") or []:
-            if c is not None:
-                cv2.circle(img, (int(round(c[0])), int(round(c[1]))), 3, (0, 255, 255), -1)
+        draw_rectangles(img, Grasp2D.from_dict(g).corners(), (0, 200, 0) if rank == 0 else (255, 120, 0),
+                        2 if rank == 0 else 1, first_edge_colour=(0, 0, 255), first_edge_extra_px=0)
+        draw_points(img, [c for c in g.get("contacts") or [] if c is not None], (0, 255, 255), 3.0)
     label = record.get("reason") or (grasps[0].get("branch") or grasps[0].get("grasp_type") or ""
                                      if grasps else "")
-    cv2.putText(img, f"{record['image']} {label}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
-                (0, 0, 0), 1, cv2.LINE_AA)
-    return img
+    return caption(img, f"{record['image']} {label}", (8, 20))
 
 
 # --------------------------------------------------------------------------------------------
@@ -185,9 +183,9 @@ def run(args: argparse.Namespace) -> int:
     if args.cloud:
         return _run_cloud(cls, cfg, args)
 
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
 
-    ds = CornellDataset(args.cornell)
+    ds = open_dataset(args.cornell)
     from toolkit.cornell.splits import select_ids
 
     ids = select_ids(ds, args.split, args.fold, args.part)

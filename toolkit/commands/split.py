@@ -44,8 +44,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.cornell import CornellDataset
     from toolkit.cornell.splits import make_split, save_split
+    from toolkit.data import open_dataset
 
     cfg = resolve(SplitConfig, args, {
         "root": args.root, "kind": args.kind, "folds": args.folds, "seed": args.seed,
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     })
     if not cfg.root:
         raise UserError("no Cornell root given (positional ROOT or 'root:' in --config)")
-    ds = CornellDataset(cfg.root)
+    ds = open_dataset(cfg.root)
     split = make_split(ds, cfg.kind, folds=cfg.folds, seed=cfg.seed, val_fraction=cfg.val_fraction,
                        group_size=cfg.group_size, test_fraction=cfg.test_fraction)
     save_split(split, cfg.out)

@@ -3,6 +3,7 @@
     grasptk train configs/train/grasps-obb.yaml --set epochs=5 --set augment.degrees=90
     grasptk train configs/train/grasps-obb.yaml --resume     # continue training/<name>/
     grasptk train training/grasps-obb --resume               # the same, from the run folder
+    grasptk train train/grasps-obb                           # a shipped config by name (any folder)
 
 See :mod:`toolkit.train` for the config keys and the run folder's contents.
 """
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from toolkit.config import apply_overrides, load_yaml
+from toolkit.config import apply_overrides, load_yaml, packaged_config, packaged_config_names
 from toolkit.errors import UserError
 
 HELP = "train an OBB/detection model or the grasp network from a YAML config (runs land in training/<run>/)"
@@ -25,7 +26,8 @@ _RUN_KEYS = ("run_dir", "dataset", "toolkit_version")
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config_file", nargs="?", metavar="CONFIG",
-                        help="training config YAML (or, with --resume, a run folder)")
+                        help="training config YAML, a shipped one by name (train/edges-obb), "
+                             "or, with --resume, a run folder")
     parser.add_argument("--config", dest="config_opt", metavar="FILE", help="same as CONFIG")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override one config value (repeatable), e.g. --set epochs=3")
@@ -46,6 +48,9 @@ def load_config(source: str | Path, overrides: list[str] | None = None) -> tuple
         raw = {k: v for k, v in load_yaml(cfg_file).items() if k not in _RUN_KEYS}
         raw["project"], raw["name"] = str(p.resolve().parent), p.resolve().name
         return apply_overrides(raw, overrides), str(cfg_file), p.name, True
+    if not p.exists() and str(source) in packaged_config_names():
+        shipped = packaged_config(str(source))
+        return apply_overrides(load_yaml(shipped), overrides), f"{source} (shipped)", p.name, False
     return apply_overrides(load_yaml(p), overrides), str(p), p.stem, False
 
 

@@ -202,6 +202,27 @@ def read_rgb(path: str | os.PathLike) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
+def read_image_size_wh(path: str | os.PathLike) -> tuple[int, int]:
+    """``(width, height)`` of an image file from its header (PNG without decoding; other formats
+    are decoded).
+
+    Raises:
+        InputFileError: unreadable or not an image.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except OSError as exc:
+        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from None
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        if w > 0 and h > 0:
+            return w, h
+        raise InputFileError(path, f"PNG header gives an empty image ({w}x{h})")
+    img = read_rgb(path)
+    return int(img.shape[1]), int(img.shape[0])
+
+
 def read_depth(path: str | os.PathLike) -> np.ndarray:
     """Read a ``d.tiff`` depth (range) image.
 
@@ -658,12 +679,16 @@ class Scene:
         object: :class:`ObjectInfo` from ``z.txt``, or None.
     """
 
-    __slots__ = ("files", "object", "_rects")
+    __slots__ = ("files", "object", "_rects", "_size_wh")
+
+    #: what ``d.tiff`` holds: the range |p| from the robot frame's origin (not z), see CAMERA.md
+    depth_kind = "range"
 
     def __init__(self, files: SceneFiles, object: ObjectInfo | None = None) -> None:
         self.files = files
         self.object = object
         self._rects: dict[str, RectFile] = {}
+        self._size_wh: tuple[int, int] | None = None
 
     def __getstate__(self):
         return {"files": self.files, "object": self.object}
@@ -672,6 +697,30 @@ class Scene:
         self.files = state["files"]
         self.object = state["object"]
         self._rects = {}
+        self._size_wh = None
+
+    @property
+    def image_size_wh(self) -> tuple[int, int]:
+        """``(width, height)`` px from ``r.png``'s header, else ``d.tiff``'s shape, else Cornell's
+        640 x 480 (the only place that size is assumed)."""
+        if self._size_wh is None:
+            if self.files.rgb is not None:
+                self._size_wh = read_image_size_wh(self.files.rgb)
+            elif self.files.depth is not None:
+                h, w = self.depth().shape
+                self._size_wh = (int(w), int(h))
+            else:
+                self._size_wh = (IMAGE_W, IMAGE_H)
+        return self._size_wh
+
+    @property
+    def camera(self):
+        """Cornell publishes no intrinsics: None (planners use the documented approximation)."""
+        return None
+
+    def mask(self) -> np.ndarray | None:
+        """Cornell has no object masks: None (see :mod:`toolkit.segment`)."""
+        return None
 
     def __repr__(self) -> str:
         return f"Scene({self.id!r})"
@@ -712,19 +761,22 @@ class Scene:
 
     # images
     def rgb(self) -> np.ndarray | None:
-        """``(480, 640, 3)`` uint8 RGB, or None when there is no ``r.png``."""
+        """``(H, W, 3)`` uint8 RGB, or None when there is no ``r.png``."""
         return None if self.files.rgb is None else read_rgb(self.files.rgb)
 
     def depth(self) -> np.ndarray | None:
-        """``(480, 640)`` float32 from ``d.tiff`` (range in metres), or None."""
+        """``(H, W)`` float32 from ``d.tiff`` (range in metres), or None."""
         return None if self.files.depth is None else read_depth(self.files.depth)
 
     def cloud(self) -> CornellCloud | None:
         """The ``.txt`` point cloud, or None."""
         return None if self.files.cloud is None else read_cornell_cloud(self.files.cloud)
 
-    def depth_or_derived(self, h: int = IMAGE_H, w: int = IMAGE_W) -> np.ndarray | None:
+    def depth_or_derived(self, h: int | None = None, w: int | None = None) -> np.ndarray | None:
         """``d.tiff`` if present, else the cloud's range image (NaN holes), else None.
+
+        Args:
+            h, w: size of the derived image (default: :attr:`image_size_wh`).
 
         Returns:
             ``(h, w)`` float32 metres or None.
@@ -732,10 +784,13 @@ class Scene:
         if self.files.depth is not None:
             return self.depth()
         cloud = self.cloud()
-        return None if cloud is None else cloud.range_image_m(h, w)
+        if cloud is None:
+            return None
+        size_w, size_h = self.image_size_wh
+        return cloud.range_image_m(h or size_h, w or size_w)
 
     def background_rgb(self) -> np.ndarray | None:
-        """The mapped empty-scene image ``(480, 640, 3)`` uint8 RGB, or None."""
+        """The mapped empty-scene image ``(H, W, 3)`` uint8 RGB, or None."""
         return None if self.files.background is None else read_rgb(self.files.background)
 
 
@@ -783,6 +838,8 @@ class CornellDataset:
     Raises:
         UserError: the root does not exist, is not a folder, or holds no scene.
     """
+
+    layout = "cornell"
 
     def __init__(self, root: str | os.PathLike) -> None:
         self.root = Path(root)

@@ -406,7 +406,7 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
     Raises:
         UserError: bad arguments, unreadable root, and with ``strict`` any bad scene.
     """
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
 
     if kind not in KINDS:
         raise UserError(f"unknown conversion {kind!r}; valid: {', '.join(KINDS)}")
@@ -414,7 +414,7 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
         raise UserError(f"unknown format {fmt!r}; valid: yolo, dota")
     cfg = config or ConvertConfig()
     out = Path(out)
-    ds = CornellDataset(cornell_root)
+    ds = open_dataset(cornell_root)
     warnings: list[str] = list(getattr(ds, "warnings", []) or [])
     class_map = None
     if kind == "objects":

@@ -18,7 +18,8 @@ from toolkit.errors import InputFileError
 __all__ = ["HouseholdMap", "load_class_map", "mask_box_xyxy", "yolo_detect_line", "parse_detect_line",
            "normalise_category", "DEFAULT_CLASS_MAP", "SINGLE_CLASS"]
 
-DEFAULT_CLASS_MAP = Path(__file__).resolve().parents[2] / "datasets" / "household.yaml"
+#: the shipped class map (``toolkit/configs/household.yaml``; ``datasets/household.yaml`` links to it)
+DEFAULT_CLASS_MAP = Path(__file__).resolve().parents[1] / "configs" / "household.yaml"
 SINGLE_CLASS = "object"
 
 

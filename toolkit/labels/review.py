@@ -74,29 +74,24 @@ def draw_overlay(rgb: np.ndarray, items: list[tuple[str, np.ndarray]], mask: np.
     Returns:
         ``(H, W, 3)`` uint8 BGR (ready for ``cv2.imwrite``).
     """
+    from toolkit.viz.draw import caption, draw_rectangles, outline_mask
+
     img = np.ascontiguousarray(rgb[..., ::-1]).copy()
-    if mask is not None and mask.any():
-        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        cv2.drawContours(img, contours, -1, (255, 255, 255), 1, cv2.LINE_AA)
+    if mask is not None:
+        outline_mask(img, mask)
     for name, corners in items:
-        c = np.round(np.asarray(corners, dtype=np.float64) * 4).astype(np.int32)
-        col = _colour(name)
-        cv2.polylines(img, [c.reshape(-1, 1, 2)], True, col, 1, cv2.LINE_AA, shift=2)
-        cv2.line(img, tuple(c[0]), tuple(c[1]), col, 2, cv2.LINE_AA, shift=2)
-    if title:
-        cv2.putText(img, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(img, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
-    return img
+        draw_rectangles(img, corners, _colour(name), 1)
+    return caption(img, title)
 
 
 def contact_sheet(paths: list[Path], out: Path, thumb_px: int = 240, cols: int = 6,
                   rois: list[tuple[float, float, float, float] | None] | None = None) -> Path | None:
-    """Tile overlay images into one PNG, ``cols`` per row, each ``thumb_px`` wide.
+    """Tile overlay images into one PNG, ``cols`` per row, each ``thumb_px`` wide (4:3 tiles).
 
     Args:
         paths: overlay images.
         out: the sheet's path.
-        thumb_px: tile width (tiles are 4:3).
+        thumb_px: tile width.
         cols: tiles per row.
         rois: per image an ``x0, y0, x1, y1`` region to show (grown to 4:3 and by 40 %, at least
             a quarter of the image), or None for the whole image; labels stay readable when the
@@ -105,38 +100,17 @@ def contact_sheet(paths: list[Path], out: Path, thumb_px: int = 240, cols: int =
     Returns:
         The written path, or None when no image could be read.
     """
-    th = int(round(thumb_px * 3 / 4))
+    from toolkit.viz.sheet import crop_around, tile
+
     thumbs = []
     for k, p in enumerate(paths):
         im = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if im is None:
             continue
         roi = rois[k] if rois is not None and k < len(rois) else None
-        if roi is not None:
-            im = _crop_4_3(im, roi)
-        thumbs.append(cv2.resize(im, (thumb_px, th), interpolation=cv2.INTER_AREA))
-    if not thumbs:
-        return None
-    cols = min(cols, len(thumbs))
-    rows = math.ceil(len(thumbs) / cols)
-    sheet = np.full((rows * th, cols * thumb_px, 3), 40, np.uint8)
-    for k, t in enumerate(thumbs):
-        r, c = divmod(k, cols)
-        sheet[r * th:(r + 1) * th, c * thumb_px:(c + 1) * thumb_px] = t
-    return atomic_write_image(out, sheet)
-
-
-def _crop_4_3(im: np.ndarray, roi) -> np.ndarray:
-    """A 4:3 crop of ``im`` around ``roi`` (``x0, y0, x1, y1``), grown by 40 %, kept inside."""
-    h, w = im.shape[:2]
-    x0, y0, x1, y1 = (float(v) for v in roi)
-    cw = max((x1 - x0) * 1.4, (y1 - y0) * 1.4 * 4 / 3, w / 4)
-    cw = min(cw, w, h * 4 / 3)
-    ch = cw * 3 / 4
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    left = int(round(min(max(cx - cw / 2, 0), w - cw)))
-    top = int(round(min(max(cy - ch / 2, 0), h - ch)))
-    return im[top:top + int(round(ch)), left:left + int(round(cw))]
+        thumbs.append(crop_around(im, roi) if roi is not None else im)
+    sheet = tile(thumbs, cols, (thumb_px, int(round(thumb_px * 3 / 4))))
+    return None if sheet is None else atomic_write_image(out, sheet)
 
 
 def dota_line(corners_px, class_name: str, difficult: int = 0) -> str:

@@ -15,8 +15,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from toolkit.config import apply_overrides, from_dict, load_yaml
-from toolkit.planners import get_planner
+from toolkit import planners as registry
+from toolkit.config import build, packaged_config_dir
 from toolkit.planners.base import PlanResult
 
 # per-process caches: one planner instance per name, one indexed dataset per root
@@ -24,22 +24,42 @@ _INSTANCES: dict[str, Any] = {}
 _DATASETS: dict[str, Any] = {}
 
 
+def shipped_planner_config(name: str) -> str | None:
+    """The shipped config name of planner ``name`` (``"plan/features"``), or None if none ships."""
+    return f"plan/{name}" if (packaged_config_dir() / "plan" / f"{name}.yaml").is_file() else None
+
+
 def planner_config(name: str, config_file: str | None = None, overrides: Sequence[str] | None = None,
-                   values: dict[str, Any] | None = None):
-    """The planner's ``Config`` dataclass: defaults < ``config_file`` < ``values`` < ``overrides``."""
-    cls = get_planner(name)
-    data = load_yaml(config_file) if config_file else {}
-    data.update({k: v for k, v in (values or {}).items() if v is not None})
-    data = apply_overrides(data, list(overrides or []))
-    return from_dict(cls.Config, data, where=config_file or f"{name} options")
+                   values: dict[str, Any] | None = None, sections_only: bool = False):
+    """The planner's ``Config``, the one resolution shared by ``plan``, ``eval --planner`` and
+    the demo: defaults < the shipped ``configs/plan/<name>.yaml`` or the user's ``config_file``
+    (its ``<name>:`` section when it has one; with ``sections_only`` only that section) <
+    ``values`` (explicit flags such as ``--source``) < ``overrides`` (``--set``)."""
+    cls = registry.get_planner(name)
+    return build(cls.Config, default=shipped_planner_config(name), config_file=config_file,
+                 values=values, overrides=list(overrides or []), section=name,
+                 sections_only=sections_only)
+
+
+def overrides_for(name: str, planners: Sequence[str], overrides: Sequence[str]) -> list[str]:
+    """The ``--set`` items meant for planner ``name`` among several: ``name.key=v`` (prefix
+    dropped) and unprefixed ``key=v``; items prefixed with another planner's name are left out."""
+    out = []
+    for item in overrides:
+        head = item.split("=", 1)[0].split(".", 1)
+        if head[0] == name and len(head) == 2:
+            out.append(item[len(name) + 1:])
+        elif head[0] not in planners:
+            out.append(item)
+    return out
 
 
 def _dataset(root: str):
     """One indexed dataset per root and process (indexing a root lists its folders once)."""
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
 
     if root not in _DATASETS:
-        _DATASETS[root] = CornellDataset(root)
+        _DATASETS[root] = open_dataset(root)
     return _DATASETS[root]
 
 
@@ -58,7 +78,7 @@ def _plan_one(name: str, config, root: str, image_id: str) -> tuple[str, PlanRes
 
 def _planner_instance(name: str):
     if name not in _INSTANCES:
-        _INSTANCES[name] = get_planner(name)()
+        _INSTANCES[name] = registry.get_planner(name)()
     return _INSTANCES[name]
 
 

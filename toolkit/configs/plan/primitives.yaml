@@ -40,7 +40,7 @@ scene_segment:
   cluster_tolerance_m: 0.015
   cluster_voxel_m: 0.004
   min_cluster_points: 50
-  max_cluster_points: 2000000
+  max_cluster_points: 60000
   outlier_radius_m: 0.01
   outlier_min_neighbors: 3
   smooth: false
