@@ -34,15 +34,19 @@ import dataclasses
 import json
 import math
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from toolkit.cornell.reader import image_number, normalise_image_id
+from toolkit.cornell.reader import normalise_image_id
+from toolkit.data import id_sort_key
 from toolkit.errors import UserError
 from toolkit.io import atomic_write_json
+
+_TRAILING_NUM = re.compile(r"(\d+)$")
 
 KINDS = ("image", "object", "legacy")
 PARTS = ("train", "val", "test", "all")
@@ -135,7 +139,22 @@ class Split:
 
 
 def _sorted_ids(ids: Iterable[str]) -> list[str]:
-    return sorted(ids, key=image_number)
+    return sorted(ids, key=id_sort_key)
+
+
+def _normalised(image_id) -> str:
+    """Cornell ids (``100``, ``pcd0100``) in their ``pcdNNNN`` form; other ids (own-data
+    layouts) as they are."""
+    try:
+        return normalise_image_id(image_id) if isinstance(image_id, int) or str(image_id)[:1].isdigit() \
+            or str(image_id).lower().startswith("pcd") else str(image_id)
+    except ValueError:
+        return str(image_id)
+
+
+def _trailing_number(image_id: str) -> int | None:
+    m = _TRAILING_NUM.search(image_id)
+    return int(m.group(1)) if m else None
 
 
 def _ids_and_root(source) -> tuple[list[str], str | None]:
@@ -143,7 +162,7 @@ def _ids_and_root(source) -> tuple[list[str], str | None]:
     if hasattr(source, "ids"):
         ids, root = list(source.ids), str(source.root)
     else:
-        ids, root = [normalise_image_id(i) for i in source], None
+        ids, root = [_normalised(i) for i in source], None
     if len(set(ids)) != len(ids):
         raise UserError("split: duplicate image ids in the input")
     if not ids:
@@ -227,8 +246,8 @@ def consecutive_groups(ids: Sequence[str], group_size: int = 5) -> list[list[str
     run: list[str] = []
     prev = None
     for i in _sorted_ids(ids):
-        n = image_number(i)
-        if run and (n != prev + 1 or len(run) == group_size):
+        n = _trailing_number(i)
+        if run and (n is None or prev is None or n != prev + 1 or len(run) == group_size):
             groups.append(run)
             run = []
         run.append(i)

@@ -34,8 +34,8 @@ import numpy as np
 
 from toolkit.errors import UserError
 
-__all__ = ["DEPTH_KINDS", "LAYOUTS", "Camera", "Dataset", "Scene", "id_sort_key", "open_dataset",
-           "register_layout", "detect_layout"]
+__all__ = ["ASSUMED_FOCAL_PX_AT_640", "DEPTH_KINDS", "LAYOUTS", "Camera", "Dataset", "Scene", "detect_layout",
+           "id_sort_key", "open_dataset", "register_layout", "scene_camera"]
 
 #: what a depth image's values measure (metres): along the optical axis, from the range origin
 DEPTH_KINDS = ("z", "range", "none")
@@ -67,6 +67,28 @@ class Camera:
 
     def to_dict(self) -> dict[str, float]:
         return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy}
+
+
+#: Cornell's camera as assumed where a dataset gives none (``datasets/CAMERA.md``): the Kinect v1
+#: depth camera's nominal focal length at 640 x 480 px, the principal point at the image centre
+ASSUMED_FOCAL_PX_AT_640 = 580.0
+
+
+def assumed_camera(size_wh: tuple[int, int]) -> Camera:
+    """The assumed camera for an image of ``size_wh``: Cornell's field of view at that size."""
+    w, h = size_wh
+    f = ASSUMED_FOCAL_PX_AT_640 * w / 640.0
+    return Camera(f, f, w / 2.0, h / 2.0)
+
+
+def scene_camera(scene, size_wh: tuple[int, int] | None = None) -> tuple[Camera, str]:
+    """``(camera, source)``: the scene's own intrinsics, else :func:`assumed_camera` at its size
+    (``size_wh`` when given, else the scene's); ``source`` is ``"scene"`` or ``"assumed"``. Every
+    planner that needs a focal length asks here."""
+    cam = getattr(scene, "camera", None)
+    if cam is not None:
+        return cam, "scene"
+    return assumed_camera(size_wh or scene.image_size_wh), "assumed"
 
 
 @runtime_checkable

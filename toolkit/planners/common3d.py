@@ -30,18 +30,15 @@ from toolkit.errors import InputFileError, UserError
 from toolkit.geometry import Grasp2D, Grasp3D
 from toolkit.planners.base import PlanResult
 
-IMAGE_W, IMAGE_H = 640, 480
-
-# The Cornell approximation (datasets/CAMERA.md): a Kinect-like 640x480 camera, focal length
-# 580 px (the Kinect v1 depth camera's nominal focal length; the table of the sample's derived
-# depth is flattest near it), principal point at the image centre (corner-origin pixels).
-CORNELL_FX = CORNELL_FY = 580.0
-CORNELL_CX, CORNELL_CY = 320.0, 240.0
+IMAGE_W, IMAGE_H = 640, 480  # rendering defaults of render_view/render_primitive (test scenes)
 
 
 def cornell_K() -> np.ndarray:
-    """``(3, 3)`` intrinsics documented for Cornell's derived depth (an approximation)."""
-    return pc.intrinsics_matrix(CORNELL_FX, CORNELL_FY, CORNELL_CX, CORNELL_CY)
+    """``(3, 3)`` intrinsics assumed for Cornell's derived depth at 640 x 480 (an approximation:
+    :func:`toolkit.data.assumed_camera`, ``datasets/CAMERA.md``)."""
+    from toolkit.data import assumed_camera
+
+    return assumed_camera((IMAGE_W, IMAGE_H)).K
 
 
 # --------------------------------------------------------------------------------------------
@@ -185,8 +182,13 @@ def _k_from_obj(obj) -> np.ndarray | None:
 
 
 def scene_intrinsics(scene) -> tuple[np.ndarray, str]:
-    """``(K (3, 3), source)``: ``synth.json`` in the scene's root (per-scene ``K`` if listed,
-    else the root's), else the Cornell approximation of ``datasets/CAMERA.md``."""
+    """``(K (3, 3), source)``: the scene's own camera (:attr:`toolkit.data.Scene.camera`: a
+    synthetic set's or an own-data root's), else ``synth.json`` in the scene's root (per-scene
+    ``K`` if listed, else the root's), else the Cornell approximation of ``datasets/CAMERA.md``
+    scaled to the scene's image size (the same field of view)."""
+    camera = getattr(scene, "camera", None)
+    if camera is not None:
+        return camera.K, f"{getattr(scene, 'id', 'scene')} camera"
     path = _find_synth_json(scene)
     if path is not None:
         try:
@@ -208,7 +210,10 @@ def scene_intrinsics(scene) -> tuple[np.ndarray, str]:
         k = _k_from_obj(meta)
         if k is not None:
             return k, path.name
-    return cornell_K(), "cornell-approximation"
+    from toolkit.data import assumed_camera
+
+    size = getattr(scene, "image_size_wh", (IMAGE_W, IMAGE_H))
+    return assumed_camera(size).K, "cornell-approximation"
 
 
 @dataclass(frozen=True)
@@ -247,7 +252,8 @@ def scene_cloud(scene, prefer: str = "cloud") -> SceneCloud | None:
     if depth is None:
         return None
     h, w = depth.shape
-    org = pc.depth_to_cloud(depth, K, depth_is_range=True).reshape(-1, 3)
+    kind = getattr(scene, "depth_kind", "range")
+    org = pc.depth_to_cloud(depth, K, depth_is_range=kind != "z").reshape(-1, 3)
     ok = np.flatnonzero(np.all(np.isfinite(org), axis=1))
     return SceneCloud(org[ok], ok.astype(np.int64), K, "depth", w, k_src)
 

@@ -96,7 +96,7 @@ class FeaturesConfig:
     edge_class: str = "edge"
     corner_class: str = "corner"
     gripper_max_opening_m: float = 0.10
-    focal_px: float = 585.0
+    focal_px: float | None = None
     camera_distance_m: float = 0.70
     angle_start_deg: float = 10.0
     angle_step_deg: float = 5.0
@@ -118,7 +118,7 @@ class FeaturesConfig:
             raise ValueError(f"source must be 'labeller' or 'model:PATH', got {self.source!r}")
         if self.angle_step_deg <= 0 or self.angle_max_deg < self.angle_start_deg:
             raise ValueError("need angle_step_deg > 0 and angle_max_deg >= angle_start_deg")
-        if min(self.focal_px, self.camera_distance_m, self.gripper_max_opening_m) <= 0:
+        if min(self.focal_px or 1.0, self.camera_distance_m, self.gripper_max_opening_m) <= 0:
             raise ValueError("focal_px, camera_distance_m and gripper_max_opening_m must be > 0")
         if self.align_on not in ("centres", "contacts"):
             raise ValueError(f"align_on must be centres or contacts, got {self.align_on!r}")
@@ -130,9 +130,19 @@ class FeaturesConfig:
 # helpers
 
 
-def d_max_px(config: FeaturesConfig) -> float:
-    """Eq. 9: the gripper's maximum opening in pixels, ``m * f / d``."""
-    return config.gripper_max_opening_m * config.focal_px / config.camera_distance_m
+def focal_length_px(config: FeaturesConfig, image_wh: tuple[int, int]) -> float:
+    """``f`` of eqs. 9 and 15: ``config.focal_px`` when set, else the assumed camera's at this
+    image size (:func:`toolkit.data.assumed_camera`)."""
+    from toolkit.data import assumed_camera
+
+    return config.focal_px if config.focal_px is not None else assumed_camera(image_wh).fx
+
+
+def d_max_px(config: FeaturesConfig, focal_px: float | None = None) -> float:
+    """Eq. 9: the gripper's maximum opening in pixels, ``m * f / d`` (``f`` from
+    :func:`focal_length_px` at 640 x 480 unless given)."""
+    f = focal_px if focal_px is not None else focal_length_px(config, (640, 480))
+    return config.gripper_max_opening_m * f / config.camera_distance_m
 
 
 def pose_cm(p1, p2, image_wh: tuple[int, int], focal_px: float, distance_m: float) -> dict:
@@ -351,7 +361,7 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
 
 def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                   config: FeaturesConfig | None = None,
-                  image_wh: tuple[int, int] | None = None) -> PlanResult:
+                  image_wh: tuple[int, int] | None = None, focal_px: float | None = None) -> PlanResult:
     """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
 
     Args:
@@ -359,6 +369,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         features: oriented ``edge`` / ``corner`` boxes in pixels.
         config: planner options (defaults if None).
         image_wh: image (width, height) for eq. 14; defaults to the mask's, else 640 x 480.
+        focal_px: the camera's focal length (eqs. 9, 15); default :func:`focal_length_px`.
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -368,7 +379,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     if image_wh is None:
         image_wh = (int(mask.shape[1]), int(mask.shape[0])) if mask is not None else (640, 480)
     edges, corners = _split_features(features, cfg)
-    dmax = d_max_px(cfg)
+    focal = focal_px if focal_px is not None else focal_length_px(cfg, image_wh)
+    dmax = d_max_px(cfg, focal)
     info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "d_max_px": dmax}
 
     # Alg. 1: abstract shape vs segmented shape
@@ -431,7 +443,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         grasps.append(g)
         extras.append({"contacts": [[float(p1[0]), float(p1[1])], [float(p2[0]), float(p2[1])]],
                        "branch": branch,
-                       "pose_cm": pose_cm(p1, p2, image_wh, cfg.focal_px, cfg.camera_distance_m)})
+                       "pose_cm": pose_cm(p1, p2, image_wh, focal, cfg.camera_distance_m)})
     info["branch"] = branch
     return PlanResult(grasps, extras, info=info)
 
@@ -476,9 +488,14 @@ class FeaturesPlanner:
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
         t2 = time.perf_counter()
         timing["detection"] = (t2 - t1) * 1e3
-        result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]))
+        from toolkit.data import scene_camera
+
+        camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
+        focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
+        result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]), focal_px=focal)
         timing["planning"] = (time.perf_counter() - t2) * 1e3
-        info = dict(result.info, segmentation=seg_source, source=cfg.source)
+        info = dict(result.info, segmentation=seg_source, source=cfg.source,
+                    focal_px=focal, focal_source="config" if cfg.focal_px is not None else cam_source)
         if seg_info.get("error"):
             info["segmentation_error"] = seg_info["error"]
         return PlanResult(result.grasps, result.extras, result.reason, timing, info)

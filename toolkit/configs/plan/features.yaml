@@ -6,7 +6,7 @@ edge_class: edge
 corner_class: corner
 # gripper and camera (eq. 9: d_max = m * f / d px; eq. 15: pixels -> cm)
 gripper_max_opening_m: 0.10 # m: the paper's gripper opens 10 cm
-focal_px: 585.0             # f: Kinect-class camera (Cornell)
+focal_px: null              # f in px; null: the scene's camera, else Cornell's assumed 580 px at 640 wide (datasets/CAMERA.md)
 camera_distance_m: 0.70     # d: camera to table
 # parallel-edge search (eqs. 7-8): moving threshold 10 -> 45 deg, alignment >= 60 deg
 angle_start_deg: 10.0
