@@ -2,14 +2,21 @@
 
 Each command module exposes ``HELP`` (one line), ``configure(parser)`` (adds its arguments) and
 ``run(args) -> int``. Modules are imported only when their command runs, so ``grasptk --help``
-stays fast. Errors meant for the user are raised as :class:`toolkit.errors.UserError` and printed
-as one line (exit 2); nothing else is caught, so real bugs keep their traceback.
+stays fast.
+
+One place turns user-facing failures into one line on stderr and exit code 2: a
+:class:`toolkit.errors.UserError` (bad usage or input, naming the file), and what the machine
+refuses (:class:`OSError`: a missing file, permission denied, an output path under a file, a full
+or read-only disk), undecodable text and input nested too deeply for the parsers. Anything else is
+a bug and keeps its traceback. ``GRASPTK_TRACEBACK=1`` shows the traceback of the caught ones too.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import sys
 
 from toolkit import __version__
@@ -75,12 +82,29 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if not argv or argv[0] in ("-h", "--help") else 2
     try:
         return int(args._run(args) or 0)
-    except UserError as exc:
-        print(f"grasptk {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:  # pragma: no cover
         print("interrupted", file=sys.stderr)
         return 130
+    except (UserError, OSError, UnicodeDecodeError, RecursionError) as exc:
+        if os.environ.get("GRASPTK_TRACEBACK") == "1":
+            raise
+        print(f"grasptk {args.command}: error: {describe_failure(exc)}", file=sys.stderr)
+        return 2
+
+
+def describe_failure(exc: BaseException) -> str:
+    """One line for a failure the user can act on (see the module docstring)."""
+    if isinstance(exc, UserError):
+        return str(exc)
+    if isinstance(exc, OSError):
+        what = exc.strerror or str(exc) or type(exc).__name__
+        if exc.errno == errno.ENOSPC:
+            what = "no space left on the device (free some space and run again; finished work is kept)"
+        names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
+        return f"{' -> '.join(names)}: {what}" if names else what
+    if isinstance(exc, UnicodeDecodeError):
+        return f"input is not UTF-8 text ({exc.reason} at byte {exc.start})"
+    return "input nested too deeply to parse"
 
 
 if __name__ == "__main__":  # pragma: no cover

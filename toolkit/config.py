@@ -106,14 +106,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | None) -> dict[s
     out = _deepcopy(data)
     for item in overrides or []:
         keys, value = parse_override(item)
-        node = out
-        for k in keys[:-1]:
-            nxt = node.get(k)
-            if not isinstance(nxt, dict):
-                nxt = {}
-                node[k] = nxt
-            node = nxt
-        node[keys[-1]] = value
+        _set_path(out, keys, value)
     return out
 
 
@@ -242,16 +235,16 @@ def config_data(config_file: str | Path | None = None, default: str | None = Non
     return {}, "options"
 
 
-def _set_path(data: dict[str, Any], key: str, value: Any) -> None:
+def _set_path(data: dict[str, Any], keys: list[str], value: Any) -> None:
+    """Set ``data[k0][k1]...[kn] = value`` in place, creating (or replacing non-dict) levels."""
     node = data
-    parts = key.split(".")
-    for k in parts[:-1]:
+    for k in keys[:-1]:
         nxt = node.get(k)
         if not isinstance(nxt, dict):
             nxt = {}
             node[k] = nxt
         node = nxt
-    node[parts[-1]] = value
+    node[keys[-1]] = value
 
 
 def build(cls: type[T], *, default: str | None = None, config_file: str | Path | None = None,
@@ -268,7 +261,7 @@ def build(cls: type[T], *, default: str | None = None, config_file: str | Path |
     data, where = config_data(config_file, default, section, sections_only)
     for key, value in (values or {}).items():
         if value is not None:
-            _set_path(data, key, value)
+            _set_path(data, key.split("."), value)
     if overrides:
         data = apply_overrides(data, list(overrides))
         where = f"{where} or --set" if config_file else "--set"

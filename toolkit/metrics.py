@@ -203,8 +203,8 @@ def evaluate(
             for other images are ignored.
         image_sizes_wh: image id -> ``(width, height)`` px; the crop protocol clamps each window
             inside its own image (without it, the config's image size; neither: ValueError).
-        keep_pairs: also compute the IoU of every top-1 pair whatever its angle and keep the
-            pairs in ``result.pairs`` (for :func:`threshold_curves`).
+        keep_pairs: also compute the IoU of every top-1 pair within the curves' largest angle
+            threshold and keep the pairs in ``result.pairs`` (for :func:`threshold_curves`).
 
     Returns:
         MetricsResult with a verdict per scored image.
@@ -266,7 +266,8 @@ def evaluate(
     # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
     angle_ok = diff <= angle_thr + 1e-9
     top1 = pair_rank == 0
-    need = angle_ok | top1 if keep_pairs else angle_ok
+    curve_max_rad = math.radians(max(max(CURVE_ANGLE_THRESHOLDS_DEG), config.angle_threshold_deg)) + 1e-9
+    need = angle_ok | (top1 & (diff <= curve_max_rad)) if keep_pairs else angle_ok
     iou = np.zeros(len(pair_pred))
     if np.any(need):
         fn = iou_exact if config.iou_mode == "exact" else iou_raster
@@ -306,7 +307,8 @@ def evaluate(
                                        matched, int(n_pred[i]), int(n_gt[i]), None)
     pairs = None
     if keep_pairs:
-        pairs = {"image": pair_img[top1], "iou": iou[top1], "angle_diff_rad": diff[top1], "n_images": n_img}
+        pairs = {"image": pair_img[top1], "iou": iou[top1], "angle_diff_rad": diff[top1], "n_images": n_img,
+                 "max_angle_rad": curve_max_rad}
     return MetricsResult(config, verdicts, missing, no_gt, pairs)
 
 
@@ -330,6 +332,8 @@ def threshold_curves(result: MetricsResult, iou_thresholds: Sequence[float] = CU
     if result.pairs is None:
         raise ValueError("threshold_curves needs evaluate(..., keep_pairs=True)")
     cfg, p = result.config, result.pairs
+    if max(angle_thresholds_deg, default=0.0) > math.degrees(p["max_angle_rad"]):
+        raise ValueError(f"angle thresholds above {math.degrees(p['max_angle_rad']):.0f} deg need a wider keep_pairs")
     n = p["n_images"]
     img, iou, diff = p["image"], p["iou"], p["angle_diff_rad"]
 
