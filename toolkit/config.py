@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib.resources
+import math
 import types
 import typing
 from pathlib import Path
@@ -29,6 +30,9 @@ import yaml
 from toolkit.errors import UserError
 
 T = TypeVar("T")
+
+#: every integer option fits a signed 32-bit int (OpenCV, Open3D and numpy seeds take no more)
+INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 
 
 def packaged_config_dir():
@@ -79,6 +83,8 @@ def load_yaml(path) -> dict[str, Any]:
         raise UserError(f"{p}: cannot read ({exc.strerror or exc})") from None
     except yaml.YAMLError as exc:
         raise UserError(f"{p}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    except (ValueError, RecursionError) as exc:  # integers of thousands of digits, deep nesting
+        raise UserError(f"{p}: not a usable YAML config ({type(exc).__name__}: {str(exc)[:80]})") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -133,6 +139,9 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
         raise UserError(f"{where}: expected a mapping, got {data!r}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    bad_keys = [k for k in data if not isinstance(k, str)]
+    if bad_keys:
+        raise UserError(f"{where}: keys must be names, got {bad_keys[0]!r}")
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise UserError(f"{where}: unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(fields))}")
@@ -144,6 +153,12 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise UserError(f"{where}: {exc}") from None
+
+
+def _short(value) -> str:
+    """``repr`` of a value, cut to 60 characters for error messages."""
+    r = repr(value)
+    return r if len(r) <= 60 else r[:57] + "..."
 
 
 def _coerce(tp, value, where: str):
@@ -159,28 +174,36 @@ def _coerce(tp, value, where: str):
                 return _coerce(a, value, where)
             except UserError:
                 continue
-        raise UserError(f"{where}: {value!r} does not match {tp}")
+        raise UserError(f"{where}: {_short(value)} does not match {tp}")
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise UserError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+            raise UserError(f"{where}: expected a number, got {_short(value)}")
+        try:
+            out = float(value)
+        except OverflowError:
+            raise UserError(f"{where}: {_short(value)} is out of range") from None
+        if not math.isfinite(out):
+            raise UserError(f"{where}: expected a finite number, got {_short(value)}")
+        return out
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise UserError(f"{where}: expected an integer, got {value!r}")
+            if not (isinstance(value, float) and value.is_integer()):
+                raise UserError(f"{where}: expected an integer, got {_short(value)}")
+            value = int(value)
+        if not INT_MIN <= value <= INT_MAX:
+            raise UserError(f"{where}: {_short(value)} is out of range ({INT_MIN}..{INT_MAX})")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise UserError(f"{where}: expected true/false, got {value!r}")
+            raise UserError(f"{where}: expected true/false, got {_short(value)}")
         return value
     if tp is str:
         if not isinstance(value, (str, int, float)) or isinstance(value, bool):
-            raise UserError(f"{where}: expected a string, got {value!r}")
+            raise UserError(f"{where}: expected a string, got {_short(value)}")
         return str(value)
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
-            raise UserError(f"{where}: expected a list, got {value!r}")
+            raise UserError(f"{where}: expected a list, got {_short(value)}")
         (inner,) = typing.get_args(tp)[:1] or (Any,)
         items = [_coerce(inner, v, f"{where}[{i}]") if inner is not Any else v for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
