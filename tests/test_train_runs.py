@@ -328,3 +328,33 @@ def test_training_with_plots_and_export_attempt_no_network(obb_data, tmp_path):
     assert json.loads(line.split("=", 1)[1]) == []
     assert (tmp_path / "training" / "offline" / "export" / "model.onnx").is_file()
     assert list((tmp_path / "training" / "offline").glob("*.png"))  # Ultralytics' own plots were drawn
+
+
+def test_init_from_another_run_loads_its_weights_and_records_them(tmp_path):
+    """Pre-train on one class list, fine-tune on another from that run (init=RUN_DIR): the
+    backbone starts from the donor's weights, the head is rebuilt, and the run records where its
+    weights came from."""
+    import torch
+
+    from toolkit.train import train
+
+    donor_data = make_yolo_dataset(tmp_path / "syn", "detect", names=["a", "b", "c"], n_train=4, n_val=2, seed=1)
+    common = {"task": "detect", "epochs": 1, "imgsz": TINY_IMGSZ, "batch": 4, "workers": 0,
+              "project": str(tmp_path / "training"), "augment": {"mosaic": 0.0}}
+    donor = train({**common, "data": str(donor_data), "name": "pre"}, "pre")
+    real_data = make_yolo_dataset(tmp_path / "real", "detect", names=["object"], n_train=4, n_val=2, seed=2)
+    seen = {}
+
+    def grab(trainer):
+        seen["start"] = {k: v.detach().clone() for k, v in trainer.model.state_dict().items()}
+
+    tuned = train({**common, "data": str(real_data), "name": "fine", "init": str(donor.run_dir)}, "fine",
+                  callbacks={"on_train_start": grab})
+    donor_sd = torch.load(donor.run_dir / "weights" / "best.pt", weights_only=False)["model"].float().state_dict()
+    backbone = [k for k in seen["start"] if k.startswith("model.0.") and k in donor_sd]
+    assert backbone and all(torch.equal(seen["start"][k], donor_sd[k]) for k in backbone)
+    saved = yaml.safe_load((tuned.run_dir / "config.yaml").read_text())
+    assert saved["init"] == str((donor.run_dir / "weights" / "best.pt").resolve())
+    assert len(saved["init_sha256"]) == 64
+    with pytest.raises(UserError, match="not a training run folder"):
+        train({**common, "data": str(real_data), "init": str(tmp_path)}, "bad")

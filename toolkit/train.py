@@ -6,6 +6,11 @@ Config keys (a YAML mapping; ``--set key=value`` overrides single values):
 * ``data``: the dataset's ``data.yaml`` (relative paths resolve against the working directory).
 * ``model``: an Ultralytics model YAML (``yolo11n-obb.yaml``, trained from scratch; the default
   for the task) or a local ``.pt`` to fine-tune. Nothing is ever downloaded.
+* ``init``: start from another run's weights: a run folder (its ``weights/best.pt``, else
+  ``last.pt``) or a ``.pt`` file. The weights are loaded into ``model``'s architecture layer by
+  layer where shapes match (so a model pre-trained on synthetic scenes can be fine-tuned on real
+  ones, even with another class list); the resolved path and its sha256 are saved in the run's
+  ``config.yaml`` (``init``, ``init_sha256``) and so reach the export bundle's ``model.json``.
 * ``name`` / ``project``: the run folder ``<project>/<name>`` (default ``training/<config stem>``;
   an existing folder gets a ``-2``, ``-3`` ... suffix unless resuming).
 * ``device``: ``auto`` (CUDA device 0 when available, else ``cpu``), or any Ultralytics device.
@@ -65,6 +70,7 @@ DEFAULTS: dict = {
     "task": "obb",
     "data": None,
     "model": None,
+    "init": None,
     "name": None,
     "project": "training",
     "epochs": 10,
@@ -86,7 +92,7 @@ AUGMENT_KEYS = ("hsv_h", "hsv_s", "hsv_v", "degrees", "translate", "scale", "she
                 "flipud", "fliplr", "bgr", "mosaic", "mixup", "cutmix", "copy_paste", "copy_paste_mode",
                 "auto_augment", "erasing", "close_mosaic")
 
-_TOOLKIT_KEYS = ("task", "data", "model", "name", "project", "augment", "cornell")
+_TOOLKIT_KEYS = ("task", "data", "model", "init", "name", "project", "augment", "cornell")
 #: Ultralytics arguments the toolkit sets itself or that make no sense in a training config.
 _RESERVED = ("mode", "resume", "exist_ok", "augmentations", "source", "format", "cfg", "tracker", "save_dir")
 
@@ -148,6 +154,8 @@ def resolve_config(raw: dict, where: str = "config", default_name: str = "run") 
         raise UserError(f"{where}: 'data' (the dataset's data.yaml) is required")
     cfg["data"] = str(Path(cfg["data"]).expanduser().resolve())
     cfg["model"] = str(cfg["model"] or TASK_MODELS[cfg["task"]])
+    if cfg.get("init"):
+        cfg["init"] = str(init_weights(cfg["init"], where))
     cfg["name"] = str(cfg["name"] or default_name)
     cfg["project"] = str(cfg["project"] or "training")
     cfg["device"] = _resolve_device(cfg["device"])
@@ -169,6 +177,35 @@ def resolve_config(raw: dict, where: str = "config", default_name: str = "run") 
         if isinstance(cfg.get(key), bool) or not isinstance(cfg.get(key), int):
             raise UserError(f"{where}: {key} must be an integer, got {cfg.get(key)!r}")
     return cfg
+
+
+def init_weights(source, where: str = "init") -> Path:
+    """The ``.pt`` an ``init`` names: a run folder's ``weights/best.pt`` (else ``last.pt``), or a file.
+
+    Raises:
+        UserError: nothing there, or not a ``.pt``.
+    """
+    p = Path(str(source)).expanduser()
+    if p.is_dir():
+        for name in ("best.pt", "last.pt"):
+            if (p / "weights" / name).is_file():
+                return (p / "weights" / name).resolve()
+        raise UserError(f"{where}: {p} is not a training run folder (no weights/best.pt or last.pt)")
+    if not p.is_file():
+        raise UserError(f"{where}: init weights not found: {p}")
+    if p.suffix != ".pt":
+        raise UserError(f"{where}: init must be a run folder or a .pt file, got {p.name}")
+    return p.resolve()
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _resolve_device(device) -> str:
@@ -567,6 +604,19 @@ def _raise_ultralytics_error(exc: Exception, what: str):
     raise UserError(f"{what}: {msg}") from exc
 
 
+def _load_init(model, weights: Path, task: str, where: str) -> None:
+    """Load ``weights`` into ``model`` where layer names and shapes match (Ultralytics' transfer)."""
+    from ultralytics import YOLO
+
+    try:
+        donor = YOLO(str(weights))
+    except Exception as exc:  # a foreign or broken file: one line, not a traceback
+        raise UserError(f"{where}: init {weights}: not an Ultralytics checkpoint ({type(exc).__name__})") from None
+    if donor.task != task:
+        raise UserError(f"{where}: init {weights} is a {donor.task} model, the config's task is {task}")
+    model.load(str(weights))
+
+
 def _check_resumable(last: Path) -> None:
     """A checkpoint can be resumed when it still holds its optimizer state (an unfinished run)."""
     import torch
@@ -610,6 +660,8 @@ def train(config: dict, where: str = "config", default_name: str = "run", resume
     if not resume:
         atomic_write_text(data_yaml, resolved_data_yaml(info, original))
         saved = dict(cfg, run_dir=str(run_dir), dataset=info.summary(), toolkit_version=__version__)
+        if cfg.get("init"):
+            saved["init_sha256"] = _sha256(Path(cfg["init"]))
         atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(saved, sort_keys=False))
 
     from toolkit.models.ultralytics_adapter import import_ultralytics
@@ -622,6 +674,8 @@ def train(config: dict, where: str = "config", default_name: str = "run", resume
     model = YOLO(str(run_dir / "weights" / "last.pt") if resume else cfg["model"], task=cfg["task"])
     if model.task != cfg["task"]:
         raise UserError(f"{cfg['model']}: a {model.task} model, but the config's task is {cfg['task']}")
+    if cfg.get("init") and not resume:
+        _load_init(model, Path(cfg["init"]), cfg["task"], where)
     for event, fn in (callbacks or {}).items():
         model.add_callback(event, fn)
     try:

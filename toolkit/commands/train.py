@@ -21,7 +21,7 @@ from toolkit.errors import UserError
 HELP = "train an OBB/detection model or the grasp network from a YAML config (runs land in training/<run>/)"
 
 #: keys a saved run config carries beyond the training config itself
-_RUN_KEYS = ("run_dir", "dataset", "toolkit_version")
+_RUN_KEYS = ("run_dir", "dataset", "toolkit_version", "init_sha256")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
