@@ -34,3 +34,21 @@ def test_demo_quick_end_to_end(tmp_path, capsys):
         for fold in run["modes"]["full/exact"]["folds"].values():
             ids = sorted(fold["per_image"])
             assert rescore_predictions_file(fold["predictions_file"], out / "scenes", ids, MetricConfig()) == fold["per_image"]
+
+
+def test_demo_takes_a_split_file_and_checks_it(synth_root, tmp_path, capsys):
+    from toolkit.cli import main
+    from toolkit.cornell.splits import make_image_split, save_split
+    from toolkit.data import open_dataset
+
+    split = make_image_split(open_dataset(synth_root), folds=3, seed=4)
+    path = tmp_path / "mine.json"
+    save_split(split, path)
+    assert main(["demo", "--data", str(synth_root), "--split", str(path), "--fold", "3", "--no-train",
+                 "--out", str(tmp_path / "d")]) == 2
+    assert "folds 0..2" in capsys.readouterr().err
+    other = make_image_split(["pcd0100", "pcd9999", "pcd0101"], folds=3, seed=0)
+    save_split(other, tmp_path / "other.json")
+    assert main(["demo", "--data", str(synth_root), "--split", str(tmp_path / "other.json"), "--no-train",
+                 "--out", str(tmp_path / "d2")]) == 2
+    assert "pcd9999" in capsys.readouterr().err

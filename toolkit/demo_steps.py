@@ -2,8 +2,9 @@
 
 Converted datasets land in ``<out>/datasets/{edges,objects,grasps}``, training runs in
 ``<out>/training/``, export bundles in ``<out>/training/<run>/export/``. Models are trained on
-fold 0's train part (validation on its val part), so the planners that use them are scored on
-fold 0's test part only: the other folds' test scenes are in fold 0's training data.
+one fold's train part (``--fold K``, default 0; validation on its val part), so the planners that
+use them are scored on that fold's test part only: the other folds' test scenes are in its
+training data.
 """
 
 from __future__ import annotations
@@ -23,15 +24,15 @@ MODELS = (
 )
 
 
-def convert_datasets(root: Path, out: Path, split_path: Path, workers: int, steps) -> dict[str, Path]:
-    """``grasptk convert edges|objects|grasps`` on fold 0 of the split; returns kind -> folder."""
+def convert_datasets(root: Path, out: Path, split_path: Path, workers: int, steps, fold: int = 0) -> dict[str, Path]:
+    """``grasptk convert edges|objects|grasps`` on one fold of the split; returns kind -> folder."""
     from toolkit.labels.dataset import run_conversion
 
     made = {}
     for kind in ("edges", "objects", "grasps"):
-        t0 = steps.start(f"converting {kind} labels (fold 0 train/val/test)")
+        t0 = steps.start(f"converting {kind} labels (fold {fold} train/val/test)")
         dest = out / "datasets" / kind
-        manifest = run_conversion(kind, root, dest, split=str(split_path), fold=0, part="split",
+        manifest = run_conversion(kind, root, dest, split=str(split_path), fold=fold, part="split",
                                   workers=workers, progress=True)
         n = len(manifest.get("scenes", {}))
         steps.done(t0, f"{n} scenes, {len(manifest.get('skipped', []))} skipped -> {dest}")
@@ -64,14 +65,14 @@ def train_and_export(kind: str, config_name: str, dataset: Path, out: Path, epoc
 GRASP_NETWORK_DEMO = {"protocol": "full", "imgsz": 160, "epochs": 12}
 
 
-def train_grasp_network(root: Path, split_path: Path, out: Path, epochs: int, steps) -> Path:
-    """Train the grasp network on fold 0 of the split and export its bundle."""
+def train_grasp_network(root: Path, split_path: Path, out: Path, epochs: int, steps, fold: int = 0) -> Path:
+    """Train the grasp network on one fold of the split and export its bundle."""
     from toolkit.config import load_yaml
     from toolkit.grasp_network import export_bundle, train_run
 
     raw: dict[str, Any] = load_yaml(TRAIN_CONFIGS / "grasp-network.yaml")
     raw.update(GRASP_NETWORK_DEMO)
-    raw.update({"data": str(root), "split": str(split_path), "fold": 0, "project": str(out / "training")})
+    raw.update({"data": str(root), "split": str(split_path), "fold": fold, "project": str(out / "training")})
     if epochs:
         raw["epochs"] = epochs
     run_dir = out / "training" / raw["name"]
@@ -89,13 +90,13 @@ def convert_and_train(root: Path, out: Path, split, opts, steps) -> list:
     """Convert the label datasets and, unless ``opts.train`` is off, train and export the models.
 
     Returns:
-        RunSpecs for the planners with model sources (evaluated on fold 0 only).
+        RunSpecs for the planners with model sources (evaluated on ``opts.fold`` only).
     """
     from toolkit.evaluation import RunSpec
 
     split_path = out / "split.json"
     try:
-        datasets = convert_datasets(root, out, split_path, opts.workers, steps)
+        datasets = convert_datasets(root, out, split_path, opts.workers, steps, opts.fold)
     except ModuleNotFoundError as exc:
         steps.skip("label conversion", f"module {exc.name} is not available")
         return []
@@ -111,17 +112,17 @@ def convert_and_train(root: Path, out: Path, split, opts, steps) -> list:
             steps.skip(f"training {kind}", f"{type(exc).__name__}: {exc} (after {time.perf_counter() - t_start:.0f} s)")
     t_start = time.perf_counter()
     try:
-        bundles["grasp-network"] = train_grasp_network(root, split_path, out, opts.epochs, steps)
+        bundles["grasp-network"] = train_grasp_network(root, split_path, out, opts.epochs, steps, opts.fold)
     except Exception as exc:  # reported, and the demo goes on
         steps.skip("training grasp-network", f"{type(exc).__name__}: {exc} (after {time.perf_counter() - t_start:.0f} s)")
     specs = []
     if "grasp-network" in bundles:
         # conf=0: the top-1 peak is scored however low its quality after a few CPU epochs
         specs.append(RunSpec("sbconvnet", f"model:{bundles['grasp-network'] / 'model.onnx'}", extra=("conf=0",),
-                             folds=(0,)))
+                             folds=(opts.fold,)))
     if "edges" in bundles:
-        specs.append(RunSpec("features", f"model:{bundles['edges'] / 'model.onnx'}", folds=(0,)))
+        specs.append(RunSpec("features", f"model:{bundles['edges'] / 'model.onnx'}", folds=(opts.fold,)))
     if "grasps" in bundles:
         extra = (f"detector={bundles['objects'] / 'model.onnx'}",) if "objects" in bundles else ()
-        specs.append(RunSpec("sbconvnet", f"model:{bundles['grasps'] / 'model.onnx'}", extra=extra, folds=(0,)))
+        specs.append(RunSpec("sbconvnet", f"model:{bundles['grasps'] / 'model.onnx'}", extra=extra, folds=(opts.fold,)))
     return specs

@@ -1,4 +1,4 @@
-"""``grasptk demo [--quick] [--cornell ROOT] [--out DIR]``: the whole toolkit end to end.
+"""``grasptk demo [--quick] [--data ROOT [--split FILE --fold K]] [--out DIR]``: the whole toolkit end to end.
 
 What ``make demo`` runs. With no ``--cornell`` it generates a seeded synthetic scene set in the
 Cornell layout (the embedded default); then it checks the set (``info``), makes an object-wise
@@ -6,8 +6,10 @@ split, converts the label datasets (edges/corners, household objects, grasps), t
 edge/corner model, the grasp model and the household detector with small CPU configs and exports
 them as ONNX bundles (skipped with ``--quick``), runs all four planners with their training-free
 sources (and the model sources when models were trained) on the held-out folds, and writes the
-evaluation report. Every step prints what it does; a step that cannot run is reported as skipped
-with the reason, and the run goes on.
+evaluation report. ``--split FILE`` (a ``grasptk split`` file, or one written by hand in that
+format) fixes which scenes train and which test; the models train on ``--fold K`` (default 0).
+Every step prints what it does; a step that cannot run is reported as skipped with the reason,
+and the run goes on.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ class DemoOptions:
     train: bool = True
     workers: int = 2
     epochs: int = 0  # 0: the training configs' own value
+    split: str = ""  # a split file; default: an object-wise split of `folds` folds
+    fold: int = 0  # the fold the models train on (and are scored on)
 
 
 QUICK = {"scenes": 40, "folds": 3, "train": False}
@@ -50,6 +54,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, help="seed for scenes and split (default 0)")
     parser.add_argument("--workers", type=int, help="processes (default 2)")
     parser.add_argument("--no-train", dest="train", action="store_false", default=None, help="skip training")
+    parser.add_argument("--split", help="split file (grasptk split) deciding which scenes train and test")
+    parser.add_argument("--fold", type=int, help="fold of the split the models train on (default 0)")
     add_config_args(parser)
 
 
@@ -91,7 +97,8 @@ def _scenes(opts: DemoOptions, out: Path, steps: Steps) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     base = dict(QUICK) if args.quick else {}
-    fields = {k: getattr(args, k, None) for k in ("out", "cornell", "scenes", "seed", "workers", "train", "quick")}
+    fields = {k: getattr(args, k, None) for k in ("out", "cornell", "scenes", "seed", "workers", "train", "quick",
+                                                  "split", "fold")}
     data = {**base, **{k: v for k, v in fields.items() if v is not None}}
     opts = resolve(DemoOptions, argparse.Namespace(config=args.config, overrides=args.overrides), data)
     out = Path(opts.out)
@@ -110,10 +117,19 @@ def run(args: argparse.Namespace) -> int:
     print("    " + format_summary(info).replace("\n", "\n    "))
     steps.done(t0)
 
-    t0 = steps.start(f"object-wise {opts.folds}-fold split (seed {opts.seed})")
-    from toolkit.cornell.splits import make_object_split, save_split
+    from toolkit.cornell.splits import load_split, make_object_split, save_split
 
-    split = make_object_split(ds, folds=opts.folds, seed=opts.seed)
+    if opts.split:
+        t0 = steps.start(f"split from {opts.split}")
+        split = load_split(opts.split)
+        missing = sorted(set(split.all_ids()) - set(ds.ids))
+        if missing:
+            raise UserError(f"{opts.split}: {len(missing)} scene(s) not in {root} (e.g. {missing[0]})")
+    else:
+        t0 = steps.start(f"object-wise {opts.folds}-fold split (seed {opts.seed})")
+        split = make_object_split(ds, folds=opts.folds, seed=opts.seed)
+    if not 0 <= opts.fold < len(split.folds):
+        raise UserError(f"--fold {opts.fold}: the split has folds 0..{len(split.folds) - 1}")
     save_split(split, out / "split.json")
     for line in split.summary_lines():
         print("    " + line)
