@@ -131,6 +131,9 @@ def test_resume_skips_finished_and_overwrite_redoes(fake_root, tmp_path):
     assert again["n_resumed"] == N_SCENES and label.read_text() == ""
     redo = run_conversion("edges", fake_root, out, ConvertConfig(), part="all", overwrite=True)
     assert redo["n_resumed"] == 0 and label.read_text() != ""  # ... and --overwrite redoes it
+    run_conversion("edges", fake_root, out, ConvertConfig(), part="all", overwrite=True)
+    leftovers = [p for p in out.rglob(".*") if p.is_file()]
+    assert leftovers == []  # no hidden temporary links or files pile up across --overwrite runs
 
 
 def test_workers_give_identical_labels(fake_root, tmp_path):

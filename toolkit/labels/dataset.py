@@ -217,6 +217,11 @@ def _place_image(src: Path, dst: Path, mode: str) -> None:
     """Hard-link (or copy) ``src`` to ``dst`` atomically, replacing what is there."""
     dst.parent.mkdir(parents=True, exist_ok=True)
     if mode == "link":
+        try:
+            if dst.exists() and os.path.samefile(src, dst):
+                return  # already this file (a re-run with --overwrite)
+        except OSError:
+            pass
         tmp = dst.with_name(f".{dst.name}.{os.getpid()}.lnk")
         try:
             tmp.unlink(missing_ok=True)
@@ -224,6 +229,8 @@ def _place_image(src: Path, dst: Path, mode: str) -> None:
             os.replace(tmp, dst)
             return
         except OSError:
+            pass
+        finally:  # rename() between two links of one file does nothing and would leave tmp behind
             tmp.unlink(missing_ok=True)
     atomic_write_bytes(dst, Path(src).read_bytes())
 
