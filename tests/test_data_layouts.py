@@ -202,3 +202,13 @@ def test_convert_plan_and_eval_on_the_own_layout(own_root, tmp_path):
                  "--protocol", "both", "--no-progress", "--out", str(tmp_path / "cv")]) == 0
     m = json.loads((tmp_path / "cv" / "metrics.json").read_text())
     assert m["n_images"] == N_SCENES and set(m["runs"][0]["modes"]) == {"full/exact", "crop/exact"}
+
+
+def test_info_reports_layout_size_camera_and_json_grasps(own_root, big_root, capsys):
+    assert main(["info", str(own_root), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["layout"] == "own" and info["image_sizes"] == {"640x480": N_SCENES}
+    assert info["camera"]["fx"] > 0 and info["positive"] > 0 and not info["problems"]
+    assert main(["info", str(big_root), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["layout"] == "cornell" and info["image_sizes"] == {"1280x960": N_SCENES} and info["camera"] is None

@@ -1,4 +1,4 @@
-"""``grasptk info ROOT [--json] [--strict]``: what a Cornell-layout root holds and what is wrong.
+"""``grasptk info ROOT [--json] [--strict]``: what a dataset root holds and what is wrong.
 
 Counts scenes, positive/negative rectangles, NaN rectangles dropped, empty label files and missing
 optional files, and lists every malformed file (label files that do not parse, images and depth
@@ -13,11 +13,11 @@ import json
 
 from toolkit.errors import UserError
 
-HELP = "summarise a Cornell-layout root and list malformed files"
+HELP = "summarise a dataset root (layout, image sizes, camera, labels) and list malformed files"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("root", help="Cornell-layout root (folders 01..10 or flat)")
+    parser.add_argument("root", help="dataset root (Cornell, synthetic or own-data layout)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     parser.add_argument("--strict", action="store_true", help="exit 2 when any problem is found")
     parser.add_argument("--no-decode", dest="decode", action="store_false",
@@ -25,7 +25,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def format_summary(info: dict) -> str:
-    lines = [f"scenes      {info['scenes']}",
+    sizes = ", ".join(f"{k} ({v})" for k, v in info.get("image_sizes", {}).items()) or "-"
+    cam = info.get("camera")
+    lines = [f"layout      {info.get('layout', 'cornell')}",
+             f"scenes      {info['scenes']}",
+             f"images      {sizes}",
+             "camera      " + (f"fx {cam['fx']:.1f}, fy {cam['fy']:.1f}, cx {cam['cx']:.1f}, cy {cam['cy']:.1f} px"
+                                if cam else "unknown (planners assume Cornell's, datasets/CAMERA.md)"),
              f"positive    {info['positive']} rectangles",
              f"negative    {info['negative']} rectangles",
              f"dropped_nan {info['dropped_nan']} rectangles with NaN (not counted above)",

@@ -1,10 +1,11 @@
-"""Whole-dataset checks: counts, missing files and every malformed file (``grasptk info``)."""
+"""Whole-dataset checks: counts, missing files and every malformed file (``grasptk info``), for
+any layout of :mod:`toolkit.data` (its scenes' files are checked as Cornell's are; grasp files
+in another form are read through the scene)."""
 
 from __future__ import annotations
 
 from toolkit.cornell.reader import (
     CornellDataset,
-    read_depth,
     read_pcd_header,
     read_rects,
     read_rgb,
@@ -19,7 +20,7 @@ def _problem(err: InputFileError) -> dict:
     return {"file": err.path, "reason": reason}
 
 
-def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:
+def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # any toolkit.data Dataset
     """Count a dataset's labels and list every file that does not parse or decode.
 
     Checks per scene: ``cpos``/``cneg`` are parsed fully; ``r.png`` and the background image
@@ -35,7 +36,8 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:
     Returns:
         ``{"scenes": n, "positive": n, "negative": n, "dropped_nan": n, "empty_files": n,
         "missing": {"rgb", "depth", "cloud", "cpos", "cneg", "background", "z": n},
-        "problems": [{"file": str, "reason": str}], "warnings": [str]}``. ``missing[k]`` counts
+        "problems": [{"file": str, "reason": str}], "warnings": [str], "layout": str,
+        "image_sizes": {"640x480": n, ...}, "camera": {"fx", ...} or None}``. ``missing[k]`` counts
         scenes without that file; ``missing["z"]`` counts scenes without an object entry
         (all scenes when there is no ``z.txt``); ``empty_files`` counts label files with no
         rectangle lines. Positive/negative counts exclude dropped NaN rectangles.
@@ -45,8 +47,23 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:
     problems: list[dict] = []
     checked: set = set()  # backgrounds are shared by many scenes: check each file once
     objects = ds.objects  # parses z.txt; its bad lines land in ds.problems
+    sizes: dict[str, int] = {}
+    camera = None
     for image_id in ds.ids:
         files = ds.files(image_id)
+        scene = ds.scene(image_id)
+        try:
+            w, h = scene.image_size_wh
+            sizes[f"{w}x{h}"] = sizes.get(f"{w}x{h}", 0) + 1
+        except InputFileError:
+            pass  # an unreadable image is reported below
+        camera = camera or scene.camera
+        if files.cpos is None and files.rgb is not None:  # grasps in another form (own-data JSON)
+            try:
+                counts["positive"] += len(scene.positive_corners())
+                counts["negative"] += len(scene.negative_corners())
+            except InputFileError as err:
+                problems.append(_problem(err))
         for key in MISSING_KEYS[:-1]:
             missing[key] += getattr(files, key) is None
         missing["z"] += objects is None or image_id not in objects
@@ -64,7 +81,8 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:
             counts["empty_files"] += r.empty
         checks = [(files.cloud, read_pcd_header)]
         if decode_images:
-            checks += [(files.rgb, read_rgb), (files.depth, read_depth), (files.background, read_rgb)]
+            # depth through the scene: each layout decodes its own depth format
+            checks += [(files.rgb, read_rgb), (files.depth, lambda _p, s=scene: s.depth()), (files.background, read_rgb)]
         for path, check in checks:
             if path is None or path in checked:
                 continue
@@ -79,5 +97,6 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:
         if (p["file"], p["reason"]) not in seen:
             seen.add((p["file"], p["reason"]))
             problems.append(p)
-    return {"scenes": len(ds), **counts, "missing": missing, "problems": problems,
-            "warnings": list(dict.fromkeys(ds.warnings))}
+    return {"scenes": len(ds), "layout": getattr(ds, "layout", "cornell"), "image_sizes": sizes,
+            "camera": camera.to_dict() if camera is not None else None, **counts, "missing": missing,
+            "problems": problems, "warnings": list(dict.fromkeys(ds.warnings))}
