@@ -14,23 +14,22 @@ import pytest
 
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D, angle_diff, rect_to_corners
-from toolkit.grasp_network import (
+from toolkit.metrics import MetricConfig, crop_origin
+from toolkit.models.grasp_network import (
     GraspNetworkConfig,
     InputWindow,
-    base_window,
-    build_photometric,
     crop_window,
     export_bundle,
     full_window,
     load_bundle,
-    make_sample,
     make_targets,
     resolve_config,
     train_run,
-    warp_window,
 )
-from toolkit.metrics import MetricConfig, crop_origin
-from toolkit.models.grconvnet import DecodeConfig, NetConfig, build_model, decode_maps, find_peaks
+from toolkit.models.grasp_network.data import build_photometric, make_sample
+from toolkit.models.grasp_network.decoding import DecodeConfig, decode_maps, find_peaks
+from toolkit.models.grasp_network.network import NetConfig, build_model
+from toolkit.models.grasp_network.window import base_window, warp_window
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -73,7 +72,7 @@ def _hand_made_maps(size: int, peaks, angle_rad: float, width_norm: float) -> np
                                                      (90.0, -90.0), (-90.0, -90.0), (89.0, 89.0)])
 def test_decode_hand_made_map(angle_deg, expected_deg):
     maps = _hand_made_maps(64, [((20, 30), 1.0)], math.radians(angle_deg), 0.2)
-    (g,) = decode_maps(maps, DecodeConfig(max_width_px=150.0), conf=None, top_k=5)
+    (g,) = decode_maps(maps, DecodeConfig(width_scale_px=150.0), conf=None, top_k=5)
     # peak pixel (row 20, col 30) -> centre (30.5, 20.5); width 0.2 * 150 = 30; jaw = half of it
     assert (g.x, g.y) == (30.5, 20.5)
     assert g.angle_rad == pytest.approx(math.radians(expected_deg), abs=1e-9)
@@ -125,7 +124,7 @@ def test_targets_fill_the_central_third():
 def test_targets_decode_back_to_the_rectangle(x, y, angle_deg, w, h):
     corners = rect_to_corners(x, y, math.radians(angle_deg), w, h)[None]
     maps = make_targets(corners, 64, 150.0)
-    g = decode_maps(maps, DecodeConfig(max_width_px=150.0), conf=None, top_k=1)[0]
+    g = decode_maps(maps, DecodeConfig(width_scale_px=150.0), conf=None, top_k=1)[0]
     assert math.hypot(g.x - x, g.y - y) <= 2.0
     assert math.degrees(angle_diff(g.angle_rad, math.radians(angle_deg))) <= 3.0
     assert g.width == pytest.approx(w, abs=1.0)
@@ -165,7 +164,7 @@ def test_augmented_targets_stay_on_the_object():
     the warped rectangle's target pixels."""
     import cv2
 
-    from toolkit.grasp_network import SceneData
+    from toolkit.models.grasp_network import SceneData
 
     rect = Grasp2D(330.0, 250.0, math.radians(20), 60.0, 30.0)
     mask = np.zeros((480, 640, 3), dtype=np.uint8)
@@ -348,7 +347,7 @@ import sys, json
 sys.modules['torch'] = None
 import numpy as np
 from toolkit.cornell import CornellDataset
-from toolkit.grasp_network import load_bundle
+from toolkit.models.grasp_network import load_bundle
 p = load_bundle({str(bundle)!r})
 s = CornellDataset({str(tiny_root)!r}).scene('pcd0101')
 gs = p.predict_grasps(s.rgb(), s.depth_or_derived(), conf=None, top_k=2)
@@ -379,20 +378,23 @@ class _OracleMaps:
     every loss of accuracy comes from windows, decoding and mapping back."""
 
     def __new__(cls, cfg, scenes):
-        from toolkit.grasp_network import _bundle_preprocessing, _GraspNetPredictorBase
+        from toolkit.models.grasp_network.bundle import (
+            _bundle_preprocessing,
+            _GraspNetPredictorBase,
+        )
 
         class Oracle(_GraspNetPredictorBase):
             def predict_maps(self, image_rgb, depth=None, center_xy=None):
                 (corners,) = [s.corners for s in scenes if s.rgb is image_rgb]
                 win = self.window(image_rgb.shape[:2], center_xy)
-                return make_targets(win.to_input(corners), self.imgsz, self.decode.max_width_px), win
+                return make_targets(win.to_input(corners), self.imgsz, self.decode.width_scale_px), win
 
         return Oracle(_bundle_preprocessing(cfg))
 
 
 @pytest.mark.parametrize("protocol, imgsz", [("crop", 160), ("full", 320)])
 def test_perfect_maps_score_full_accuracy(protocol, imgsz, tiny_root):
-    from toolkit.grasp_network import evaluate_predictor, load_scenes
+    from toolkit.models.grasp_network import evaluate_predictor, load_scenes
 
     scenes, skipped = load_scenes(tiny_root, [f"pcd{100 + i:04d}" for i in range(8)], "rgb")
     assert len(scenes) == 8 and not skipped
@@ -406,7 +408,7 @@ def test_perfect_maps_score_full_accuracy(protocol, imgsz, tiny_root):
 def test_perfect_maps_on_the_real_cornell_sample(protocol, imgsz, cornell_sample):
     """Measured ceiling of the decoding chain on 30 real scenes: 30/30 in both protocols."""
     from toolkit.cornell import CornellDataset
-    from toolkit.grasp_network import evaluate_predictor, load_scenes
+    from toolkit.models.grasp_network import evaluate_predictor, load_scenes
 
     ds = CornellDataset(cornell_sample)
     scenes, _ = load_scenes(ds, ds.ids, "rgb")
@@ -416,7 +418,7 @@ def test_perfect_maps_on_the_real_cornell_sample(protocol, imgsz, cornell_sample
 
 
 def test_stop_rules():
-    from toolkit.grasp_network import _stop_reason
+    from toolkit.models.grasp_network.training import _stop_reason
 
     hist = [{"epoch": e, "time_s": 100.0} for e in (1, 2, 3)]
     best = {"epoch": 1}
@@ -428,7 +430,7 @@ def test_stop_rules():
 
 
 def test_bundle_and_checkpoint_sniffing(bundle, tiny_run, tmp_path):
-    from toolkit.grasp_network import is_grasp_network_bundle, is_grasp_network_checkpoint
+    from toolkit.models.grasp_network import is_grasp_network_bundle, is_grasp_network_checkpoint
 
     assert is_grasp_network_bundle(bundle) and is_grasp_network_bundle(bundle / "model.onnx")
     assert is_grasp_network_checkpoint(tiny_run / "weights" / "last.pt")

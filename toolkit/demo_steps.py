@@ -67,7 +67,7 @@ GRASP_NETWORK_DEMO = {"protocol": "full", "imgsz": 160, "epochs": 12}
 def train_grasp_network(root: Path, split_path: Path, out: Path, epochs: int, steps) -> Path:
     """Train the grasp network on fold 0 of the split and export its bundle."""
     from toolkit.config import load_yaml
-    from toolkit.grasp_network import export_bundle, train_run
+    from toolkit.models.grasp_network import export_bundle, train_run
 
     raw: dict[str, Any] = load_yaml(TRAIN_CONFIGS / "grasp-network.yaml")
     raw.update(GRASP_NETWORK_DEMO)

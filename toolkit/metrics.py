@@ -131,19 +131,28 @@ def _as_grasp_array(preds) -> GraspArray:
     return GraspArray.from_grasps(list(preds))
 
 
+def reference_crop_centre(gt_corners: np.ndarray) -> np.ndarray:
+    """The reference crop centre ``(2,)`` ``(x, y)`` of one image's ``(N, 4, 2)`` ground truth:
+    the mean of all corners rounded half to even (the reference parser), truncated to integers."""
+    c = np.rint(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2))
+    return np.floor(c.mean(axis=0))
+
+
 def crop_origins(centres_xy: np.ndarray, config: MetricConfig) -> np.ndarray:
-    """Top-left ``(x, y)`` of reference crop windows centred on ``(N, 2)`` points, clamped inside
-    the image (GG-CNN/GR-ConvNet crop convention). Returns ``(N, 2)``."""
-    c = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+    """Top-left ``(x, y)`` of reference crop windows centred on ``(N, 2)`` points (truncated to
+    integers), clamped inside the image: ``left = clamp(floor(x) - S/2, 0, W - S)``, same for
+    the top (GG-CNN/GR-ConvNet crop convention). Returns ``(N, 2)``."""
+    c = np.floor(np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2))
     half = config.crop_size_px // 2
-    x0 = np.clip(np.round(c[:, 0]) - half, 0, max(config.image_width_px - config.crop_size_px, 0))
-    y0 = np.clip(np.round(c[:, 1]) - half, 0, max(config.image_height_px - config.crop_size_px, 0))
+    x0 = np.clip(c[:, 0] - half, 0, max(config.image_width_px - config.crop_size_px, 0))
+    y0 = np.clip(c[:, 1] - half, 0, max(config.image_height_px - config.crop_size_px, 0))
     return np.column_stack([x0, y0])
 
 
 def crop_origin(gt_corners: np.ndarray, config: MetricConfig) -> np.ndarray:
-    """Crop window origin ``(2,)`` for one image's ``(N, 4, 2)`` ground truth (mean corner centre)."""
-    return crop_origins(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2).mean(axis=0), config)[0]
+    """Crop window origin ``(2,)`` for one image's ``(N, 4, 2)`` ground truth
+    (:func:`reference_crop_centre`)."""
+    return crop_origins(reference_crop_centre(gt_corners), config)[0]
 
 
 def _ragged_arange(counts: np.ndarray) -> np.ndarray:
@@ -211,8 +220,8 @@ def evaluate(
     P, p_img = P[order], p_img[order]
     P_corners = GraspArray(P).corners() if len(P) else np.zeros((0, 4, 2))
     if config.protocol == "crop" and n_img:
-        means = np.add.reduceat(G.reshape(-1, 8), g_start, axis=0).reshape(-1, 4, 2).mean(axis=1) / n_gt[:, None]
-        origin = crop_origins(means, config)
+        sums = np.add.reduceat(np.rint(G).reshape(-1, 8), g_start, axis=0).reshape(-1, 4, 2).sum(axis=1)
+        origin = crop_origins(sums / (4 * n_gt[:, None]), config)  # reference_crop_centre per image
         G = G - origin[g_img][:, None]
         P_corners = P_corners - origin[p_img][:, None]
         centres = P_corners.mean(axis=1)

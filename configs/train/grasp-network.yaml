@@ -1,4 +1,4 @@
-# Generative residual grasp network (GR-ConvNet family, toolkit/models/grconvnet.py): per-pixel
+# Generative residual grasp network (GR-ConvNet family, toolkit/models/grasp_network/network.py): per-pixel
 # grasp quality, cos 2theta, sin 2theta and opening-width maps, decoded to ranked grasps.
 # Trained directly on a Cornell root (no label conversion); the Cornell metric (exact IoU, top-1)
 # on the validation part picks best.pt; the test part is scored once after training.
@@ -16,7 +16,11 @@ imgsz: 160                            # network input side (multiple of 4); the 
 channels: 16                          # base width c: encoder c, 2c, 4c; small enough for CPU
 residual_blocks: 3
 dropout: 0.0
-max_width_px: 150.0                   # width map 1.0 = 150 input px
+arch: toolkit                         # toolkit | grconvnet3 (the published GR-ConvNet layers)
+max_width_px: 150.0                   # width targets: opening / 150 input px (the published weights: 112)
+preprocess: toolkit                   # toolkit | reference (the published pipeline's crop and normalisation)
+decoding: toolkit                     # toolkit | reference (the published post-processing)
+width_scale_px: null                  # decoding's width scale; null = max_width_px
 model: null                           # optional .pt of an earlier grasp-network run to start from
 name: grasp-network
 project: training

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     opts = resolve(ExportOptions, args, {k: getattr(args, k, None) for k in ("run_dir", "format", "imgsz", "opset")})
     if not opts.run_dir:
         raise UserError("RUN_DIR is required: grasptk export training/<run>")
-    from toolkit.grasp_network import export_bundle, is_grasp_network_checkpoint
+    from toolkit.models.grasp_network import export_bundle, is_grasp_network_checkpoint
 
     best = Path(opts.run_dir) / "weights" / "best.pt"
     if best.is_file() and is_grasp_network_checkpoint(best):

@@ -71,8 +71,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _train_grasp_network(config: dict, resume: bool) -> int:
-    """``task: grasp-network`` configs: the toolkit's own GR-ConvNet-style run (toolkit.grasp_network)."""
-    from toolkit.grasp_network import default_run_dir, train_run
+    """``task: grasp-network`` configs: the toolkit's own GR-ConvNet-style run (toolkit.models.grasp_network)."""
+    from toolkit.models.grasp_network import default_run_dir, train_run
 
     run_dir = default_run_dir(config)
     m = train_run(config, run_dir, resume=resume)

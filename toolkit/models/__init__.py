@@ -97,7 +97,7 @@ def load(path: str | os.PathLike, imgsz: int | None = None, device: str | None =
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: model not found")
-    from toolkit.grasp_network import (
+    from toolkit.models.grasp_network import (
         is_grasp_network_bundle,
         is_grasp_network_checkpoint,
         load_bundle,
