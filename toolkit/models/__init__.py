@@ -86,7 +86,8 @@ def load(path: str | os.PathLike, imgsz: int | None = None, device: str | None =
     """Load a ``.pt`` checkpoint or an export bundle (folder or its ``model.onnx``).
 
     Args:
-        path: ``*.pt``, a bundle folder, or ``*.onnx`` with ``model.json`` beside it.
+        path: ``*.pt``, a bundle folder, ``*.onnx`` with ``model.json`` beside it, or a
+            grasp-network run folder (trained, or imported by ``grasptk import grconvnet``).
         imgsz: ``.pt`` only: network input side (default: the training ``imgsz``).
         device: ``.pt`` only: torch device (default ``cpu``).
         threads: bundle only: onnxruntime intra-op threads (default: onnxruntime's choice).

@@ -21,6 +21,7 @@ PLANNERS: dict[str, str] = {
     "sbconvnet": "toolkit.planners.sbconvnet:SBConvNetPlanner",
     "primitives": "toolkit.planners.primitives:PrimitivesPlanner",
     "cutting_plane": "toolkit.planners.cutting_plane:CuttingPlanePlanner",
+    "grconvnet": "toolkit.planners.grconvnet:GRConvNetPlanner",
 }
 
 

@@ -185,18 +185,31 @@ def read_bundle_meta(bundle_dir: str | os.PathLike) -> dict:
     return meta
 
 
+def run_weights(path: str | os.PathLike) -> Path | None:
+    """``path/weights/best.pt`` when ``path`` is a run folder (trained or imported) without an
+    ONNX model of its own, else None."""
+    p = Path(path)
+    best = p / "weights" / "best.pt"
+    return best if p.is_dir() and not (p / "model.onnx").is_file() and best.is_file() else None
+
+
 def is_grasp_network_bundle(path: str | os.PathLike) -> bool:
-    """True when ``path`` (a folder or its ``model.onnx``) has a ``model.json`` of this task."""
+    """True when ``path`` (a folder or its ``model.onnx``) has a ``model.json`` of this task, or
+    is a grasp-network run folder (``weights/best.pt``)."""
     p = Path(path)
     d = p.parent if p.suffix.lower() == ".onnx" else p
     try:
-        return json.loads((d / "model.json").read_text(encoding="utf-8")).get("task") == TASK
+        if json.loads((d / "model.json").read_text(encoding="utf-8")).get("task") == TASK:
+            return True
     except (OSError, ValueError, AttributeError):
-        return False
+        pass
+    best = run_weights(d)
+    return best is not None and is_grasp_network_checkpoint(best)
 
 
 def is_grasp_network_checkpoint(path: str | os.PathLike) -> bool:
-    """True when ``path`` is a ``.pt`` written by :func:`train_run` (loads it on the CPU)."""
+    """True when ``path`` is a ``.pt`` written by :func:`train_run` or the importer (loads it on
+    the CPU)."""
     p = Path(path)
     if p.suffix.lower() != ".pt" or not p.is_file():
         return False
@@ -208,7 +221,8 @@ def is_grasp_network_checkpoint(path: str | os.PathLike) -> bool:
 
 
 def load_bundle(path: str | os.PathLike, device: str | None = None) -> _GraspNetPredictorBase:
-    """A predictor for a bundle folder, its ``model.onnx``, or a run's ``.pt`` checkpoint.
+    """A predictor for a bundle folder, its ``model.onnx``, a run folder (trained or imported:
+    its ``weights/best.pt``) or a run's ``.pt`` checkpoint.
 
     Raises:
         UserError: missing path or unknown kind.
@@ -218,9 +232,11 @@ def load_bundle(path: str | os.PathLike, device: str | None = None) -> _GraspNet
         raise UserError(f"{p}: model not found")
     if p.suffix.lower() == ".pt":
         return TorchGraspNetPredictor(p, device=device)
+    if p.is_dir() and run_weights(p) is not None:
+        return TorchGraspNetPredictor(run_weights(p), device=device)
     if p.is_dir() or p.suffix.lower() == ".onnx":
         return OnnxGraspNetPredictor(p)
-    raise UserError(f"{p}: not a grasp-network model (expected a .pt, a .onnx or a bundle folder)")
+    raise UserError(f"{p}: not a grasp-network model (expected a .pt, a .onnx, a run or a bundle folder)")
 
 
 def evaluate_predictor(predictor: _GraspNetPredictorBase, scenes: Sequence[SceneData], iou_mode: str = "exact",
@@ -259,6 +275,28 @@ def _bundle_preprocessing(cfg: GraspNetworkConfig) -> dict:
         "crop_size": cfg.crop_size,
         "preprocess": cfg.preprocess,
         "decode": asdict(cfg.decode),
+    }
+
+
+def _preprocessing_text(cfg: GraspNetworkConfig) -> dict:
+    """Human-readable preprocessing of a bundle's ``model.json`` (the profile's rules)."""
+    if cfg.preprocess == "reference":
+        return {
+            "window": ("reference crop: imgsz px, centre = mean of the ground-truth corners rounded half to "
+                       "even, truncated; left = clamp(col - imgsz/2, 0, W - imgsz), same for top; no resize"),
+            "rgb": "RGB order, uint8 / 255, minus one mean over all pixels and channels of the crop",
+            "depth": "metres, crop minus its mean, clipped to [-1, 1] (holes inpainted first: cv2 NS, radius 1)",
+            "layout": "NCHW float32, channels as 'channels'",
+            "resampling": "none (an integer crop)",
+        }
+    return {
+        "window": ("crop: crop_size px centred on a point (reference: mean ground-truth corner), clamped "
+                   "inside the image, resized to imgsz" if cfg.protocol == "crop" else
+                   "full: whole image scaled by imgsz / max(H, W), centred, zero padding"),
+        "rgb": "RGB order, /255, minus the mean over the window's valid pixels, 0 outside the image",
+        "depth": "metres, minus the mean over valid pixels, clipped to [-1, 1], 0 at holes/outside",
+        "layout": "NCHW float32, channels as 'channels'",
+        "resampling": "bilinear (cv2.warpAffine), pixel centres at +0.5",
     }
 
 
@@ -340,6 +378,8 @@ def export_bundle(run_dir: str | os.PathLike, weights: str = "best.pt", opset: i
     atomic_write_bytes(out / "model.onnx", buf.getvalue())
     metrics_path = run_dir / "metrics.json"
     metrics = json.loads(metrics_path.read_text(encoding="utf-8")) if metrics_path.is_file() else {}
+    run_meta_path = run_dir / "model.json"  # an imported run's record (source, licence, training)
+    run_meta = json.loads(run_meta_path.read_text(encoding="utf-8")) if run_meta_path.is_file() else {}
     meta = {
         "format": BUNDLE_FORMAT,
         "task": TASK,
@@ -347,19 +387,12 @@ def export_bundle(run_dir: str | os.PathLike, weights: str = "best.pt", opset: i
         "onnx": "model.onnx",
         "opset": opset,
         **_bundle_preprocessing(cfg),
-        "preprocessing": {
-            "window": ("crop: crop_size px centred on a point (reference: mean ground-truth corner), clamped "
-                       "inside the image, resized to imgsz" if cfg.protocol == "crop" else
-                       "full: whole image scaled by imgsz / max(H, W), centred, zero padding"),
-            "rgb": "RGB order, /255, minus the mean over the window's valid pixels, 0 outside the image",
-            "depth": "metres, minus the mean over valid pixels, clipped to [-1, 1], 0 at holes/outside",
-            "layout": "NCHW float32, channels as 'channels'",
-            "resampling": "bilinear (cv2.warpAffine), pixel centres at +0.5",
-        },
+        "preprocessing": _preprocessing_text(cfg),
         "input_name": "input",
         "output_name": "maps",
         "output_layout": {"shape": "(B, 4, imgsz, imgsz)", "channels": list(MAP_NAMES),
-                          "width": "opening in input px / decode.max_width_px"},
+                          "width": "opening in input px / training scale (max_width_px); "
+                                   "decoding multiplies by decode.width_scale_px"},
         "angle_convention": ("closing direction, atan2(dy, dx) in pixel coordinates (y down), wrapped to "
                              "[-pi/2, pi/2); angle = 0.5 * atan2(sin2t, cos2t)"),
         "jaw_size_rule": "height (jaw size) = half the opening width (the reference implementation's rule)",
@@ -368,6 +401,7 @@ def export_bundle(run_dir: str | os.PathLike, weights: str = "best.pt", opset: i
         "train_config": ckpt["config"],
         "metrics": {k: metrics.get(k) for k in ("best_epoch", "best_val_accuracy", "protocol", "split", "test")
                     if k in metrics},
+        **{k: run_meta[k] for k in ("source", "licence", "training", "width_scale_note") if k in run_meta},
         "toolkit_version": __version__,
     }
     atomic_write_json(out / "model.json", meta)
