@@ -266,17 +266,82 @@ def test_raster_iou_equals_brute_force_pixel_count():
         pa, pb = brute_force_fill(g.corners()), brute_force_fill(h.corners())
         assert raster_fill_count(g.corners())[0] == len(pa)
         expected = len(pa & pb) / len(pa | pb)
-        assert iou_raster(g.corners(), h.corners())[0] == pytest.approx(expected, abs=1e-12)
+        # integer corners on both sides (the prediction rounded by the caller)
+        assert iou_raster(np.rint(g.corners()), h.corners())[0] == pytest.approx(expected, abs=1e-12)
+
+
+def _reference_raster_iou(pred, gt, polygon):
+    """The reference ``GraspRectangle.iou`` pixel part, verbatim in behaviour: float predicted
+    corners, ground truth parsed with Python's ``round``, both through ``skimage.draw.polygon``
+    on a canvas, 0 when either is empty."""
+    gt_int = np.array([[round(v) for v in corner] for corner in np.asarray(gt).tolist()], float)
+    rr1, cc1 = polygon(pred[:, 1], pred[:, 0])
+    rr2, cc2 = polygon(gt_int[:, 1], gt_int[:, 0])
+    if not len(rr1) or not len(rr2):
+        return 0.0
+    canvas = np.zeros((max(rr1.max(), rr2.max()) + 1, max(cc1.max(), cc2.max()) + 1))
+    canvas[rr1, cc1] += 1
+    canvas[rr2, cc2] += 1
+    union = np.sum(canvas > 0)
+    return 0.0 if union == 0 else np.sum(canvas == 2) / union
+
+
+def _random_quad_pairs(rng, n):
+    """Prediction/ground-truth pairs of four kinds: float grasp rectangles vs perturbed labels,
+    arbitrary (non-convex, self-intersecting) quads, half-integer corners (vertices and edges on
+    pixel centres, ties of the rounding), axis-aligned and degenerate boxes on the pixel grid;
+    some reach negative coordinates."""
+    pred, gt = [], []
+    for i in range(n):
+        kind = i % 4
+        if kind == 0:
+            g = Grasp2D(rng.uniform(-10, 90), rng.uniform(-10, 90), rng.uniform(-2, 2), rng.uniform(1, 60),
+                        rng.uniform(1, 30))
+            h = Grasp2D(g.x + rng.normal(0, 4), g.y + rng.normal(0, 4), g.angle_rad + rng.normal(0, 0.3),
+                        g.width * rng.uniform(0.7, 1.3), g.height * rng.uniform(0.7, 1.3))
+            pred.append(g.corners())
+            gt.append(h.corners() + rng.normal(0, 1.5, (4, 2)))
+        elif kind == 1:
+            pred.append(rng.uniform(-5, 40, (4, 2)))
+            gt.append(rng.uniform(-5, 40, (4, 2)))
+        elif kind == 2:
+            pred.append(rng.integers(-3, 30, (4, 2)) / 2.0)
+            gt.append(rng.integers(-3, 30, (4, 2)) / 2.0)
+        else:
+            x0, y0 = rng.integers(-2, 30, 2)
+            w, h = rng.integers(0, 15, 2)
+            box = np.array([[x0, y0], [x0 + w, y0], [x0 + w, y0 + h], [x0, y0 + h]], float)
+            pred.append(box)
+            gt.append(box + rng.integers(-3, 4, (1, 2)))
+    return np.array(pred, float), np.array(gt, float)
+
+
+def test_raster_iou_equals_scikit_image_reference_on_random_quads():
+    """Item 6: the raster IoU is the reference's, pixel for pixel, on 4,000 random pairs."""
+    draw = pytest.importorskip("skimage.draw")
+    pred, gt = _random_quad_pairs(np.random.default_rng(15), 4000)
+    ours = iou_raster(pred, gt)
+    ref = np.array([_reference_raster_iou(p, g, draw.polygon) for p, g in zip(pred, gt)])
+    assert np.array_equal(ours, ref), np.flatnonzero(ours != ref)[:10]
+    assert 0.1 < np.mean(ref > 0) < 0.9  # the pairs do overlap and do miss
 
 
 def test_raster_fill_matches_scikit_image_polygon():
     draw = pytest.importorskip("skimage.draw")
-    rng = np.random.default_rng(5)
-    for _ in range(300):
-        g = Grasp2D(rng.uniform(-5, 80), rng.uniform(-5, 80), rng.uniform(-2, 2), rng.uniform(2, 50), rng.uniform(2, 25))
-        c = np.round(g.corners())
-        rr, cc = draw.polygon(c[:, 1], c[:, 0])
-        assert raster_fill_count(c)[0] == len(set(zip(rr.tolist(), cc.tolist())))
+    pred, gt = _random_quad_pairs(np.random.default_rng(5), 2000)
+    for corners, rounded in ((pred, False), (gt, True)):
+        counts = raster_fill_count(corners, round_corners=rounded)
+        q = np.rint(corners) if rounded else corners
+        expected = [len(draw.polygon(c[:, 1], c[:, 0])[0]) for c in q]
+        assert counts.tolist() == expected
+
+
+def test_raster_iou_keeps_prediction_floats():
+    """A half-pixel shift of the prediction changes the raster IoU (rounding it would not)."""
+    gt = square(0, 0, 10)
+    shifted = square(0.4, 0, 10)  # rounds back onto gt
+    assert iou_raster(np.rint(shifted), gt)[0] == 1.0
+    assert iou_raster(shifted, gt)[0] == pytest.approx(110 / 121)  # column 0 centre left out
 
 
 def test_raster_table_and_agreement_with_exact():

@@ -27,11 +27,11 @@ Conventions (each is tested in tests/test_geometry.py):
 * **OBB label lines** (Ultralytics/YOLO-OBB): ``class x1 y1 x2 y2 x3 y3 x4 y4`` with coordinates
   normalised by image width (x) and height (y) to ``[0, 1]``.
 * **IoU**: ``iou_exact`` is polygon geometry (shapely); ``iou_raster`` reproduces the reference
-  implementation of GG-CNN/GR-ConvNet: corners rounded to integers, polygons filled on the pixel
-  grid where a pixel ``(col, row)`` is in a polygon when its integer centre lies inside *or on the
-  boundary* (scikit-image ``draw.polygon``), pixels with negative coordinates dropped, IoU = count
-  ratio. Rasterisation assumes convex quadrilaterals (every rectangle is; a rounded one is treated
-  as the convex hull of its rows' spans).
+  implementation of GG-CNN/GR-ConvNet pixel for pixel: the predicted quad keeps its float
+  corners, the ground truth is rounded half to even, both are filled on the pixel grid with
+  scikit-image's ``draw.polygon`` rule (a pixel ``(col, row)`` is in when its integer centre is
+  inside, on an edge or on a vertex, decided by the same float crossing test), pixels with
+  negative coordinates dropped, IoU = count ratio (0 when either polygon is empty).
 * **3D**: metres, right-handed camera frame (x right, y down, z forward); a 3D grasp is a 4x4 pose
   plus opening width, and projects to a Grasp2D with a pinhole camera.
 """
@@ -544,94 +544,171 @@ def iou_exact_matrix(a_corners, b_corners) -> np.ndarray:
     return iou_exact(a[ia], b[ib]).reshape(n, m)
 
 
-_EPS = 1e-9
+#: scikit-image's vertex tolerance in ``point_in_polygon``.
+_VERTEX_EPS = 1e-12
+#: An edge crossing this close to an integer column is decided by scikit-image's own formula.
+_NEAR_COLUMN = 1e-6
 
 
-def _row_spans(quads_int: np.ndarray, rows: np.ndarray):
-    """Closed integer column spans of convex integer quads on integer rows.
+def _scan_range(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """scikit-image ``draw.polygon``'s scan box ``(minr, maxr, minc, maxc)``, each ``(P,)``:
+    ``int(max(0, min))`` and ``ceil(max)`` of the rows (y) and columns (x)."""
+    x, y = q[:, :, 0], q[:, :, 1]
+    return (np.floor(np.maximum(y.min(1), 0.0)), np.ceil(y.max(1)),
+            np.floor(np.maximum(x.min(1), 0.0)), np.ceil(x.max(1)))
+
+
+def _point_in_polygon(xp: np.ndarray, yp: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """scikit-image's ``point_in_polygon`` (O'Rourke's crossing test), vectorised with the same
+    float64 operations: True for inside, on an edge, or within 1e-12 of a vertex.
 
     Args:
-        quads_int: ``(P, 4, 2)`` float64 integer-valued corners (x, y).
-        rows: ``(P, R)`` row (y) values.
+        xp, yp: ``(..., V)`` polygon columns / rows.
+        x, y: ``(...)`` point columns / rows (broadcast against ``xp[..., 0]``).
+    """
+    x, y = np.asarray(x, np.float64)[..., None], np.asarray(y, np.float64)[..., None]
+    x0, y0 = xp - x, yp - y  # vertex i
+    x1, y1 = np.roll(x0, 1, axis=-1), np.roll(y0, 1, axis=-1)  # vertex i - 1
+    vertex = ((np.abs(x0) < _VERTEX_EPS) & (np.abs(y0) < _VERTEX_EPS)).any(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = (x0 * y1 - x1 * y0) / (y1 - y0)
+    right = (((y0 > 0) != (y1 > 0)) & (cross > 0)).sum(-1)
+    left = (((y0 < 0) != (y1 < 0)) & (cross < 0)).sum(-1)
+    return vertex | (right % 2 == 1) | (left % 2 == 1)
+
+
+def _weakly_convex(q: np.ndarray) -> np.ndarray:
+    """``(P,)`` True where a quad has a positive area and its turns never change sign (exact
+    test; a zero-area quad fills only scattered vertex and edge pixels)."""
+    e = np.roll(q, -1, axis=1) - q
+    f = np.roll(e, -1, axis=1)
+    cross = e[:, :, 0] * f[:, :, 1] - e[:, :, 1] * f[:, :, 0]
+    return (np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)) & (_signed_area(q) != 0)
+
+
+def _convex_spans(q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Column spans scikit-image's ``draw.polygon`` fills on given rows of convex quads.
+
+    Inside a convex quad the filled pixels of a row are those of the closed chord between its
+    boundary crossings (scikit-image counts edge and vertex pixels in); a chord end within 1e-6
+    of an integer column is decided by :func:`_point_in_polygon` there, so float rounding falls
+    exactly as in scikit-image.
+
+    Args:
+        q: ``(P, 4, 2)`` convex quads (``x`` = column, ``y`` = row).
+        rows: ``(P, R)`` integer-valued rows; rows outside a quad's scan box are empty.
 
     Returns:
-        ``lo, hi`` each ``(P, R)``: first and last filled column (``hi < lo`` means empty); pixels
-        with negative coordinates are excluded, as scikit-image's ``draw.polygon`` drops them.
+        ``lo, hi`` each ``(P, R)``: first and last filled column (``hi < lo``: empty row).
     """
-    x0, y0 = quads_int[:, :, 0], quads_int[:, :, 1]
-    x1, y1 = np.roll(x0, -1, axis=1), np.roll(y0, -1, axis=1)
-    ymin_e, ymax_e = np.minimum(y0, y1), np.maximum(y0, y1)
-    r = rows[:, :, None]  # (P, R, 1)
-    hit = (r >= ymin_e[:, None, :]) & (r <= ymax_e[:, None, :])  # (P, R, 4)
-    dy = (y1 - y0)[:, None, :]
-    horizontal = dy == 0
-    t = np.where(horizontal, 0.0, (r - y0[:, None, :]) / np.where(horizontal, 1.0, dy))
-    xa = x0[:, None, :] + t * (x1 - x0)[:, None, :]
-    # a horizontal edge on the row covers its whole extent
-    xlo_e = np.where(horizontal, np.minimum(x0, x1)[:, None, :], xa)
-    xhi_e = np.where(horizontal, np.maximum(x0, x1)[:, None, :], xa)
-    lo = np.min(np.where(hit, xlo_e, np.inf), axis=2)
-    hi = np.max(np.where(hit, xhi_e, -np.inf), axis=2)
-    lo = np.maximum(np.ceil(lo - _EPS), 0.0)
-    hi = np.floor(hi + _EPS)
-    valid = (rows >= 0) & np.isfinite(lo) & np.isfinite(hi)
-    lo = np.where(valid, lo, 1.0)
-    hi = np.where(valid, hi, 0.0)
-    return lo, hi
+    minr, maxr, minc, maxc = _scan_range(q)
+    xa, ya = q[:, None, :, 0], q[:, None, :, 1]
+    xb, yb = np.roll(xa, -1, axis=2), np.roll(ya, -1, axis=2)
+    r = rows[:, :, None]
+    hit = (r >= np.minimum(ya, yb)) & (r <= np.maximum(ya, yb))
+    flat = ya == yb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xr = xa + (r - ya) * ((xb - xa) / np.where(flat, 1.0, yb - ya))
+    x_lo = np.min(np.where(hit, np.where(flat, np.minimum(xa, xb), xr), np.inf), axis=2)
+    x_hi = np.max(np.where(hit, np.where(flat, np.maximum(xa, xb), xr), -np.inf), axis=2)
+    lo, hi = np.ceil(x_lo), np.floor(x_hi)
+    for end, sign in ((x_lo, 1), (x_hi, -1)):
+        c0 = np.rint(end)
+        with np.errstate(invalid="ignore"):  # empty rows: +-inf
+            pi, ri = np.nonzero(np.isfinite(end) & (np.abs(end - c0) < _NEAR_COLUMN))
+        if len(pi):
+            cols = c0[pi, ri]
+            filled = _point_in_polygon(q[pi, :, 0], q[pi, :, 1], cols, rows[pi, ri])
+            (lo if sign == 1 else hi)[pi, ri] = np.where(filled, cols, cols + sign)
+    lo = np.maximum(lo, minc[:, None])
+    hi = np.minimum(hi, maxc[:, None])
+    valid = (rows >= minr[:, None]) & (rows <= maxr[:, None]) & np.isfinite(lo) & np.isfinite(hi)
+    return np.where(valid, lo, 1.0), np.where(valid, hi, 0.0)
 
 
-def raster_fill_count(corners) -> np.ndarray:
-    """Number of pixels the reference rasteriser fills for each quad (corners rounded first).
+def _polygon_pixels(q: np.ndarray) -> set[tuple[int, int]]:
+    """The ``(row, col)`` pixels scikit-image's ``draw.polygon`` fills for one ``(4, 2)`` quad
+    (any shape), by testing every pixel centre of its scan box."""
+    minr, maxr, minc, maxc = (int(v[0]) for v in _scan_range(q[None]))
+    if maxr < minr or maxc < minc:
+        return set()
+    rr, cc = np.mgrid[minr:maxr + 1, minc:maxc + 1]
+    inside = _point_in_polygon(q[None, None, :, 0], q[None, None, :, 1], cc, rr)
+    return set(zip(rr[inside].tolist(), cc[inside].tolist()))
+
+
+def _pair_rows(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """``(P, R)`` rows covering both scan boxes of each pair (padded with -1, an empty row)."""
+    ra0, ra1, _, _ = _scan_range(qa)
+    rb0, rb1, _, _ = _scan_range(qb)
+    r0, r1 = np.minimum(ra0, rb0), np.maximum(ra1, rb1)
+    n = int(max((r1 - r0).max(), -1)) + 1 if len(qa) else 0
+    rows = r0[:, None] + np.arange(max(n, 0))[None]
+    return np.where(rows <= r1[:, None], rows, -1.0)
+
+
+def raster_fill_count(corners, round_corners: bool = True) -> np.ndarray:
+    """Number of pixels scikit-image's ``draw.polygon`` fills for each quad.
 
     Args:
         corners: ``(4, 2)`` or ``(N, 4, 2)``.
+        round_corners: round corners half to even first (the reference's ground truth).
 
     Returns:
         ``(N,)`` int64 pixel counts.
     """
-    q = np.round(_as_quads(corners))
-    ymin = q[:, :, 1].min(axis=1)
-    ymax = q[:, :, 1].max(axis=1)
-    nrows = int((ymax - ymin).max()) + 1 if len(q) else 0
-    rows = ymin[:, None] + np.arange(nrows)[None]
-    rows = np.where(rows <= ymax[:, None], rows, -1)
-    lo, hi = _row_spans(q, rows)
-    return np.maximum(hi - lo + 1, 0).sum(axis=1).astype(np.int64)
+    q = _as_quads(corners)
+    q = np.rint(q) if round_corners else q
+    out = np.zeros(len(q), dtype=np.int64)
+    convex = _weakly_convex(q) if len(q) else np.zeros(0, bool)
+    if convex.any():
+        qc = q[convex]
+        lo, hi = _convex_spans(qc, _pair_rows(qc, qc))
+        out[convex] = np.maximum(hi - lo + 1, 0).sum(1)
+    for i in np.flatnonzero(~convex):
+        out[i] = len(_polygon_pixels(q[i]))
+    return out
 
 
-def iou_raster(a_corners, b_corners, chunk: int = 8192) -> np.ndarray:
-    """Reference-compatible raster IoU of paired quads (element-wise, broadcastable like
-    :func:`iou_exact`). Corners are rounded to integers with round-half-even, as Python's ``round``
-    in the reference parser does. Degenerate quads (zero area after rounding) may differ from
-    scikit-image by a few pixels; their IoU is ~0 either way.
+def iou_raster(pred_corners, gt_corners, chunk: int = 4096) -> np.ndarray:
+    """The reference implementation's raster IoU of paired quads (element-wise, broadcastable
+    like :func:`iou_exact`): the **predicted** quad keeps its float corners, the **ground truth**
+    is rounded half to even (Python's ``round`` in the reference parser); each is filled with
+    scikit-image's ``draw.polygon`` rule (a pixel whose integer centre is inside, on an edge or
+    on a vertex; pixels with negative coordinates dropped), pixel for pixel, and IoU = common /
+    union pixel count, 0 when either is empty.
+
+    Pairs of convex quads (every rectangle) are scored by one column span per row
+    (:func:`_convex_spans`); other pairs pixel by pixel (:func:`_polygon_pixels`).
 
     Args:
-        a_corners, b_corners: ``(4, 2)`` or ``(N, 4, 2)``.
+        pred_corners, gt_corners: ``(4, 2)`` or ``(N, 4, 2)``.
         chunk: pairs per vectorised block (bounds memory).
 
     Returns:
         ``(N,)`` float64.
     """
-    a, b = _as_quads(a_corners), _as_quads(b_corners)
+    a, b = _as_quads(pred_corners), _as_quads(gt_corners)
     a, b = np.broadcast_arrays(a, b)
-    a, b = np.round(a), np.round(b)
-    out = np.zeros(len(a))
-    for s in range(0, len(a), chunk):
-        qa, qb = a[s:s + chunk], b[s:s + chunk]
-        ymin = np.minimum(qa[:, :, 1].min(1), qb[:, :, 1].min(1))
-        ymax = np.maximum(qa[:, :, 1].max(1), qb[:, :, 1].max(1))
-        nrows = int((ymax - ymin).max()) + 1
-        rows = ymin[:, None] + np.arange(nrows)[None]
-        rows = np.where(rows <= ymax[:, None], rows, -1)
-        lo_a, hi_a = _row_spans(qa, rows)
-        lo_b, hi_b = _row_spans(qb, rows)
-        area_a = np.maximum(hi_a - lo_a + 1, 0).sum(1)
-        area_b = np.maximum(hi_b - lo_b + 1, 0).sum(1)
-        inter = np.maximum(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b) + 1, 0)
-        inter = np.where((hi_a >= lo_a) & (hi_b >= lo_b), inter, 0).sum(1)
-        union = area_a + area_b - inter
-        out[s:s + chunk] = np.where(union > 0, inter / np.maximum(union, 1), 0.0)
-    return out
+    b = np.rint(b)
+    area_a, area_b, inter = (np.zeros(len(a)) for _ in range(3))
+    convex = (_weakly_convex(a) & _weakly_convex(b)) if len(a) else np.zeros(0, bool)
+    idx = np.flatnonzero(convex)
+    for s0 in range(0, len(idx), chunk):
+        sel = idx[s0:s0 + chunk]
+        rows = _pair_rows(a[sel], b[sel])
+        lo_a, hi_a = _convex_spans(a[sel], rows)
+        lo_b, hi_b = _convex_spans(b[sel], rows)
+        area_a[sel] = np.maximum(hi_a - lo_a + 1, 0).sum(1)
+        area_b[sel] = np.maximum(hi_b - lo_b + 1, 0).sum(1)
+        both = (hi_a >= lo_a) & (hi_b >= lo_b)
+        inter[sel] = np.where(both, np.maximum(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b) + 1, 0), 0).sum(1)
+    for i in np.flatnonzero(~convex):
+        pa, pb = _polygon_pixels(a[i]), _polygon_pixels(b[i])
+        area_a[i], area_b[i], inter[i] = len(pa), len(pb), len(pa & pb)
+    union = area_a + area_b - inter
+    ok = (area_a > 0) & (area_b > 0) & (union > 0)
+    return np.where(ok, inter / np.maximum(union, 1), 0.0)
 
 
 def grasps_corners(grasps: Sequence[Grasp2D]) -> np.ndarray:

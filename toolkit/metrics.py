@@ -6,9 +6,12 @@ an IoU strictly greater than ``iou_threshold`` (default 0.25; exactly 0.25 fails
 success when its top-1 grasp is correct; ``top_k`` > 1 also reports "any of the top k".
 
 * ``iou_mode="exact"`` (default): polygon IoU (:func:`toolkit.geometry.iou_exact`).
-* ``iou_mode="raster"``: the reference implementation's pixel-filled IoU after rounding corners
-  to integers (:func:`toolkit.geometry.iou_raster`), for comparability with GG-CNN/GR-ConvNet
-  tables.
+* ``iou_mode="raster"``: the reference implementation (GG-CNN/GR-ConvNet ``grasp.py``) end to
+  end, for comparability with their tables: pixel-filled IoU with the predicted corners kept as
+  floats and the ground truth rounded half to even (:func:`toolkit.geometry.iou_raster`,
+  scikit-image's pixel-centre rule), and angles taken from the first edge of the predicted float
+  corners and of the rounded ground truth, rejected only when their difference exceeds the
+  threshold.
 * ``protocol="full"`` (default): predictions and ground truth in full-image pixels.
 * ``protocol="crop"``: the reference evaluation's window of ``crop_size_px`` (224) centred on the
   mean of the image's ground-truth corners, clamped inside the image (as GG-CNN/GR-ConvNet crop
@@ -155,6 +158,15 @@ def crop_origin(gt_corners: np.ndarray, config: MetricConfig) -> np.ndarray:
     return crop_origins(reference_crop_centre(gt_corners), config)[0]
 
 
+def _first_edge_angle(corners: np.ndarray) -> np.ndarray:
+    """The reference's rectangle angle ``(N,)``: its first edge p0 -> p1 in (row, col) terms,
+    ``((atan2(-dy, dx) + pi/2) mod pi) - pi/2`` (minus the toolkit's pixel angle; differences
+    modulo pi are the same)."""
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    dx, dy = c[:, 1, 0] - c[:, 0, 0], c[:, 1, 1] - c[:, 0, 1]
+    return np.mod(np.arctan2(-dy, dx) + math.pi / 2, math.pi) - math.pi / 2
+
+
 def _ragged_arange(counts: np.ndarray) -> np.ndarray:
     """``[0..c0-1, 0..c1-1, ...]`` for ``counts`` ``(N,)`` (vectorised)."""
     total = int(counts.sum())
@@ -237,9 +249,17 @@ def evaluate(
     pair_gt = np.repeat(g_start[p_img], reps) + _ragged_arange(reps)
     pair_img = p_img[pair_pred]
     pair_rank = rank[pair_pred]
-    diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
-    # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
-    angle_ok = diff <= angle_thr + 1e-9
+    if config.iou_mode == "raster":
+        # the reference end to end: angles of the first edges of the predicted float corners and
+        # of the rounded ground truth, compared as it does (rejected only above the threshold)
+        p_ang, g_ang = _first_edge_angle(P_corners), _first_edge_angle(np.rint(G))
+        diff = np.abs(np.mod(p_ang[pair_pred] - g_ang[pair_gt] + math.pi / 2, math.pi) - math.pi / 2)
+        thr = math.pi / (180.0 / config.angle_threshold_deg) if config.angle_threshold_deg else 0.0  # 30 -> pi/6
+        angle_ok = ~(diff > thr)
+    else:
+        diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
+        # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
+        angle_ok = diff <= angle_thr + 1e-9
     iou = np.zeros(len(pair_pred))
     if np.any(angle_ok):
         fn = iou_exact if config.iou_mode == "exact" else iou_raster
