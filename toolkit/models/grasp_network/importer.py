@@ -136,7 +136,6 @@ def import_grconvnet(file: str | os.PathLike, out: str | os.PathLike) -> dict:
     Raises:
         InputFileError: missing, truncated, foreign, tampered or not a grconvnet3 file.
     """
-    import torch
     import yaml
 
     from toolkit import __version__
@@ -155,6 +154,8 @@ def import_grconvnet(file: str | os.PathLike, out: str | os.PathLike) -> dict:
         raise InputFileError(src, f"not a GR-ConvNet model (top class {legacy.class_path})")
     run_dir = Path(out)
     cfg = grconvnet3_config(src, legacy.modules, run_dir.name)
+    import torch  # only once the file is known to be a grconvnet3 pickle
+
     model = build_model(cfg.net)
     state = {k: torch.from_numpy(np.array(v)) for k, v in legacy.state.items()}
     try:
