@@ -293,3 +293,14 @@ def test_cli_plan_and_eval_reproduce_the_reference_verdicts(run30, reference, co
     agree = sum(per_image[k] == v["success"] for k, v in verdicts.items())
     assert agree >= 29
     assert sum(per_image.values()) == sum(v["success"] for v in verdicts.values()) == 21
+
+
+@pytest.mark.slow
+def test_bench_grconvnet_quick_run(weights_dir, cornell_sample, tmp_path):
+    out = tmp_path / "b.json"
+    r = cli("bench", "grconvnet", "--quick", "--out", out, "--weights", weights_dir / "epoch_30_iou_0.97",
+            "--cornell", cornell_sample)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(out.read_text())["rows"]
+    assert {x["stage"] for x in rows} == {"forward 224", "forward 480x640", "scene crop", "scene full"}
+    assert all(x["median_ms"] > 0 for x in rows)

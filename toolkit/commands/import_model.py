@@ -21,16 +21,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("kind", choices=KINDS, help="what FILE holds (grconvnet: GR-ConvNet grconvnet3)")
     parser.add_argument("file", metavar="FILE", help="the checkpoint file")
     parser.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory to write")
+    parser.add_argument("--width-scale-px", dest="width_scale_px", type=float, default=None,
+                        help="decoding width scale recorded in the run (default 150, the reference's; "
+                             "the weights were trained with 112)")
 
 
 def run(args: argparse.Namespace) -> int:
     from toolkit.models.grasp_network.importer import import_grconvnet
 
-    meta = import_grconvnet(args.file, args.out)
+    meta = import_grconvnet(args.file, args.out, args.width_scale_px)
     src = meta["source"]
     known = f"published {src['published_name']}" if src["published"] else "NOT a published checkpoint"
     print(f"imported {src['file']} ({src['n_parameters']:,} parameters, sha256 {src['sha256'][:12]}..., {known})")
-    print(f"decoding width_scale_px {meta['decode']['width_scale_px']:g} (reference); trained with "
-          f"{meta['training']['train_width_scale_px']:g}: --set width_scale_px=112 for the trained scale")
+    print(f"decoding width_scale_px {meta['decode']['width_scale_px']:g} (the reference decodes with 150); "
+          f"trained with {meta['training']['train_width_scale_px']:g} (--width-scale-px 112, or the planner's "
+          "--set width_scale_px=112)")
     print(f"wrote {args.out}")
     return 0

@@ -124,7 +124,7 @@ class _GraspNetPredictorBase:
 class OnnxGraspNetPredictor(_GraspNetPredictorBase):
     """An export bundle (``model.onnx`` + ``model.json``) served with onnxruntime (no torch)."""
 
-    def __init__(self, bundle_dir: str | os.PathLike) -> None:
+    def __init__(self, bundle_dir: str | os.PathLike, threads: int | None = None) -> None:
         import onnxruntime as ort
 
         d = Path(bundle_dir)
@@ -134,7 +134,10 @@ class OnnxGraspNetPredictor(_GraspNetPredictorBase):
         onnx_path = d / meta.get("onnx", "model.onnx")
         if not onnx_path.is_file():
             raise UserError(f"{onnx_path}: ONNX model not found")
-        self.session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        opts = ort.SessionOptions()
+        if threads:
+            opts.intra_op_num_threads = int(threads)
+        self.session = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
         self.input_name = self.session.get_inputs()[0].name
 
     def _run(self, x: np.ndarray) -> np.ndarray:

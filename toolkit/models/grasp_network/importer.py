@@ -94,7 +94,8 @@ def _check_layer(path: Path, name: str, info: dict | None, spec: tuple, sizes: d
             raise InputFileError(path, f"not a grconvnet3 model: {name}.{key} is {got!r}, expected {value!r}")
 
 
-def grconvnet3_config(path: Path, modules: dict[str, dict], name: str) -> GraspNetworkConfig:
+def grconvnet3_config(path: Path, modules: dict[str, dict], name: str,
+                      width_scale_px: float | None = None) -> GraspNetworkConfig:
     """The run config of a read grconvnet3 module tree (layers checked; see the module docstring).
 
     Raises:
@@ -118,17 +119,20 @@ def grconvnet3_config(path: Path, modules: dict[str, dict], name: str) -> GraspN
     return GraspNetworkConfig(arch="grconvnet3", input=_INPUTS[cin], channels=c, residual_blocks=len(blocks),
                               dropout=p, imgsz=224, crop_size=224, protocol="crop", preprocess="reference",
                               decoding="reference", max_width_px=TRAINING_FACTS["train_width_scale_px"],
-                              width_scale_px=TRAINING_FACTS["reference_decode_width_scale_px"],
+                              width_scale_px=(TRAINING_FACTS["reference_decode_width_scale_px"]
+                                              if width_scale_px is None else float(width_scale_px)),
                               augment={"degrees": 0.0, "translate": 0.0, "scale": 0.0, "fliplr": 0.0},
                               epochs=1, name=name, project=".")
 
 
-def import_grconvnet(file: str | os.PathLike, out: str | os.PathLike) -> dict:
+def import_grconvnet(file: str | os.PathLike, out: str | os.PathLike, width_scale_px: float | None = None) -> dict:
     """Import a published GR-ConvNet legacy pickle into the run directory ``out``.
 
     Args:
         file: the checkpoint (e.g. ``epoch_30_iou_0.97``).
         out: the run directory to write (created; existing run files are replaced).
+        width_scale_px: the run's decoding width scale; None = the reference's 150 (112 = the
+            scale the weights were trained with).
 
     Returns:
         The ``model.json`` content.
@@ -153,7 +157,9 @@ def import_grconvnet(file: str | os.PathLike, out: str | os.PathLike) -> dict:
     if not legacy.class_path.endswith(".GenerativeResnet"):
         raise InputFileError(src, f"not a GR-ConvNet model (top class {legacy.class_path})")
     run_dir = Path(out)
-    cfg = grconvnet3_config(src, legacy.modules, run_dir.name)
+    if width_scale_px is not None and not width_scale_px > 0:
+        raise UserError(f"width_scale_px must be > 0, got {width_scale_px}")
+    cfg = grconvnet3_config(src, legacy.modules, run_dir.name, width_scale_px)
     import torch  # only once the file is known to be a grconvnet3 pickle
 
     model = build_model(cfg.net)
