@@ -14,8 +14,9 @@ success when its top-1 grasp is correct; ``top_k`` > 1 also reports "any of the 
   threshold.
 * ``protocol="full"`` (default): predictions and ground truth in full-image pixels.
 * ``protocol="crop"``: the reference evaluation's window of ``crop_size_px`` (224) centred on the
-  mean of the image's ground-truth corners, clamped inside the image (as GG-CNN/GR-ConvNet crop
-  their input). Both sets move into crop coordinates; predictions whose centre falls outside the
+  mean of the image's ground-truth corners rounded half to even, truncated to integers
+  (:func:`reference_crop_centre`), clamped inside the image (as GG-CNN/GR-ConvNet crop their
+  input). Both sets move into crop coordinates; predictions whose centre falls outside the
   window are discarded (a crop-based network can never output them); raster IoU then drops pixels
   left of or above the window, as the reference does for negative coordinates.
 
