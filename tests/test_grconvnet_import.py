@@ -304,3 +304,19 @@ def test_bench_grconvnet_quick_run(weights_dir, cornell_sample, tmp_path):
     rows = json.loads(out.read_text())["rows"]
     assert {x["stage"] for x in rows} == {"forward 224", "forward 480x640", "scene crop", "scene full"}
     assert all(x["median_ms"] > 0 for x in rows)
+
+
+def test_predict_runs_the_imported_run_with_the_cornell_depth(run30, cornell_sample, tmp_path):
+    import shutil
+
+    images = tmp_path / "images"
+    images.mkdir()
+    for suffix in ("r.png", "d.tiff"):
+        shutil.copy(cornell_sample / "01" / f"pcd0100{suffix}", images / f"pcd0100{suffix}")
+    shutil.copy(cornell_sample / "01" / "pcd0101r.png", images / "pcd0101r.png")  # no depth beside it
+    r = cli("predict", run30, "--images", images, "--out", tmp_path / "p.json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "p.json").read_text())
+    (rec,) = doc["images"]
+    assert rec["image"] == "pcd0100r" and doc["task"] == "grasp" and rec["grasps"]
+    assert any("needs depth" in s["reason"] for s in doc["skipped"])

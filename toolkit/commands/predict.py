@@ -19,6 +19,8 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from toolkit.config import add_config_args, resolve
 from toolkit.errors import UserError
 from toolkit.io import atomic_write_json
@@ -69,6 +71,15 @@ def list_images(source: str | Path) -> list[Path]:
     raise UserError(f"{p}: no such file or folder")
 
 
+def _depth_beside(image: Path) -> Path | None:
+    """The Cornell depth file of an RGB image (``pcd0100r.png`` -> ``pcd0100d.tiff``), if present."""
+    stem = image.stem
+    if not stem.endswith("r"):
+        return None
+    d = image.with_name(f"{stem[:-1]}d.tiff")
+    return d if d.is_file() else None
+
+
 def predict_images(model, images: list[Path], conf: float) -> tuple[list[dict], list[dict]]:
     """Run a loaded predictor over image files.
 
@@ -84,7 +95,17 @@ def predict_images(model, images: list[Path], conf: float) -> tuple[list[dict], 
             skipped.append({"path": str(path), "reason": "image does not decode"})
             continue
         rgb = bgr[..., ::-1]
-        boxes = model.predict(rgb, conf=conf)
+        if getattr(model, "input_kind", "rgb") != "rgb":  # a depth / RGB-D grasp network
+            depth_path = _depth_beside(path)
+            if depth_path is None:
+                skipped.append({"path": str(path), "reason": "the model needs depth: no Cornell d.tiff beside "
+                                "the image (pcdXXXXr.png -> pcdXXXXd.tiff)"})
+                continue
+            from toolkit.cornell.reader import read_depth
+
+            boxes = model.predict(np.ascontiguousarray(rgb), depth=read_depth(depth_path), conf=conf)
+        else:
+            boxes = model.predict(rgb, conf=conf)
         rec = {"image": path.stem, "path": str(path), "width": int(bgr.shape[1]), "height": int(bgr.shape[0]),
                "boxes": [b.to_dict() for b in boxes]}
         if model.task == "grasp":
