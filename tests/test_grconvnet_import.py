@@ -320,3 +320,23 @@ def test_predict_runs_the_imported_run_with_the_cornell_depth(run30, cornell_sam
     (rec,) = doc["images"]
     assert rec["image"] == "pcd0100r" and doc["task"] == "grasp" and rec["grasps"]
     assert any("needs depth" in s["reason"] for s in doc["skipped"])
+
+
+def test_grconvnet3_layers_keep_the_input_size_and_parameter_count():
+    torch = pytest.importorskip("torch")
+    from toolkit.models.grasp_network.network import NetConfig, build_model
+
+    net = build_model(NetConfig(input="rgbd", channels=16, residual_blocks=5, dropout=0.1, arch="grconvnet3")).eval()
+    assert sum(p.numel() for p in net.parameters()) == 479_156
+    assert "res5.bn2.running_var" in net.state_dict() and "width_output.weight" in net.state_dict()
+    with torch.no_grad():
+        for side in (224, 160):
+            assert tuple(net(torch.zeros(1, 4, side, side)).shape) == (1, 4, side, side)
+
+
+def test_training_refuses_the_reference_preprocessing(cornell_sample, tmp_path):
+    from toolkit.errors import UserError
+    from toolkit.models.grasp_network import train_run
+
+    with pytest.raises(UserError, match="preprocess: reference"):
+        train_run({"data": str(cornell_sample), "preprocess": "reference", "arch": "grconvnet3"}, tmp_path / "r")

@@ -172,6 +172,9 @@ def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.Pat
         cfg = replace(saved, epochs=max(saved.epochs, cfg.epochs))
     if not cfg.data:
         raise UserError("grasp-network config: 'data' (the Cornell root) is required")
+    if cfg.preprocess != "toolkit":
+        raise UserError("grasp-network config: preprocess: reference is the inference profile of imported "
+                        "weights (no augmentation); train with preprocess: toolkit")
 
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed % 2**32)
