@@ -14,15 +14,22 @@ The network sees one square ``imgsz`` input window of a scene and predicts per-p
 pixels to network-input pixels; augmentation composes into the same map):
 
 * ``protocol: crop`` (the reference evaluation): a ``crop_size`` (224) px window centred on the
-  mean of the ground-truth corners, clamped inside the image exactly as
-  :func:`toolkit.metrics.crop_origins`, resized to ``imgsz``. At prediction time, where there is
+  mean of the rounded ground-truth corners (truncated; :func:`toolkit.metrics.reference_crop_centre`),
+  clamped inside the image exactly as :func:`toolkit.metrics.crop_origins`, resized to ``imgsz``. At prediction time, where there is
   no ground truth, the window is centred on ``center_xy`` (default: the image centre).
 * ``protocol: full``: the whole image scaled by ``imgsz / max(H, W)`` and centred (letterbox,
   zero padding after normalisation).
 
-**Preprocessing** (``model.json`` records it): RGB ``/255`` minus its mean over the window's
-valid pixels; depth (metres, NaN = hole) minus its mean over valid pixels, clipped to ``[-1, 1]``;
-padding and holes are 0. Channels: ``rgb`` = r, g, b; ``depth`` = depth; ``rgbd`` = depth, r, g, b.
+**Preprocessing** (``model.json`` records it; ``preprocess: toolkit``, the training default): RGB
+``/255`` minus its mean over the window's valid pixels; depth (metres, NaN = hole) minus its mean
+over valid pixels, clipped to ``[-1, 1]``; padding and holes are 0. Channels: ``rgb`` = r, g, b;
+``depth`` = depth; ``rgbd`` = depth, r, g, b. ``preprocess: reference`` (imported weights) is the
+published pipeline's crop and normalisation (:mod:`.window`); decoding profiles and the width
+scale (150 at decoding vs 112 in training for the published weights) are in :mod:`.decoding`.
+
+**Imported runs** (``grasptk import grconvnet FILE --out RUN_DIR``, :mod:`.importer`):
+``weights/best.pt``, ``config.yaml`` and a ``model.json`` with the source's sha256, licence and
+training facts; a run folder loads as a model (:func:`load_bundle`, :func:`toolkit.models.load`).
 
 **Targets** (the GG-CNN/GR-ConvNet way): every positive rectangle, in input pixels, fills its
 central third along the closing direction (full jaw size across it) with quality 1,

@@ -124,6 +124,20 @@ def smooth_maps(maps: np.ndarray, decode: DecodeConfig) -> np.ndarray:
     return out
 
 
+def _greedy_peaks(q: np.ndarray, candidates: np.ndarray, d: int, top_k: int) -> np.ndarray:
+    """Candidates ``(H, W)`` bool of ``q`` taken best first (ties in raster order), each more
+    than ``d`` px (Chebyshev) from those already taken, at most ``top_k``: ``(K, 2)`` row, col."""
+    rows, cols = np.nonzero(candidates)
+    order = np.argsort(-q[rows, cols], kind="stable")
+    taken: list[tuple[int, int]] = []
+    for r, c in zip(rows[order].tolist(), cols[order].tolist()):
+        if len(taken) >= top_k:
+            break
+        if all(max(abs(r - tr), abs(c - tc)) > d for tr, tc in taken):
+            taken.append((r, c))
+    return np.asarray(taken, dtype=np.int64).reshape(-1, 2)
+
+
 def find_peaks(quality: np.ndarray, min_distance_px: int, threshold: float | None, top_k: int,
                mask: np.ndarray | None = None) -> np.ndarray:
     """Local maxima of a quality map, best first.
@@ -157,15 +171,7 @@ def find_peaks(quality: np.ndarray, min_distance_px: int, threshold: float | Non
         is_max &= q > threshold
     elif not is_max.any() and allowed.any() and top_k > 0:
         is_max.flat[int(np.argmax(np.where(allowed, q, -np.inf)))] = True
-    rows, cols = np.nonzero(is_max)
-    order = np.argsort(-q[rows, cols], kind="stable")
-    taken: list[tuple[int, int]] = []
-    for r, c in zip(rows[order].tolist(), cols[order].tolist()):
-        if len(taken) >= top_k:
-            break
-        if all(max(abs(r - tr), abs(c - tc)) > d for tr, tc in taken):
-            taken.append((r, c))
-    return np.asarray(taken, dtype=np.int64).reshape(-1, 2)
+    return _greedy_peaks(q, is_max, d, top_k)
 
 
 def decode_maps(maps: np.ndarray, decode: DecodeConfig | None = None, conf: float | None = None,
@@ -260,15 +266,7 @@ def reference_peaks(quality: np.ndarray, min_distance_px: int, threshold: float,
         is_max[:, :d] = is_max[:, -d:] = False
     if mask is not None:
         is_max &= np.asarray(mask, bool)
-    rows, cols = np.nonzero(is_max)
-    order = np.argsort(-q[rows, cols], kind="stable")
-    taken: list[tuple[int, int]] = []
-    for r, c in zip(rows[order].tolist(), cols[order].tolist()):
-        if len(taken) >= top_k:
-            break
-        if all(max(abs(r - tr), abs(c - tc)) > d for tr, tc in taken):
-            taken.append((r, c))
-    return np.asarray(taken, dtype=np.int64).reshape(-1, 2)
+    return _greedy_peaks(q, is_max, d, top_k)
 
 
 def decode_reference(maps: np.ndarray, decode: DecodeConfig = REFERENCE_DECODE, conf: float | None = None,
