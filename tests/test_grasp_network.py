@@ -482,3 +482,22 @@ def test_cli_train_export_load_and_sbconvnet_source(tiny_root, tmp_path, capsys)
         # after which GrabCut seeded from its rectangle can come back empty: a reason, not a crash)
         assert r.reason is None or ("error" not in r.reason.lower() and "no base grasp" not in r.reason), r.reason
         assert r.timing_ms.get("detection", 0) > 0
+
+
+def test_trained_run_folder_serves_the_grconvnet_planner(tiny_run, tiny_root):
+    from toolkit.cornell import CornellDataset
+    from toolkit.models import load
+    from toolkit.planners import common
+    from toolkit.planners.grconvnet import GRConvNetConfig, GRConvNetPlanner
+
+    assert type(load(tiny_run)).__name__ == "TorchGraspNetPredictor"  # a run folder is a model
+    common.clear_predictor_cache()
+    ds = CornellDataset(tiny_root)
+    scene = ds.scene(ds.ids[0])
+    for protocol, n_windows in (("crop", None), ("full", 9)):
+        r = GRConvNetPlanner().plan_scene(scene, GRConvNetConfig(source=f"model:{tiny_run}", protocol=protocol))
+        assert r.info["protocol"] == protocol and r.info["decoding"] == "toolkit"
+        if n_windows:
+            assert len(r.info["tiles"]) == n_windows  # 480x640 by 224 px windows: 3 x 3
+        assert all(0 <= g.x <= 640 and 0 <= g.y <= 480 for g in r.grasps)
+    common.clear_predictor_cache()

@@ -19,6 +19,9 @@ own preprocessing and decoding profiles apply (an imported GR-ConvNet: the refer
   through the fully convolutional network was measured at 17-50 % with the reference code: the
   network only saw GT-centred crops in training.)
 
+A network trained with ``protocol: full`` (whole letterboxed images) is run once on the whole
+image whatever ``protocol`` says.
+
 ``width_scale_px`` overrides the model's decoding scale: the published weights decode with the
 reference's 150 but were trained with 112 (``--set width_scale_px=112`` is the fix).
 """
@@ -140,7 +143,10 @@ class GRConvNetPlanner:
         info: dict[str, Any] = {"protocol": cfg.protocol, "width_scale_px": decode.width_scale_px,
                                 "decoding": decode.profile}
         size = predictor.crop_size
-        if cfg.protocol == "crop":
+        if predictor.protocol == "full":  # a network trained on whole (letterboxed) images
+            grasps = predictor.predict_grasps(rgb, depth, conf=cfg.conf, top_k=cfg.top_k, decode=decode)
+            info["window"] = "the model's whole-image window"
+        elif cfg.protocol == "crop":
             from toolkit.metrics import reference_crop_centre
 
             corners = scene.positive_corners()
