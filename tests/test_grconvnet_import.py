@@ -5,6 +5,7 @@ the reference's per-scene verdicts on the real sample."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import pickle
 import subprocess
@@ -286,6 +287,12 @@ def test_cli_plan_and_eval_reproduce_the_reference_verdicts(run30, reference, co
     r = cli("plan", "--planner", "grconvnet", "--cornell", cornell_sample, "--set", f"source=model:{run30}",
             "--set", "protocol=crop", "--out", preds)
     assert r.returncode == 0, r.stderr
+    for line in preds.read_text().splitlines():  # every scene's top grasp is the reference's
+        rec = json.loads(line)
+        g, ref = rec["grasps"][0], verdicts[rec["image"]]
+        assert (g["x"], g["y"]) == (ref["grasp"]["col"] + ref["crop_left"], ref["grasp"]["row"] + ref["crop_top"])
+        assert g["width"] == pytest.approx(ref["grasp"]["length"], abs=1e-4)
+        assert math.cos(2 * (g["angle_rad"] + ref["grasp"]["angle"])) == pytest.approx(1.0, abs=1e-8)
     r = cli("eval", "--predictions", preds, "--cornell", cornell_sample, "--protocol", "crop", "--iou", "raster",
             "--out", tmp_path / "eval")
     assert r.returncode == 0, r.stderr
