@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.errors import InputFileError, UserError
-from toolkit.models.grasp_network.config import TASK, GraspNetworkConfig
+from toolkit.models.grasp_network.config import TASK, AugmentConfig, GraspNetworkConfig
 
 __all__ = ["PUBLISHED_SHA256", "TRAINING_FACTS", "import_grconvnet", "grconvnet3_config", "sha256_file"]
 
@@ -121,7 +121,7 @@ def grconvnet3_config(path: Path, modules: dict[str, dict], name: str,
                               decoding="reference", max_width_px=TRAINING_FACTS["train_width_scale_px"],
                               width_scale_px=(TRAINING_FACTS["reference_decode_width_scale_px"]
                                               if width_scale_px is None else float(width_scale_px)),
-                              augment={"degrees": 0.0, "translate": 0.0, "scale": 0.0, "fliplr": 0.0},
+                              augment=AugmentConfig(degrees=0.0, translate=0.0, scale=0.0, fliplr=0.0),
                               epochs=1, name=name, project=".")
 
 
