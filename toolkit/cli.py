@@ -36,6 +36,7 @@ COMMANDS: dict[str, str] = {
     "bench": "bench",
     "demo": "demo",
     "compare": "compare",
+    "import": "import_model",
 }
 
 

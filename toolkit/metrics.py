@@ -6,13 +6,17 @@ an IoU strictly greater than ``iou_threshold`` (default 0.25; exactly 0.25 fails
 success when its top-1 grasp is correct; ``top_k`` > 1 also reports "any of the top k".
 
 * ``iou_mode="exact"`` (default): polygon IoU (:func:`toolkit.geometry.iou_exact`).
-* ``iou_mode="raster"``: the reference implementation's pixel-filled IoU after rounding corners
-  to integers (:func:`toolkit.geometry.iou_raster`), for comparability with GG-CNN/GR-ConvNet
-  tables.
+* ``iou_mode="raster"``: the reference implementation (GG-CNN/GR-ConvNet ``grasp.py``) end to
+  end, for comparability with their tables: pixel-filled IoU with the predicted corners kept as
+  floats and the ground truth rounded half to even (:func:`toolkit.geometry.iou_raster`,
+  scikit-image's pixel-centre rule), and angles taken from the first edge of the predicted float
+  corners and of the rounded ground truth, rejected only when their difference exceeds the
+  threshold.
 * ``protocol="full"`` (default): predictions and ground truth in full-image pixels.
 * ``protocol="crop"``: the reference evaluation's window of ``crop_size_px`` (224) centred on the
-  mean of the image's ground-truth corners, clamped inside the image (as GG-CNN/GR-ConvNet crop
-  their input). Both sets move into crop coordinates; predictions whose centre falls outside the
+  mean of the image's ground-truth corners rounded half to even, truncated to integers
+  (:func:`reference_crop_centre`), clamped inside the image (as GG-CNN/GR-ConvNet crop their
+  input). Both sets move into crop coordinates; predictions whose centre falls outside the
   window are discarded (a crop-based network can never output them); raster IoU then drops pixels
   left of or above the window, as the reference does for negative coordinates.
 
@@ -140,9 +144,17 @@ def _as_grasp_array(preds) -> GraspArray:
     return GraspArray.from_grasps(list(preds))
 
 
+def reference_crop_centre(gt_corners: np.ndarray) -> np.ndarray:
+    """The reference crop centre ``(2,)`` ``(x, y)`` of one image's ``(N, 4, 2)`` ground truth:
+    the mean of all corners rounded half to even (the reference parser), truncated to integers."""
+    c = np.rint(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2))
+    return np.floor(c.mean(axis=0))
+
+
 def crop_origins(centres_xy: np.ndarray, config: MetricConfig, sizes_wh: np.ndarray | None = None) -> np.ndarray:
-    """Top-left ``(x, y)`` of reference crop windows centred on ``(N, 2)`` points, clamped inside
-    the image (GG-CNN/GR-ConvNet crop convention).
+    """Top-left ``(x, y)`` of reference crop windows centred on ``(N, 2)`` points (truncated to
+    integers), clamped inside the image: ``left = clamp(floor(x) - S/2, 0, W - S)``, same for
+    the top (GG-CNN/GR-ConvNet crop convention).
 
     Args:
         centres_xy: ``(N, 2)`` window centres.
@@ -155,22 +167,31 @@ def crop_origins(centres_xy: np.ndarray, config: MetricConfig, sizes_wh: np.ndar
     Raises:
         ValueError: no image size given (neither ``sizes_wh`` nor the config's).
     """
-    c = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+    c = np.floor(np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2))
     if sizes_wh is None:
         if config.image_width_px is None or config.image_height_px is None:
             raise ValueError("the crop protocol needs the image size (per image, or in the MetricConfig)")
         sizes_wh = (config.image_width_px, config.image_height_px)
     wh = np.broadcast_to(np.asarray(sizes_wh, dtype=np.float64).reshape(-1, 2), c.shape)
     half = config.crop_size_px // 2
-    x0 = np.clip(np.round(c[:, 0]) - half, 0, np.maximum(wh[:, 0] - config.crop_size_px, 0))
-    y0 = np.clip(np.round(c[:, 1]) - half, 0, np.maximum(wh[:, 1] - config.crop_size_px, 0))
+    x0 = np.clip(c[:, 0] - half, 0, np.maximum(wh[:, 0] - config.crop_size_px, 0))
+    y0 = np.clip(c[:, 1] - half, 0, np.maximum(wh[:, 1] - config.crop_size_px, 0))
     return np.column_stack([x0, y0])
 
 
 def crop_origin(gt_corners: np.ndarray, config: MetricConfig, size_wh: tuple[int, int] | None = None) -> np.ndarray:
-    """Crop window origin ``(2,)`` for one image's ``(N, 4, 2)`` ground truth (mean corner centre)."""
-    return crop_origins(np.asarray(gt_corners, dtype=np.float64).reshape(-1, 2).mean(axis=0), config,
-                        size_wh)[0]
+    """Crop window origin ``(2,)`` for one image's ``(N, 4, 2)`` ground truth
+    (:func:`reference_crop_centre`) in an image of ``size_wh``."""
+    return crop_origins(reference_crop_centre(gt_corners), config, size_wh)[0]
+
+
+def _first_edge_angle(corners: np.ndarray) -> np.ndarray:
+    """The reference's rectangle angle ``(N,)``: its first edge p0 -> p1 in (row, col) terms,
+    ``((atan2(-dy, dx) + pi/2) mod pi) - pi/2`` (minus the toolkit's pixel angle; differences
+    modulo pi are the same)."""
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    dx, dy = c[:, 1, 0] - c[:, 0, 0], c[:, 1, 1] - c[:, 0, 1]
+    return np.mod(np.arctan2(-dy, dx) + math.pi / 2, math.pi) - math.pi / 2
 
 
 def _ragged_arange(counts: np.ndarray) -> np.ndarray:
@@ -244,9 +265,9 @@ def evaluate(
     P, p_img = P[order], p_img[order]
     P_corners = GraspArray(P).corners() if len(P) else np.zeros((0, 4, 2))
     if config.protocol == "crop" and n_img:
-        means = np.add.reduceat(G.reshape(-1, 8), g_start, axis=0).reshape(-1, 4, 2).mean(axis=1) / n_gt[:, None]
+        sums = np.add.reduceat(np.rint(G).reshape(-1, 8), g_start, axis=0).reshape(-1, 4, 2).sum(axis=1)
         sizes = None if image_sizes_wh is None else np.array([image_sizes_wh[i] for i in scored], dtype=np.float64)
-        origin = crop_origins(means, config, sizes)
+        origin = crop_origins(sums / (4 * n_gt[:, None]), config, sizes)  # reference_crop_centre per image
         G = G - origin[g_img][:, None]
         P_corners = P_corners - origin[p_img][:, None]
         centres = P_corners.mean(axis=1)
@@ -262,9 +283,17 @@ def evaluate(
     pair_gt = np.repeat(g_start[p_img], reps) + _ragged_arange(reps)
     pair_img = p_img[pair_pred]
     pair_rank = rank[pair_pred]
-    diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
-    # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
-    angle_ok = diff <= angle_thr + 1e-9
+    if config.iou_mode == "raster":
+        # the reference end to end: angles of the first edges of the predicted float corners and
+        # of the rounded ground truth, compared as it does (rejected only above the threshold)
+        p_ang, g_ang = _first_edge_angle(P_corners), _first_edge_angle(np.rint(G))
+        diff = np.abs(np.mod(p_ang[pair_pred] - g_ang[pair_gt] + math.pi / 2, math.pi) - math.pi / 2)
+        thr = math.pi / (180.0 / config.angle_threshold_deg) if config.angle_threshold_deg else 0.0  # 30 -> pi/6
+        angle_ok = ~(diff > thr)
+    else:
+        diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
+        # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
+        angle_ok = diff <= angle_thr + 1e-9
     top1 = pair_rank == 0
     curve_max_rad = math.radians(max(max(CURVE_ANGLE_THRESHOLDS_DEG), config.angle_threshold_deg)) + 1e-9
     need = angle_ok | (top1 & (diff <= curve_max_rad)) if keep_pairs else angle_ok
