@@ -300,7 +300,7 @@ def test_model_source_uses_the_loaded_predictor(monkeypatch):
     assert len(feats) == 8 and calls == [0.4]
 
     mask = poly_mask(pts)
-    seg = types.SimpleNamespace(segment_scene=lambda scene, config=None: types.SimpleNamespace(
+    seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(
         mask=mask, source="fake", info={}))
     monkeypatch.setitem(__import__("sys").modules, "toolkit.segment", seg)
     r = FeaturesPlanner().plan_scene(_FakeScene(rgb), FeaturesConfig(source="model:/x/edges.onnx"))
@@ -336,7 +336,7 @@ def test_pipeline_falls_back_to_the_abstract_shape_when_segmentation_fails(monke
     monkeypatch.setitem(sys.modules, "toolkit.models",
                         types.SimpleNamespace(load=lambda path: FakePredictor()))
     monkeypatch.setitem(sys.modules, "toolkit.segment", types.SimpleNamespace(
-        segment_scene=lambda scene, config=None: types.SimpleNamespace(mask=None, source="none",
+        segment_image_mask=lambda scene, config=None: types.SimpleNamespace(mask=None, source="none",
                                                                        info={})))
     common.clear_predictor_cache()
     rgb = np.full((H, W, 3), 255, np.uint8)

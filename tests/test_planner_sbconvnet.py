@@ -181,7 +181,7 @@ def _scene_and_seg(monkeypatch):
     rgb = np.full((H, W, 3), 225, np.uint8)
     truth = rect_mask(300, 180, 340, 300)
     rgb[truth] = (40, 60, 160)
-    seg = types.SimpleNamespace(segment_scene=lambda scene, config=None: types.SimpleNamespace(
+    seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(
         mask=truth, source="fake", info={}))
     monkeypatch.setitem(sys.modules, "toolkit.segment", seg)
     return _FakeScene(rgb), truth
@@ -221,7 +221,7 @@ def test_plan_scene_model_source_and_detector(monkeypatch):
 
 
 def test_plan_scene_without_object_gives_a_reason(monkeypatch):
-    seg = types.SimpleNamespace(segment_scene=lambda scene, config=None: types.SimpleNamespace(
+    seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(
         mask=np.zeros((H, W), bool), source="fake", info={}))
     monkeypatch.setitem(sys.modules, "toolkit.segment", seg)
     r = SBConvNetPlanner().plan_scene(_FakeScene(np.full((H, W, 3), 200, np.uint8)), None)

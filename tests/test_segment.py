@@ -11,7 +11,7 @@ from toolkit.segment import (
     segment_background,
     segment_depth,
     segment_rgb,
-    segment_scene,
+    segment_image_mask,
 )
 
 H, W = 480, 640
@@ -93,13 +93,13 @@ def test_background_difference():
 def test_scene_prefers_background_then_depth_then_rgb():
     truth = object_mask()
     rgb = with_object(table_rgb(), truth)
-    assert segment_scene(FakeScene(rgb, tilted_range(truth), table_rgb())).source == "background"
-    seg = segment_scene(FakeScene(rgb, tilted_range(truth)))
+    assert segment_image_mask(FakeScene(rgb, tilted_range(truth), table_rgb())).source == "background"
+    seg = segment_image_mask(FakeScene(rgb, tilted_range(truth)))
     assert seg.source == "depth" and iou(seg.mask, truth) > 0.95
-    seg = segment_scene(FakeScene(rgb))
+    seg = segment_image_mask(FakeScene(rgb))
     assert seg.source == "rgb" and iou(seg.mask, truth) > 0.95
     # a depth image with nothing above the table hands over to RGB
-    seg = segment_scene(FakeScene(rgb, tilted_range()))
+    seg = segment_image_mask(FakeScene(rgb, tilted_range()))
     assert seg.source == "rgb" and "rejected" in seg.info["tried"]["depth"]
 
 
@@ -117,7 +117,7 @@ def test_component_choice_and_hole_filling():
 
 
 def test_empty_mask_gives_none_source():
-    seg = segment_scene(FakeScene(table_rgb()))
+    seg = segment_image_mask(FakeScene(table_rgb()))
     assert seg.source == "none" and not seg.mask.any()
 
 
@@ -128,7 +128,7 @@ def test_cornell_sample_grasp_centres_inside_mask(cornell_sample):
     inside = total = 0
     for image_id in ds.ids[::3]:
         scene = ds.scene(image_id)
-        seg = segment_scene(scene)
+        seg = segment_image_mask(scene)
         g = scene.positives().data
         cols = np.clip(np.round(g[:, 0]).astype(int), 0, W - 1)
         rows = np.clip(np.round(g[:, 1]).astype(int), 0, H - 1)

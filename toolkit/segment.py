@@ -42,7 +42,10 @@ import numpy as np
 __all__ = [
     "SegmentConfig",
     "Segmentation",
-    "segment_scene",
+    "segment_image_mask",
+    "cross_check",
+    "height_above_table",
+    "rgb_distance",
     "segment_background",
     "segment_depth",
     "segment_rgb",
@@ -52,6 +55,10 @@ __all__ = [
 ]
 
 SOURCES = ("background", "depth", "cloud", "rgb")
+# a component touching the image border is an object (kept, its score lowered by
+# ``border_penalty``) only while its contact with the border is at most this share of its
+# bounding box's outline; the dark surround or a wall runs along the border (about half).
+BORDER_CONTACT_FRAC = 0.2
 
 
 @dataclass(frozen=True)
@@ -60,20 +67,34 @@ class SegmentConfig:
 
     Attributes:
         sources: order in which sources are tried (those a scene lacks are skipped).
-        min_height_m: a pixel is above the table when this much nearer than the fitted surface.
+        min_height_m: a pixel is above the table on depth alone when this much nearer than the
+            fitted surface (or ``noise_k`` times the fit's robust sigma, if larger).
+        low_height_m: weak depth evidence: pixels at least this high (or ``noise_k`` sigma) are
+            object where the colour also differs weakly from the table (``rgb_weak_thresh``): a
+            pale, thin or clear object is kept from both cues together, neither being enough
+            alone.
+        noise_k: height thresholds are at least this many robust sigmas (1.4826 MAD) of the
+            table fit, so a noisy sensor raises them instead of segmenting its noise.
         max_height_m: pixels nearer than this above the surface are ignored (sensor junk).
         fit_stride_px: the surface fit samples every n-th pixel.
         fit_iters: trimmed least-squares rounds.
         fit_inlier_m: inlier band around the fitted table surface (floor of the adaptive band).
         background_thresh: Lab distance to the background image that marks an object pixel.
         rgb_thresh: Lab distance to the fitted table colour that marks an object pixel.
+        rgb_weak_thresh: weak colour evidence (see ``low_height_m``).
+        cross_check_ratio: the depth object and the colour object are compared; a depth
+            component this many times smaller than the colour object and mostly outside it (a
+            speck of depth noise beside a flat or pale object) hands over to the colour object.
         lightness_weight: weight of the L channel in Lab distances (< 1 keeps shadows background).
         grabcut: refine RGB and background-difference masks with GrabCut.
         grabcut_iters: GrabCut iterations.
         grabcut_margin_px: window margin around the seed component for GrabCut.
         min_area_px: components smaller than this are ignored; a mask smaller fails the source.
         max_area_frac: components larger than this share of the image are not the object.
-        border_margin_px: components touching a band this wide at the image border are dropped.
+        border_margin_px: width of the image border band.
+        border_penalty: the choice score of a component touching the border band is multiplied
+            by this (an object reaching the border is kept when nothing better is there; the
+            table edge and the surround lose to a central object). 0 drops them.
         centre_sigma_frac: width of the nearness-to-centre weight, as a share of min(H, W).
         merge_dist_px: components this close to the chosen one are kept with it.
         open_px: morphological opening radius applied to candidate masks (removes speckle).
@@ -88,16 +109,31 @@ class SegmentConfig:
         fuse_rgb: with a depth/cloud mask, also add the RGB candidates that touch it (thin
             parts such as glasses' arms or a pen lying flat are below depth resolution, and
             pale objects are hard in colour; the union of both is kept, source stays ``depth``).
+        sure_height_m: in that GrabCut, depth seeds are *probable* foreground, so table-coloured
+            depth noise near the height threshold can still be removed by the colour model; only
+            pixels at least this high above the table (clearly raised, far above the noise) are
+            *sure* foreground. 0 makes every depth seed sure (the old behaviour).
+
+    Tuning: ``low_height_m``, ``noise_k``, ``rgb_weak_thresh``, ``cross_check_ratio`` and
+    ``border_penalty`` were chosen by object-wise 5-fold CV on the Cornell sample (30 scenes)
+    together with synthetic seeds including the low-contrast, tall-box and strap classes
+    (``scripts/cv_planners.py``, README "Segmentation that checks itself"); the older values
+    (``min_height_m``, ``rgb_thresh``, ``max_hole_px``, ...) were set on the Cornell sample alone
+    and are kept as they were.
     """
 
     sources: tuple[str, ...] = ("background", "depth", "cloud", "rgb")
     min_height_m: float = 0.006
+    low_height_m: float = 0.0025
+    noise_k: float = 3.0
     max_height_m: float = 0.5
     fit_stride_px: int = 8
     fit_iters: int = 8
     fit_inlier_m: float = 0.005
     background_thresh: float = 18.0
     rgb_thresh: float = 22.0
+    rgb_weak_thresh: float = 11.0
+    cross_check_ratio: float = 4.0
     lightness_weight: float = 0.5
     grabcut: bool = True
     grabcut_iters: int = 3
@@ -105,12 +141,14 @@ class SegmentConfig:
     min_area_px: int = 60
     max_area_frac: float = 0.25
     border_margin_px: int = 2
+    border_penalty: float = 0.3
     centre_sigma_frac: float = 0.35
     merge_dist_px: int = 6
     open_px: int = 1
     close_px: int = 2
     fuse_rgb: bool = True
     grabcut_fused: bool = True
+    sure_height_m: float = 0.012
     max_hole_px: int = -1
 
     def __post_init__(self) -> None:
@@ -277,12 +315,24 @@ def largest_object_component(mask: np.ndarray, config: SegmentConfig | None = No
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     b = cfg.border_margin_px
     touches = (x0 < b) | (y0 < b) | (x1 >= w - b) | (y1 >= h - b)
-    ok = (~touches) & (area >= cfg.min_area_px) & (area <= cfg.max_area_frac * h * w)
+    ok = (area >= cfg.min_area_px) & (area <= cfg.max_area_frac * h * w)
+    if cfg.border_penalty <= 0:
+        ok &= ~touches
+    elif np.any(touches):
+        # an object reaching the border meets it over a short stretch; the surround, the wall
+        # and the table's edge run along it (contact over a large share of their outline)
+        band = np.ones((h, w), bool)
+        bb = max(b, 1)
+        band[bb:h - bb, bb:w - bb] = False
+        contact_px = np.bincount(labels[band], minlength=n)[1:] / float(bb)
+        outline_px = 2.0 * (stats[1:, cv2.CC_STAT_WIDTH] + stats[1:, cv2.CC_STAT_HEIGHT])
+        ok &= ~touches | (contact_px <= BORDER_CONTACT_FRAC * outline_px)
     if not np.any(ok):
         return np.zeros((h, w), bool)
     sigma = cfg.centre_sigma_frac * min(h, w)
     dist2 = (cents[1:, 0] - w / 2.0) ** 2 + (cents[1:, 1] - h / 2.0) ** 2
-    score = np.where(ok, area * np.exp(-dist2 / (2.0 * sigma * sigma)), -1.0)
+    weight = np.where(touches, cfg.border_penalty, 1.0)
+    score = np.where(ok, weight * area * np.exp(-dist2 / (2.0 * sigma * sigma)), -1.0)
     best = int(np.argmax(score)) + 1
     chosen = labels == best
     if cfg.merge_dist_px > 0:
@@ -327,23 +377,86 @@ def segment_background(rgb: np.ndarray, background_rgb: np.ndarray,
     return mask
 
 
-def depth_candidates(depth_m: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
-    """Pixels above the fitted table surface, before the component choice.
+def height_above_table(depth_m: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
+    """Height of every pixel above the table surface fitted to the depth.
 
     Args:
         depth_m: ``(H, W)`` float range (or z) image in metres; 0, negative or NaN = no data.
 
     Returns:
-        ``(H, W)`` bool candidates and fit info.
+        ``(H, W)`` float64 height in metres (0 where there is no data) and the fit info with
+        ``sigma_m`` (robust sigma of the table fit, 1.4826 MAD), ``strong_m`` and ``weak_m``
+        (the depth-alone and the joint-evidence thresholds this scene uses).
     """
     cfg = config or SegmentConfig()
     d = np.asarray(depth_m, dtype=np.float64)
     valid = np.isfinite(d) & (d > 0)
     d0 = np.where(valid, d, 0.0)
     surface, info = fit_smooth_surface(d0, valid, cfg.fit_stride_px, cfg.fit_iters, cfg.fit_inlier_m)
-    height = surface - d0
-    cand = valid & (height > cfg.min_height_m) & (height < cfg.max_height_m)
-    return _clean(cand, cfg.open_px), info
+    height = np.where(valid, surface - d0, 0.0)
+    # the quadratic leaves a low-frequency misfit of a few mm (a sagging board, the lens); the
+    # table's own residual, smoothed over the table pixels only, removes it (on the Cornell
+    # sample the table's robust sigma drops from about 2.7 mm to 0.75 mm). Two rounds: the
+    # second excludes everything above 3 sigma of the first, so thin objects do not lift it.
+    band = cfg.min_height_m
+    offset = np.zeros_like(height)
+    for _ in range(2):
+        table = valid & (np.abs(height - offset) < band)
+        offset = _local_table_offset(height, table)
+        resid = np.abs(height - offset)[table]
+        sigma = 1.4826 * float(np.median(resid)) if resid.size else 0.0
+        band = max(cfg.noise_k * sigma, 1e-4)
+    height = np.where(valid, height - offset, 0.0)
+    weak = max(cfg.low_height_m, cfg.noise_k * sigma)
+    info.update(sigma_m=sigma, weak_m=weak, strong_m=max(cfg.min_height_m, weak))
+    return height, info
+
+
+def _local_table_offset(height: np.ndarray, table: np.ndarray, sigma_px: float = 16.0) -> np.ndarray:
+    """Normalized Gaussian smoothing of ``height`` over the ``table`` pixels (``(H, W)`` float).
+
+    Computed on a 4x smaller grid (a few ms for 640x480); where no table pixel is near, the
+    offset is 0 (the quadratic alone).
+    """
+    h, w = height.shape
+    f = 4
+    size = (max(w // f, 1), max(h // f, 1))
+    t = table.astype(np.float32)
+    num = cv2.resize((height * t).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    den = cv2.resize(t, size, interpolation=cv2.INTER_AREA)
+    num = cv2.GaussianBlur(num, (0, 0), sigma_px / f)
+    den = cv2.GaussianBlur(den, (0, 0), sigma_px / f)
+    small = np.where(den > 1e-3, num / np.maximum(den, 1e-3), 0.0).astype(np.float32)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR).astype(np.float64)
+
+
+def depth_candidates(depth_m: np.ndarray, config: SegmentConfig | None = None,
+                     colour_dist: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+    """Pixels above the fitted table surface, before the component choice.
+
+    A pixel is a candidate when it is ``strong_m`` above the table, or ``weak_m`` above it and
+    its colour differs at least ``rgb_weak_thresh`` from the table's (``colour_dist`` given).
+
+    Args:
+        depth_m: ``(H, W)`` float range (or z) image in metres; 0, negative or NaN = no data.
+        colour_dist: ``(H, W)`` Lab distance to the table colour (:func:`rgb_distance`), or None.
+
+    Returns:
+        ``(H, W)`` bool candidates and fit info (:func:`height_above_table`).
+    """
+    cfg = config or SegmentConfig()
+    height, info = height_above_table(depth_m, cfg)
+    return depth_candidates_from_height(height, info, cfg, colour_dist), info
+
+
+def depth_candidates_from_height(height_m: np.ndarray, info: dict, cfg: SegmentConfig,
+                                 colour_dist: np.ndarray | None = None) -> np.ndarray:
+    """:func:`depth_candidates` given :func:`height_above_table`'s output: ``(H, W)`` bool."""
+    below_max = height_m < cfg.max_height_m
+    cand = (height_m > info["strong_m"]) & below_max
+    if colour_dist is not None and colour_dist.shape == height_m.shape:
+        cand |= (height_m > info["weak_m"]) & below_max & (colour_dist > cfg.rgb_weak_thresh)
+    return _clean(cand, cfg.open_px)
 
 
 def segment_depth(depth_m: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
@@ -359,6 +472,25 @@ def segment_depth(depth_m: np.ndarray, config: SegmentConfig | None = None) -> n
     return largest_object_component(cand, config)
 
 
+def rgb_distance(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
+    """Lab distance of every pixel to the fitted table-top colour.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8.
+
+    Returns:
+        ``(H, W)`` float32 distance and fit info.
+    """
+    cfg = config or SegmentConfig()
+    lab = cv2.GaussianBlur(_lab(rgb), (5, 5), 0)
+    chroma = np.hypot(lab[..., 1], lab[..., 2])
+    light = lab[..., 0]
+    # the table top: the brightest low-chroma layer; seed with pixels above the median lightness
+    valid = (chroma < 20.0) & (light >= np.percentile(light[::4, ::4], 40))
+    surface, info = fit_smooth_surface(lab, valid, cfg.fit_stride_px, 6, inlier_floor=6.0)
+    return _lab_distance(lab, surface, cfg.lightness_weight), info
+
+
 def rgb_candidates(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
     """Pixels whose colour is far from the fitted table-top colour, before the component choice.
 
@@ -369,18 +501,18 @@ def rgb_candidates(rgb: np.ndarray, config: SegmentConfig | None = None) -> tupl
         ``(H, W)`` bool candidates and fit info.
     """
     cfg = config or SegmentConfig()
-    lab = cv2.GaussianBlur(_lab(rgb), (5, 5), 0)
-    chroma = np.hypot(lab[..., 1], lab[..., 2])
-    light = lab[..., 0]
-    # the table top: the brightest low-chroma layer; seed with pixels above the median lightness
-    valid = (chroma < 20.0) & (light >= np.percentile(light[::4, ::4], 40))
-    surface, info = fit_smooth_surface(lab, valid, cfg.fit_stride_px, 6, inlier_floor=6.0)
-    dist = _lab_distance(lab, surface, cfg.lightness_weight)
+    dist, info = rgb_distance(rgb, cfg)
     return dist > cfg.rgb_thresh, info
 
 
-def _grabcut_refine(rgb: np.ndarray, seed: np.ndarray, cfg: SegmentConfig) -> np.ndarray:
-    """GrabCut in a window around ``seed`` (``(H, W)`` bool), seeded from it."""
+def _grabcut_refine(rgb: np.ndarray, seed: np.ndarray, cfg: SegmentConfig,
+                    sure: np.ndarray | None = None) -> np.ndarray:
+    """GrabCut in a window around ``seed`` (``(H, W)`` bool), seeded from it.
+
+    ``sure``: ``(H, W)`` bool, the pixels that may be *sure* foreground (None: the whole seed, a
+    colour seed); the eroded seed within it is sure, every other seed pixel *probable* (a depth
+    seed near the height threshold, whose table-coloured noise GrabCut may then remove).
+    """
     ys, xs = np.nonzero(seed)
     h, w = seed.shape
     m = cfg.grabcut_margin_px
@@ -391,7 +523,10 @@ def _grabcut_refine(rgb: np.ndarray, seed: np.ndarray, cfg: SegmentConfig) -> np
     grow = cv2.dilate(s, _disk(max(m // 2, 2)))
     gc[grow > 0] = cv2.GC_PR_BGD
     gc[s > 0] = cv2.GC_PR_FGD
-    gc[cv2.erode(s, _disk(2)) > 0] = cv2.GC_FGD
+    core = cv2.erode(s, _disk(2)) > 0
+    if sure is not None:
+        core &= sure[y0:y1, x0:x1]
+    gc[core] = cv2.GC_FGD
     if not np.any(gc == cv2.GC_BGD) or not np.any((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)):
         return seed
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
@@ -406,17 +541,20 @@ def _grabcut_refine(rgb: np.ndarray, seed: np.ndarray, cfg: SegmentConfig) -> np
     return out
 
 
-def segment_rgb(rgb: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
+def segment_rgb(rgb: np.ndarray, config: SegmentConfig | None = None,
+                cand: np.ndarray | None = None) -> np.ndarray:
     """Object mask from RGB alone on a light, smooth table top (GrabCut refined).
 
     Args:
         rgb: ``(H, W, 3)`` uint8.
+        cand: ``(H, W)`` bool colour candidates when the caller has them (:func:`rgb_candidates`).
 
     Returns:
         ``(H, W)`` bool.
     """
     cfg = config or SegmentConfig()
-    cand, _ = rgb_candidates(rgb, cfg)
+    if cand is None:
+        cand, _ = rgb_candidates(rgb, cfg)
     seed = largest_object_component(cand, cfg)
     if cfg.grabcut and seed.any():
         # GrabCut may shave thin, strongly coloured parts (glasses' arms): keep the seed's
@@ -431,9 +569,11 @@ def segment_rgb(rgb: np.ndarray, config: SegmentConfig | None = None) -> np.ndar
 # scene level
 
 
-def _fuse_rgb(rgb: np.ndarray, mask: np.ndarray, cfg: SegmentConfig) -> np.ndarray:
-    """Union of a depth mask with the colour candidates that touch it (``(H, W)`` bool)."""
-    cand, _ = rgb_candidates(rgb, cfg)
+def _fuse_rgb(rgb: np.ndarray, mask: np.ndarray, cfg: SegmentConfig, cand: np.ndarray,
+              sure: np.ndarray | None = None) -> np.ndarray:
+    """Union of a depth mask with the colour candidates ``cand`` that touch it (``(H, W)`` bool).
+
+    ``sure``: ``(H, W)`` bool pixels GrabCut may take as sure foreground (None: all)."""
     n, labels = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
     near = cv2.dilate(mask.astype(np.uint8), _disk(cfg.merge_dist_px)).astype(bool)
     keep = np.unique(labels[near & (labels > 0)])
@@ -442,7 +582,8 @@ def _fuse_rgb(rgb: np.ndarray, mask: np.ndarray, cfg: SegmentConfig) -> np.ndarr
     if not out.any():
         return mask
     if cfg.grabcut and cfg.grabcut_fused:
-        refined = largest_object_component(_grabcut_refine(rgb, out, cfg) | (out & cand), cfg)
+        refined = largest_object_component(
+            _grabcut_refine(rgb, out, cfg, sure=sure) | (out & cand), cfg)
         if refined.sum() >= cfg.min_area_px:
             out = refined
     return out
@@ -464,8 +605,41 @@ def _cloud_range(cloud, shape: tuple[int, int]) -> np.ndarray | None:
     return out.reshape(h, w)
 
 
-def segment_scene(scene, config: SegmentConfig | None = None, rgb: np.ndarray | None = None) -> Segmentation:
+def cross_check(depth_mask: np.ndarray, colour_mask: np.ndarray, ratio: float,
+                near_px: int = 6) -> tuple[str, float]:
+    """Which cue a scene's object comes from when depth and colour both found one.
+
+    Args:
+        depth_mask / colour_mask: ``(H, W)`` bool objects chosen from each cue alone.
+        ratio: ``cross_check_ratio``.
+        near_px: objects closer than this are parts of one object (``merge_dist_px``).
+
+    Returns:
+        ``(verdict, agreement)``. When the depth object is at least ``ratio`` times smaller
+        than the colour object: ``"colour"`` if it lies apart from it (a speck of depth noise
+        beside a flat or pale object: the colour object is the object), ``"fuse"`` if it
+        touches it (a raised part of a mostly flat object: both together). Otherwise
+        ``"depth"`` (kept, and fused with the colour candidates that touch it). ``agreement``
+        is the IoU of the two objects (0 when one is empty).
+    """
+    a_d, a_c = int(depth_mask.sum()), int(colour_mask.sum())
+    if a_d == 0 or a_c == 0:
+        return ("depth" if a_d else "colour"), 0.0
+    inter = int((depth_mask & colour_mask).sum())
+    agreement = inter / float(a_d + a_c - inter)
+    if a_c >= ratio * a_d:
+        near = cv2.dilate(depth_mask.astype(np.uint8), _disk(max(near_px, 1))).astype(bool)
+        return ("fuse" if np.any(near & colour_mask) else "colour"), agreement
+    return "depth", agreement
+
+
+def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarray | None = None) -> Segmentation:
     """Object mask of a scene from its best available source (module docstring).
+
+    Besides the ``tried`` list, ``info`` records the ``cue`` the mask came from (``background``,
+    ``depth``, ``depth+rgb``, ``rgb``, ``rgb (depth speck)``) and a ``confidence`` in [0, 1]: the
+    IoU between the objects two independent cues found (depth or background vs colour alone),
+    or 0.5 when only one cue decided (colour alone, or colour after a depth speck was rejected).
 
     Args:
         scene: a :class:`toolkit.cornell.Scene` (or anything with ``rgb()``, and optionally
@@ -487,14 +661,27 @@ def segment_scene(scene, config: SegmentConfig | None = None, rgb: np.ndarray | 
         raise ValueError("scene has no RGB image")
     shape = rgb.shape[:2]
     tried: dict[str, str] = {}
+    colour: dict[str, np.ndarray] = {}
+
+    def colour_cue() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Lab distance, candidates, colour-alone object), computed once."""
+        if not colour:
+            dist, _ = rgb_distance(rgb, cfg)
+            colour["dist"] = dist
+            colour["cand"] = dist > cfg.rgb_thresh
+            colour["object"] = largest_object_component(_clean(colour["cand"], cfg.open_px), cfg)
+        return colour["dist"], colour["cand"], colour["object"]
+
     depth_done = False
     for source in cfg.sources:
+        cue, confidence, extra = source, 0.5, {}
         if source == "background":
             bg = call("background_rgb")
             if bg is None:
                 tried[source] = "absent"
                 continue
             mask = segment_background(rgb, bg, cfg)
+            confidence = cross_check(mask, colour_cue()[2], cfg.cross_check_ratio)[1]
         elif source in ("depth", "cloud"):
             if depth_done:
                 continue
@@ -513,16 +700,32 @@ def segment_scene(scene, config: SegmentConfig | None = None, rgb: np.ndarray | 
             if depth.shape != shape:
                 tried[src] = f"shape {depth.shape} != image {shape}"
                 continue
-            cand, _ = depth_candidates(depth, cfg)
+            dist, cand_c, colour_obj = colour_cue()
+            height_m, finfo = height_above_table(depth, cfg)
+            cand = depth_candidates_from_height(height_m, finfo, cfg, dist if cfg.fuse_rgb else None)
             mask = largest_object_component(cand, cfg)
-            if cfg.fuse_rgb and mask.any():
-                mask = _fuse_rgb(rgb, mask, cfg)
-            source = src
+            verdict, confidence = cross_check(mask, colour_obj, cfg.cross_check_ratio, cfg.merge_dist_px)
+            extra = {"height_sigma_m": finfo["sigma_m"], "height_thresholds_m": [finfo["weak_m"], finfo["strong_m"]],
+                     "depth_area_px": int(mask.sum()), "colour_area_px": int(colour_obj.sum())}
+            source, cue = src, src
+            if mask.any() and verdict == "colour":
+                tried[src] = (f"handed over to colour (depth object {int(mask.sum())} px beside a colour "
+                              f"object of {int(colour_obj.sum())} px)")
+                mask = segment_rgb(rgb, cfg, cand_c)
+                source, cue, confidence = "rgb", "rgb (depth speck)", 0.5
+            elif cfg.fuse_rgb and mask.any():
+                if verdict == "fuse":
+                    mask = mask | colour_obj
+                sure = None if cfg.sure_height_m <= 0 else height_m >= cfg.sure_height_m
+                mask = _fuse_rgb(rgb, mask, cfg, cand_c, sure)
+                cue = f"{src}+rgb"
         else:
-            mask = segment_rgb(rgb, cfg)
+            mask = segment_rgb(rgb, cfg, colour_cue()[1])
         area = int(mask.sum())
         if area >= cfg.min_area_px:
             tried[source] = "used"
-            return Segmentation(mask, source, {"tried": tried, "area_px": area})
+            return Segmentation(mask, source, {"tried": tried, "area_px": area, "cue": cue,
+                                               "confidence": float(confidence), **extra})
         tried[source] = f"rejected (area {area} px)"
-    return Segmentation(np.zeros(shape, bool), "none", {"tried": tried, "area_px": 0})
+    return Segmentation(np.zeros(shape, bool), "none", {"tried": tried, "area_px": 0, "cue": "none",
+                                                        "confidence": 0.0})

@@ -2,7 +2,7 @@
 
 Rows:
 
-* ``synth_mask_iou``: median IoU of :func:`toolkit.segment.segment_scene` masks against the
+* ``synth_mask_iou``: median IoU of :func:`toolkit.segment.segment_image_mask` masks against the
   synthetic ``pcdXXXXmask.png`` truth (target >= 0.9).
 * ``synth_edges_*`` / ``synth_corners_*``: precision and recall of
   :func:`toolkit.labels.edges.extract_features` on the segmented masks against ``synth.json``'s
@@ -134,7 +134,7 @@ def synth_quality(root: Path) -> dict:
 
     from toolkit.cornell import CornellDataset
     from toolkit.labels.edges import extract_features
-    from toolkit.segment import segment_scene
+    from toolkit.segment import segment_image_mask
     from toolkit.synth.truth import nearly_straight
 
     meta = json.loads((root / "synth.json").read_text(encoding="utf-8"))
@@ -148,7 +148,7 @@ def synth_quality(root: Path) -> dict:
     per_cat: dict[str, dict[str, int]] = {}
     for image_id, rec in meta["scenes"].items():
         truth = cv2.imread(str(root / rec["mask"]), cv2.IMREAD_GRAYSCALE) > 127
-        seg = segment_scene(ds.scene(image_id))
+        seg = segment_image_mask(ds.scene(image_id))
         sources[seg.source] = sources.get(seg.source, 0) + 1
         iou = float((seg.mask & truth).sum() / max((seg.mask | truth).sum(), 1))
         ious.append(iou)
@@ -167,14 +167,14 @@ def synth_quality(root: Path) -> dict:
 def cornell_coverage(sample: Path) -> dict:
     """Share of positive-rectangle centres inside the segmented mask, and mask sources."""
     from toolkit.cornell import CornellDataset
-    from toolkit.segment import segment_scene
+    from toolkit.segment import segment_image_mask
 
     ds = CornellDataset(sample)
     inside = total = 0
     sources: dict[str, int] = {}
     for image_id in ds.ids:
         scene = ds.scene(image_id)
-        seg = segment_scene(scene)
+        seg = segment_image_mask(scene)
         sources[seg.source] = sources.get(seg.source, 0) + 1
         g = scene.positives().data
         h, w = seg.mask.shape

@@ -84,7 +84,7 @@ def _inputs(root: Path | None, n: int):
     out = []
     for i in ds.ids[:n]:
         scene = ds.scene(i)
-        mask, _, _ = common.segment_scene(scene)
+        mask, _, _ = common.planner_object_mask(scene)
         if mask is not None and mask.any():
             out.append((scene, scene.rgb(), scene.depth(), mask))
     return out

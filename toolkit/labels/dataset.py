@@ -43,7 +43,7 @@ from toolkit.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from toolkit.labels.edges import FEATURE_CLASS_NAMES, EdgeConfig, extract_features
 from toolkit.labels.grasps import GRASP_CLASS_NAMES, grasp_to_obb
 from toolkit.labels.objects import HouseholdMap, load_class_map, mask_box_xyxy, yolo_detect_line
-from toolkit.segment import SegmentConfig, segment_scene
+from toolkit.segment import SegmentConfig, segment_image_mask
 
 __all__ = ["KINDS", "PARTS", "SplitDefaults", "ConvertConfig", "SceneTask", "convert_scene",
            "assign_parts", "run_conversion", "class_names", "read_manifest", "config_hash"]
@@ -238,7 +238,7 @@ def _remove_stale(out: Path, part: str, image_id: str) -> None:
 
 
 def _labels_edges(task: SceneTask, rgb: np.ndarray):
-    seg = segment_scene(task.scene, task.config.segment, rgb=rgb)
+    seg = segment_image_mask(task.scene, task.config.segment, rgb=rgb)
     if seg.source == "none":
         tried = ", ".join(f"{k}: {v}" for k, v in seg.info.get("tried", {}).items())
         raise ValueError(f"no object mask found ({tried})")
@@ -248,7 +248,7 @@ def _labels_edges(task: SceneTask, rgb: np.ndarray):
 
 
 def _labels_objects(task: SceneTask, rgb: np.ndarray):
-    seg = segment_scene(task.scene, task.config.segment, rgb=rgb)
+    seg = segment_image_mask(task.scene, task.config.segment, rgb=rgb)
     box = mask_box_xyxy(seg.mask) if seg.source != "none" else None
     if box is None:
         tried = ", ".join(f"{k}: {v}" for k, v in seg.info.get("tried", {}).items())

@@ -31,7 +31,7 @@ __all__ = [
     "segments_hit_boxes",
     "minor_axis_grasp",
     "object_height_m",
-    "segment_scene",
+    "planner_object_mask",
     "load_predictor",
     "parse_model_source",
 ]
@@ -379,8 +379,8 @@ def object_height_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 1
 # bridges to segmentation and models (lazy, cached)
 
 
-def segment_scene(scene, config=None) -> tuple[np.ndarray | None, str, dict[str, Any]]:
-    """Object mask of a Cornell scene via :func:`toolkit.segment.segment_scene`.
+def planner_object_mask(scene, config=None) -> tuple[np.ndarray | None, str, dict[str, Any]]:
+    """Object mask of a Cornell scene via :func:`toolkit.segment.segment_image_mask`.
 
     Returns:
         ``(mask (H, W) bool or None, source, info)``; a failed segmentation gives ``None``
@@ -388,7 +388,7 @@ def segment_scene(scene, config=None) -> tuple[np.ndarray | None, str, dict[str,
     """
     seg = importlib.import_module("toolkit.segment")
     try:
-        s = seg.segment_scene(scene, config) if config is not None else seg.segment_scene(scene)
+        s = seg.segment_image_mask(scene, config) if config is not None else seg.segment_image_mask(scene)
     except (UserError, ValueError, OSError) as exc:
         return None, "failed", {"error": str(exc)}
     mask = getattr(s, "mask", None)

@@ -470,7 +470,7 @@ class FeaturesPlanner:
         timing: dict[str, float] = {}
         t0 = time.perf_counter()
         rgb = scene.rgb()
-        mask, seg_source, seg_info = common.segment_scene(scene)
+        mask, seg_source, seg_info = common.planner_object_mask(scene)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)

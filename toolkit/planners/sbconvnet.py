@@ -418,7 +418,7 @@ def model_base_grasps(predictor, scene, rgb: np.ndarray, conf: float,
     depth = scene.depth_or_derived() if getattr(predictor, "input_kind", "rgb") != "rgb" else None
     centre = None
     if getattr(predictor, "protocol", "full") == "crop":
-        mask = scene_mask if scene_mask is not None else common.segment_scene(scene)[0]
+        mask = scene_mask if scene_mask is not None else common.planner_object_mask(scene)[0]
         if mask is not None and mask.any():
             ys, xs = np.nonzero(mask)
             centre = (float(xs.mean()), float(ys.mean()))
@@ -444,7 +444,7 @@ class SBConvNetPlanner:
         t0 = time.perf_counter()
         model_path = common.parse_model_source(cfg.source, ("model",))
         if model_path is None or cfg.segmentation == "scene":
-            scene_mask, seg_source, seg_info = common.segment_scene(scene)
+            scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
             info["scene_segmentation"] = seg_source
             if seg_info.get("error"):
                 info["segmentation_error"] = seg_info["error"]
