@@ -10,8 +10,8 @@ from toolkit.segment import (
     largest_object_component,
     segment_background,
     segment_depth,
-    segment_rgb,
     segment_image_mask,
+    segment_rgb,
 )
 
 H, W = 480, 640
