@@ -106,10 +106,46 @@ def test_long_box_is_grasped_across_its_narrow_width_not_its_length():
     assert all(angle_diff(x.angle_rad, 0.0) > math.radians(45) for x in r.grasps)
 
 
-def test_box_wider_than_reach_in_both_directions_is_not_grasped():
+def test_box_wider_than_reach_in_both_directions_gets_the_shortest_chord_flagged():
     pts = box_points(320, 240, 150, 150)
     r = plan_features(poly_mask(pts), polygon_features(pts), FeaturesConfig())
-    assert r.grasps == [] and "reach" in r.reason
+    assert len(r.grasps) == 1 and r.info["exceeds_reach"] is True
+    assert r.extras[0]["exceeds_reach"] is True and r.extras[0]["branch"] == "rotational_search"
+    g = r.grasps[0]
+    assert g.width == pytest.approx(150 + FeaturesConfig().margin_px, abs=1.5)  # a side, not a diagonal
+    assert g.score < 0.05  # ranked below any feasible grasp (score 1 / (1 + rank) >= 0.2)
+
+
+def test_disc_wider_than_reach_gets_its_diameter_flagged_exceeds_reach():
+    import cv2
+
+    m = np.zeros((480, 640), np.uint8)
+    cv2.circle(m, (320, 240), 60, 1, -1)  # diameter 121 px > d_max 83.6 px
+    r = plan_features(m.astype(bool), [], FeaturesConfig())
+    assert len(r.grasps) == 1 and r.extras[0]["exceeds_reach"]
+    g = r.grasps[0]
+    assert (g.x, g.y) == pytest.approx((320.5, 240.5), abs=1.0)
+    assert g.width - FeaturesConfig().margin_px == pytest.approx(121, abs=2.0)
+    small = np.zeros((480, 640), np.uint8)
+    cv2.circle(small, (320, 240), 30, 1, -1)  # fits: an ordinary grasp, not flagged
+    r2 = plan_features(small.astype(bool), [], FeaturesConfig())
+    assert not any(e["exceeds_reach"] for e in r2.extras) and "exceeds_reach" not in r2.info
+
+
+def test_unrepresentative_features_put_the_rotational_search_first():
+    # a long bar with one short edge pair at its far end: the abstract shape (hull of the
+    # feature centres) is far smaller than the segmented bar, so the segmentation decides
+    pts = box_points(320, 240, 60, 40)
+    mask = poly_mask(pts)
+    far = [OrientedBox(300, 220, 8, 4, 0.0, class_name="edge"), OrientedBox(300, 260, 8, 4, 0.0, class_name="edge"),
+           OrientedBox(292, 240, 4, 4, 0.0, class_name="corner")]
+    cfg = FeaturesConfig()
+    r = plan_features(mask, far, cfg)
+    assert r.info["shape"]["features_representative"] is False
+    assert r.extras[0]["branch"] == "rotational_search"
+    assert any(e["branch"] == "parallel_edges" for e in r.extras[1:])
+    r_edges = plan_features(mask, far, FeaturesConfig(unrepresentative="edges"))
+    assert r_edges.extras[0]["branch"] == "parallel_edges"
 
 
 def test_rotated_box_closing_direction_follows_the_box():
@@ -158,8 +194,10 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     o = np.array([200.0, 150.0])
     pts = [o, o + (60, 0), o + (0, 80)]
     feats = polygon_features(pts, with_corners=False)
+    # edges only: the hull of the three edge midpoints is a quarter of the triangle, a poor
+    # representation; "edges" keeps the edge branches first regardless
     cfg = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=500.0,
-                         camera_distance_m=1.0)  # d_max 50 px
+                         camera_distance_m=1.0, unrepresentative="edges")  # d_max 50 px
     r = plan_features(poly_mask(pts), feats, cfg)
     assert r.extras[0]["branch"] == "longest_edge_projection"
     c = np.array(r.extras[0]["contacts"])

@@ -19,6 +19,7 @@ from toolkit.planners.sbconvnet import (
     geometric_base,
     grabcut_mask,
     hand_fingers,
+    object_distance_m,
     plan_sbconvnet,
 )
 
@@ -39,9 +40,20 @@ def disc_mask(cx, cy, r) -> np.ndarray:
 
 
 def test_eq1_fingertip_offset():
-    cfg = SBConvNetConfig(k0_px=20.0, z0_mm=600.0)
-    assert fingertip_offset_px(cfg, 600.0) == pytest.approx(20.0)
-    assert fingertip_offset_px(cfg, 1200.0) == pytest.approx(19.0)
+    cfg = SBConvNetConfig(k0_px=20.0, z0_m=0.60)
+    assert fingertip_offset_px(cfg, 0.60) == pytest.approx(20.0)
+    assert fingertip_offset_px(cfg, 1.20) == pytest.approx(19.0)
+
+
+def test_zc_is_the_table_distance_less_the_object_height_not_a_range_value():
+    # a 40 mm box on a table whose range values are about 1.3 m (a range from the cloud's
+    # origin, not the camera distance): Z_c = 0.70 - 0.04 m
+    mask = rect_mask(300, 200, 340, 260)
+    yy, xx = np.mgrid[0:H, 0:W]
+    depth = 1.3 + 0.0002 * (yy - 240) - np.where(mask, 0.04, 0.0)
+    r = plan_sbconvnet(None, mask, Grasp2D(320, 230, 0.0, 50, 20), depth, SBConvNetConfig())
+    assert r.info["camera_distance_m"] == pytest.approx(0.66, abs=0.003)
+    assert object_distance_m(0.70, None) == pytest.approx(0.70)
 
 
 def test_hand_layouts():

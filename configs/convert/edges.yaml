@@ -3,12 +3,16 @@
 segment:                    # toolkit.segment.SegmentConfig
   sources: [background, depth, cloud, rgb]   # tried in this order; absent ones are skipped
   min_height_m: 0.006       # above the fitted table surface by at least this -> object
+  low_height_m: 0.0025      # weak depth evidence: object where the colour also differs weakly
+  noise_k: 3.0              # height thresholds >= noise_k * robust sigma of the table fit
   max_height_m: 0.5
   fit_stride_px: 8
   fit_iters: 8
   fit_inlier_m: 0.005
   background_thresh: 18.0   # Lab distance to the empty scene (seeds GrabCut)
   rgb_thresh: 22.0          # Lab distance to the fitted table colour
+  rgb_weak_thresh: 11.0     # weak colour evidence (with low_height_m)
+  cross_check_ratio: 4.0    # depth object this many times smaller than the colour one: speck or part
   lightness_weight: 0.5     # L counts half: soft shadows stay table
   grabcut: true
   grabcut_iters: 3
@@ -16,6 +20,7 @@ segment:                    # toolkit.segment.SegmentConfig
   min_area_px: 60
   max_area_frac: 0.25
   border_margin_px: 2
+  border_penalty: 0.3       # score factor for objects touching the border (kept, not dropped)
   centre_sigma_frac: 0.35
   merge_dist_px: 6
   open_px: 1
@@ -23,6 +28,7 @@ segment:                    # toolkit.segment.SegmentConfig
   max_hole_px: -1           # -1 fills every hole; N fills holes up to N px (keeps tape-roll openings)
   fuse_rgb: true            # depth mask + touching colour candidates (thin parts, pale objects)
   grabcut_fused: true       # snap the fused mask to colour edges with GrabCut
+  sure_height_m: 0.012      # depth seeds are probable foreground unless this high above the table
 edges:                      # toolkit.labels.edges.EdgeConfig
   split_eps_px: 1.0         # RDP tolerance cutting the outline into straight pieces
   merge_angle_deg: 12.0     # neighbours closer in direction may merge ...

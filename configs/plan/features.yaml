@@ -19,6 +19,12 @@ rotation_step_deg: 5.0      # rotational search step
 rotational_fallback: true   # rotational search when every edge branch fails
 concave_ratio: 0.3          # shapely.concave_hull ratio for the abstract shape
 area_ratio_ok: [0.4, 1.2]   # A_e / A_g range for "features represent the object"
+centroid_offset_ok: 0.25    # and centroid offset <= this * sqrt(A_g)
+unrepresentative: rotational  # poor features: rotational | edges (see FeaturesConfig; object-wise CV)
+exceeds_reach_score: 0.01   # no chord fits: Alg. 3's shortest chord, flagged exceeds_reach, score x this
+top_face: true              # tall objects: plan on the top face (depth needed)
+tall_min_m: 0.05            # tall above this height
+top_band_frac: 0.25         # top face = height within this share of the top
 margin_px: 10.0             # opening = contact distance + margin
 jaw_px: 20.0                # jaw size (rectangle height)
 max_grasps: 5

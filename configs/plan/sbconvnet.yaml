@@ -1,18 +1,26 @@
 # sbconvnet planner (SB-ConvNet post-processing, Sec. III-IV); keys = SBConvNetConfig fields.
 # grasptk plan --planner sbconvnet --cornell ROOT --config configs/plan/sbconvnet.yaml --out p.jsonl
-source: geometric           # geometric (minor axis through the centroid) | model:PATH
+source: geometric           # geometric (training free, below) | model:PATH (the paper's route)
+base: local_width           # geometric base: local_width (narrowest graspable part near the centre) | minor_axis
+max_opening_px: 85.0        # hand's largest opening (~0.10 m at 0.7 m, f 585 px)
+min_width_px: 6.0           # local-width base: narrower chords are not graspable
+width_weight: 1.0           # narrowness vs nearness to the centre (object-wise CV)
+parallel_tol: 0.25          # width change allowed over the jaw
+top_face: true              # tall objects: plan on the top face (depth needed)
+tall_min_m: 0.05            # tall above this height
+top_band_frac: 0.25         # top face = height within this share of the top
 detector: null              # household detector seeding GrabCut: PATH or detector:PATH
 conf: 0.25
 base_top_k: 5               # base rectangles calibrated per scene (model source)
-segmentation: grabcut       # grabcut (the paper) | scene (toolkit.segment mask)
+segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)
 grabcut_iters: 3
 grabcut_expand: 2.0         # seed square = expand * max(w, h) of the base rectangle
 grabcut_margin_px: 20
 hand: three_finger          # three_finger (SDH: 1 fixed + 2 pivoting fingers) | parallel
 k0_px: 20.0                 # eq. 1: k_u = k_v = k0 - (Z_c / Z_0 - 1)
-z0_mm: 600.0
-camera_distance_mm: 700.0   # Z_c
+z0_m: 0.60
+camera_distance_m: 0.70     # camera to table; Z_c = this - object height (depth)
 finger_room_px: null        # y tuning room per side (null = k_v)
 max_shift_px: 30.0
 pivot_step_deg: 10.0        # pivot search 0..90 deg in 10 deg steps (eqs. 2-3)

@@ -30,7 +30,11 @@ __all__ = [
     "ray_first_exit",
     "segments_hit_boxes",
     "minor_axis_grasp",
+    "local_width_grasp",
+    "line_runs",
     "object_height_m",
+    "height_map_m",
+    "top_face_mask",
     "planner_object_mask",
     "load_predictor",
     "parse_model_source",
@@ -332,21 +336,174 @@ def minor_axis_grasp(shape: MaskShape, jaw_px: float, margin_px: float = 0.0, sc
     return Grasp2D.from_contacts(p0, p1, height=jaw_px, margin_px=margin_px, score=score), np.stack([p0, p1])
 
 
-def object_height_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 15,
-                    top_percentile: float = 95.0) -> float | None:
-    """Object height above the table from a depth (range) image, in metres.
+def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarray:
+    """Unbroken run of object along ``points[i] + t directions[i]`` through each point.
+
+    The vectorised form of :func:`line_extents` with ``run=True`` for many points at once.
+
+    Args:
+        shape: the mask's :class:`MaskShape`.
+        points: ``(N, 2)`` (x, y), each on the mask.
+        directions: ``(N, 2)`` unit vectors.
+        reach_px: half-length of the sampled lines.
+
+    Returns:
+        ``(N, 2)`` float64 ``t_min, t_max`` (widened by half a sample); NaN rows where a point is
+        off the mask.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    u = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
+    n = int(math.ceil(reach_px / _SAMPLE_STEP_PX))
+    t = np.arange(-n, n + 1) * _SAMPLE_STEP_PX
+    hit = inside(shape.mask, p[:, None, :] + t[None, :, None] * u[:, None, :])
+    right, left = ~hit[:, n:], ~hit[:, n::-1]
+    hi = np.where(right.any(axis=1), n + np.argmax(right, axis=1) - 1, 2 * n)
+    lo = np.where(left.any(axis=1), n - np.argmax(left, axis=1) + 1, 0)
+    half = _SAMPLE_STEP_PX / 2.0
+    out = np.column_stack([t[lo] - half, t[hi] + half])
+    out[~hit[:, n]] = np.nan
+    return out
+
+
+def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float) -> np.ndarray:
+    """The closing direction ``(2,)`` perpendicular to the outline where the jaws meet it.
+
+    The outline points within ``jaw_px / 2`` along the part of each contact (``centre -+ u
+    width / 2``) are fitted with one direction (PCA of both sides, each centred on its own
+    mean); the closing direction is its normal, signed like ``u``. Keeps ``u`` when a side has
+    fewer than 3 outline points.
+    """
+    c = shape.contour
+    v = np.array([-u[1], u[0]])
+    half = max(jaw_px / 2.0, 2.0)
+    sides = []
+    for sgn in (-1.0, 1.0):
+        contact = centre + sgn * u * (width / 2.0)
+        rel = c - contact
+        sel = (np.abs(rel @ v) <= half) & (np.abs(rel @ u) <= 3.0)
+        if sel.sum() < 3:
+            return np.asarray(u, dtype=np.float64)
+        pts = c[sel]
+        sides.append(pts - pts.mean(axis=0))
+    allp = np.concatenate(sides)
+    _, vecs = np.linalg.eigh(allp.T @ allp)
+    t = vecs[:, 1]
+    n = np.array([-t[1], t[0]])
+    return n if float(n @ u) >= 0 else -n
+
+
+def local_width_grasp(shape: MaskShape, reach_px: float, jaw_px: float, margin_px: float = 0.0,
+                      min_width_px: float = 4.0, width_weight: float = 1.0,
+                      parallel_tol: float = 0.25, max_candidates: int = 100, score: float = 1.0):
+    """A grasp across the narrowest graspable part near the centre (the local-width base).
+
+    Candidates are the ridge of the mask's distance transform (the medial axis: every point
+    as far from two opposite sides); at each, the closing direction points to the nearest
+    outline pixel (across the part), and the chord along it is the part's local width. A
+    candidate is graspable when the chord is at least ``min_width_px`` and, with
+    ``margin_px``, within ``reach_px``, and the jaws meet parallel sides: the chords
+    ``jaw_px / 2`` either side along the part are within ``parallel_tol`` of its width (not a
+    tip, a corner or a strap's end). Among graspable candidates the cost
+    ``|centre - centroid| / sqrt(area) + width_weight * width / reach`` is the smallest: near the
+    centre of mass, the narrower part preferred (a brush's handle over its head, a bar across
+    rather than along). Without a graspable candidate the minor-axis grasp is returned.
+
+    Args:
+        shape: the mask.
+        reach_px: the gripper's largest opening in pixels.
+        jaw_px / margin_px / score: the grasp's height, opening margin and score.
+        min_width_px: narrower chords are not graspable (mask noise, thin straps).
+        width_weight: weight of the width term in the cost.
+        parallel_tol: relative width change allowed over the jaw.
+        max_candidates: ridge points examined (evenly subsampled).
+
+    Returns:
+        ``(Grasp2D, (2, 2) contacts, info)``; ``info["rule"]`` is ``local_width`` or
+        ``minor_axis`` (fallback).
+    """
+    from scipy import ndimage
+
+    x0, y0, x1, y1 = (int(v) for v in shape.bbox_xyxy)
+    pad = 2
+    crop = np.zeros((y1 - y0 + 1 + 2 * pad, x1 - x0 + 1 + 2 * pad), bool)
+    crop[pad:-pad, pad:-pad] = shape.mask[y0:y1 + 1, x0:x1 + 1]
+    dt, idx = ndimage.distance_transform_edt(crop, return_indices=True)
+    c = dt[1:-1, 1:-1]
+    ridge = (c > 0) & (((c >= dt[1:-1, :-2]) & (c >= dt[1:-1, 2:]))
+                       | ((c >= dt[:-2, 1:-1]) & (c >= dt[2:, 1:-1])))
+    ridge &= c >= max(min_width_px / 2.0, 1.0)
+    ry, rx = np.nonzero(ridge)
+    info: dict[str, Any] = {"rule": "minor_axis", "n_candidates": int(len(ry))}
+    if len(ry):
+        if len(ry) > max_candidates:
+            keep = np.linspace(0, len(ry) - 1, max_candidates).round().astype(np.int64)
+            ry, rx = ry[keep], rx[keep]
+        ry1, rx1 = ry + 1, rx + 1  # into the padded crop
+        near = np.stack([idx[1][ry1, rx1], idx[0][ry1, rx1]], axis=1).astype(np.float64)
+        pts = np.stack([rx1, ry1], axis=1).astype(np.float64)
+        d = near - pts
+        norm = np.linalg.norm(d, axis=1)
+        ok = norm > 0
+        u = d[ok] / norm[ok, None]
+        p = pts[ok] + (x0 - pad + 0.5, y0 - pad + 0.5)
+        # the nearest outline pixel gives the direction to a few degrees (pixel grid): turn it
+        # to the shortest chord within +-12 degrees (across the part)
+        ang0 = np.arctan2(u[:, 1], u[:, 0])
+        turns = np.radians(np.arange(-12.0, 12.1, 3.0))
+        ang = ang0[:, None] + turns[None, :]
+        uu = np.stack([np.cos(ang), np.sin(ang)], axis=-1).reshape(-1, 2)
+        e = line_runs(shape, np.repeat(p, len(turns), axis=0), uu, reach_px + 2.0 * jaw_px)
+        wk = (e[:, 1] - e[:, 0]).reshape(len(p), len(turns))
+        best = np.argmin(np.where(np.isfinite(wk), wk, np.inf), axis=1)
+        a_best = ang[np.arange(len(p)), best]
+        u = np.column_stack([np.cos(a_best), np.sin(a_best)])
+        ext = line_runs(shape, p, u, reach_px + 2.0 * jaw_px)
+        width = ext[:, 1] - ext[:, 0]
+        centre = p + u * ((ext[:, 0] + ext[:, 1]) / 2.0)[:, None]
+        v = np.column_stack([-u[:, 1], u[:, 0]])
+        side = []
+        for sgn in (-1.0, 1.0):
+            q = centre + sgn * (jaw_px / 2.0) * v
+            e = line_runs(shape, q, u, reach_px + 2.0 * jaw_px)
+            side.append(e[:, 1] - e[:, 0])
+        side = np.stack(side, axis=1)
+        with np.errstate(invalid="ignore"):
+            parallel = np.all(np.abs(side / width[:, None] - 1.0) <= parallel_tol, axis=1)
+            good = (np.isfinite(width) & (width >= min_width_px) & (width + margin_px <= reach_px)
+                    & parallel)
+        if np.any(good):
+            cost = (np.linalg.norm(centre - shape.centroid, axis=1) / math.sqrt(shape.area_px)
+                    + width_weight * width / reach_px)
+            k = int(np.argmin(np.where(good, cost, np.inf)))
+            uk = _across_sides(shape, centre[k], u[k], width[k], jaw_px)
+            ek = line_runs(shape, centre[k][None], uk[None], reach_px + 2.0 * jaw_px)[0]
+            if np.all(np.isfinite(ek)):
+                centre_k, width_k = centre[k] + uk * (ek[0] + ek[1]) / 2.0, float(ek[1] - ek[0])
+            else:
+                uk, centre_k, width_k = u[k], centre[k], float(width[k])
+            p0 = centre_k - uk * (width_k / 2.0)
+            p1 = centre_k + uk * (width_k / 2.0)
+            info.update(rule="local_width", width_px=width_k, n_graspable=int(good.sum()))
+            g = Grasp2D.from_contacts(p0, p1, height=jaw_px, margin_px=margin_px, score=score)
+            return g, np.stack([p0, p1]), info
+    g, contacts = minor_axis_grasp(shape, jaw_px, margin_px, score)
+    return g, contacts, info
+
+
+def height_map_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 15):
+    """Height above the table of the mask's pixels, in metres, around the mask's bounding box.
 
     The table is a plane ``z = a x + b y + c`` fitted by least squares to the valid depth in a
-    ring ``ring_px`` wide around the mask; the height is the ``top_percentile`` of
-    ``plane - depth`` over the mask (the object's top relative to the table under it). Range vs
-    z-depth differences are ignored (near-top-down camera).
+    ring ``ring_px`` wide around the mask; the height is ``plane - depth`` (the object relative
+    to the table under it, so range vs z-depth differences cancel to first order).
 
     Args:
         depth: ``(H, W)`` float metres, or None.
         mask: ``(H, W)`` bool object mask.
 
     Returns:
-        Height in metres (>= 0), or None without usable depth.
+        ``((y0, y1, x0, x1), height (h, w) float64 with NaN off the mask or without depth)``, or
+        None without usable depth.
     """
     import cv2
 
@@ -364,15 +521,85 @@ def object_height_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 1
     dil = cv2.dilate(np.ascontiguousarray(mc).view(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
     good = np.isfinite(dc) & (dc > 0)
     ring = dil & ~mc & good
-    inside = mc & good
-    if ring.sum() < 10 or inside.sum() < 5:
+    inside_ = mc & good
+    if ring.sum() < 10 or inside_.sum() < 5:
         return None
     ry, rx = np.nonzero(ring)
     A = np.column_stack([rx, ry, np.ones(len(rx))])
     coef, *_ = np.linalg.lstsq(A, dc[ring], rcond=None)
-    oy, ox = np.nonzero(inside)
-    plane = coef[0] * ox + coef[1] * oy + coef[2]
-    return max(0.0, float(np.percentile(plane - dc[inside], top_percentile)))
+    yy, xx = np.mgrid[0:y1 - y0, 0:x1 - x0]
+    plane = coef[0] * xx + coef[1] * yy + coef[2]
+    return (y0, y1, x0, x1), np.where(inside_, plane - dc, np.nan)
+
+
+def object_height_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 15,
+                    top_percentile: float = 95.0) -> float | None:
+    """Object height above the table from a depth (range) image, in metres.
+
+    The ``top_percentile`` of :func:`height_map_m` over the mask (the object's top relative to
+    the table under it).
+
+    Args:
+        depth: ``(H, W)`` float metres, or None.
+        mask: ``(H, W)`` bool object mask.
+
+    Returns:
+        Height in metres (>= 0), or None without usable depth.
+    """
+    hm = height_map_m(depth, mask, ring_px)
+    if hm is None:
+        return None
+    vals = hm[1][np.isfinite(hm[1])]
+    return max(0.0, float(np.percentile(vals, top_percentile)))
+
+
+def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float = 0.05,
+                  band_frac: float = 0.25, min_area_frac: float = 0.3) -> tuple[np.ndarray, dict]:
+    """The face of a tall object that a hand coming from above meets.
+
+    A tall object seen in perspective shows its side faces too, but a top-down grasp closes
+    across its top. Where the object's height (:func:`object_height_m`) is at least
+    ``tall_min_m``, the top face is the mask where the height is within ``band_frac`` of the top
+    (largest component, holes filled: an open cup's rim gives its opening). It replaces the
+    mask when it covers at least ``min_area_frac`` of it (a bottle's neck does not: the hand
+    takes the body).
+
+    Args:
+        depth: ``(H, W)`` float metres, or None.
+        mask: ``(H, W)`` bool object mask.
+
+    Returns:
+        ``(mask (H, W) bool, info)`` with ``tall``, ``height_m`` and, when cut, ``top_area_frac``.
+    """
+    import cv2
+
+    m = np.asarray(mask, dtype=bool)
+    hm = height_map_m(depth, m)
+    if hm is None:
+        return m, {"tall": False, "height_m": None}
+    (y0, y1, x0, x1), hc = hm
+    vals = hc[np.isfinite(hc)]
+    top = max(0.0, float(np.percentile(vals, 95.0)))
+    info: dict[str, Any] = {"tall": top >= tall_min_m, "height_m": top}
+    if top < tall_min_m:
+        return m, info
+    with np.errstate(invalid="ignore"):
+        face = np.nan_to_num(hc, nan=-1.0) >= (1.0 - band_frac) * top
+    face = cv2.morphologyEx(face.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)) > 0
+    full = np.zeros_like(m)
+    full[y0:y1, x0:x1] = face & m[y0:y1, x0:x1]
+    full = largest_component(full)
+    contours, _ = cv2.findContours(full.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    filled = np.zeros(m.shape, np.uint8)
+    if contours:
+        cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    face_mask = filled.astype(bool) & m | full
+    frac = float(face_mask.sum()) / max(float(m.sum()), 1.0)
+    info["top_area_frac"] = frac
+    if frac < min_area_frac:
+        return m, info
+    info["cut"] = True
+    return face_mask, info
 
 
 # --------------------------------------------------------------------------------------------

@@ -89,6 +89,26 @@ class FeaturesConfig:
         max_grasps: ranked candidates kept per scene.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
+        centroid_offset_ok: largest offset of the abstract shape's centroid from the segmented
+            one, as a share of sqrt(A_g), for "features represent the object".
+        unrepresentative: what the paper's comparison (Alg. 1 line 7) does when the features
+            are a poor representation of the segmented object: ``rotational`` (the
+            segmentation is trusted over the detections: the rotational search about the
+            segmented centroid gives the first grasp, the edge branches' grasps follow it), ``edges``
+            (recorded only, the edge branches as usual).
+        exceeds_reach_score: when no chord of any branch fits the gripper, Alg. 3's shortest
+            chord is returned flagged ``exceeds_reach``, its score multiplied by this (ranked
+            below every feasible grasp).
+        top_face / tall_min_m / top_band_frac: where the depth says the object is at least
+            ``tall_min_m`` high, plan on its top face (the mask where the height is within
+            ``top_band_frac`` of the top, :func:`toolkit.planners.common.top_face_mask`): a
+            tall box seen in perspective shows its sides, but a top-down gripper closes across
+            its top.
+
+    Tuning: ``unrepresentative``, ``centroid_offset_ok`` and ``tall_min_m`` were chosen by object-wise 5-fold
+    CV on the Cornell sample together with synthetic seeds (``scripts/cv_planners.py``); the
+    paper gives no values. ``jaw_px`` / ``margin_px`` come from neither paper (set on the Cornell
+    sample when the planner was written).
     """
 
     source: str = "labeller"
@@ -112,6 +132,12 @@ class FeaturesConfig:
     max_grasps: int = 5
     min_mask_area_px: float = 50.0
     area_ratio_ok: tuple[float, float] = (0.4, 1.2)
+    centroid_offset_ok: float = 0.25
+    unrepresentative: str = "rotational"
+    exceeds_reach_score: float = 0.01
+    top_face: bool = True
+    tall_min_m: float = 0.05
+    top_band_frac: float = 0.25
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):
@@ -124,6 +150,8 @@ class FeaturesConfig:
             raise ValueError(f"align_on must be centres or contacts, got {self.align_on!r}")
         if not 0 < self.rotation_step_deg <= 90:
             raise ValueError("rotation_step_deg must be in (0, 90]")
+        if self.unrepresentative not in ("rotational", "edges"):
+            raise ValueError(f"unrepresentative must be rotational or edges, got {self.unrepresentative!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -339,6 +367,9 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     reach = valid & (length <= d_max)
     if not reach.any():
         info["shortest_chord_px"] = float(np.nanmin(np.where(valid, length, np.nan))) if valid.any() else None
+        if valid.any():  # Alg. 3 line 9 keeps the shortest chord; the caller flags it
+            k = int(np.nanargmin(np.where(valid, length, np.nan)))
+            info["shortest_chord"] = (a[k], b[k])
         return [], info
     idx = np.nonzero(reach)[0]
     idx = idx[np.argsort(length[idx], kind="stable")]
@@ -377,16 +408,17 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     if abstract is not None:
         info["abstract_area_px"] = abstract.area_px
         info["abstract_centroid"] = abstract.centroid.tolist()
+    representative = True
     if shape is not None:
         centroid = shape.centroid
         info["centroid_source"] = "segmentation"
         if abstract is not None:
             ratio = abstract.area_px / shape.area_px
             off = float(np.linalg.norm(abstract.centroid - shape.centroid))
+            representative = bool(cfg.area_ratio_ok[0] <= ratio <= cfg.area_ratio_ok[1]
+                                  and off <= cfg.centroid_offset_ok * math.sqrt(shape.area_px))
             info["shape"] = {"area_ratio": ratio, "centroid_offset_px": off,
-                             "features_representative": bool(
-                                 cfg.area_ratio_ok[0] <= ratio <= cfg.area_ratio_ok[1]
-                                 and off <= 0.25 * math.sqrt(shape.area_px))}
+                             "features_representative": representative}
     elif abstract is not None:
         import cv2
 
@@ -405,6 +437,14 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
 
+    # (branch, contacts) candidates, best first
+    ranked: list[tuple[str, tuple]] = []
+    rotational_first = not representative and cfg.unrepresentative == "rotational"
+    rinfo: dict[str, Any] | None = None
+    if rotational_first:
+        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+        ranked += [("rotational_search", p) for p in pairs]
+        info["rotational"] = rinfo
     branch, pairs = None, []
     parallel = _parallel_pairs(edges, centroid, cfg, dmax)
     if parallel:
@@ -416,23 +456,34 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     elif edges:
         pairs = _longest_edge_projection(edges, shape, centroid, dmax)
         branch = "longest_edge_projection" if pairs else None
-    if not pairs and (not edges or cfg.rotational_fallback):
+    # rotational first: its best chord leads, the edge branches' grasps follow, then its others
+    ranked[1:1] = [(branch, p) for p in pairs]
+    if not ranked and (not edges or cfg.rotational_fallback):
         pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
         info["rotational"] = rinfo
-        branch = "rotational_search" if pairs else None
-    if not pairs:
-        return PlanResult([], [], reason=f"no grasp within the gripper's reach (d_max "
-                          f"{dmax:.1f} px)", info=info)
+        ranked += [("rotational_search", p) for p in pairs]
+    if not ranked and rinfo is None:
+        rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)[1]
+    exceeds = not ranked
+    if exceeds:
+        chord = (rinfo or {}).pop("shortest_chord", None)
+        if chord is None:
+            return PlanResult([], [], reason=f"no grasp within the gripper's reach (d_max "
+                              f"{dmax:.1f} px) and no chord through the centroid", info=info)
+        ranked = [("rotational_search", chord)]
+        info["exceeds_reach"] = True
+    elif rinfo is not None:
+        rinfo.pop("shortest_chord", None)
 
     grasps, extras = [], []
-    for rank, (p1, p2) in enumerate(pairs[: cfg.max_grasps]):
-        g = Grasp2D.from_contacts(p1, p2, height=cfg.jaw_px, margin_px=cfg.margin_px,
-                                  score=1.0 / (1.0 + rank))
+    for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):
+        score = 1.0 / (1.0 + rank) * (cfg.exceeds_reach_score if exceeds else 1.0)
+        g = Grasp2D.from_contacts(p1, p2, height=cfg.jaw_px, margin_px=cfg.margin_px, score=score)
         grasps.append(g)
         extras.append({"contacts": [[float(p1[0]), float(p1[1])], [float(p2[0]), float(p2[1])]],
-                       "branch": branch,
+                       "branch": br, "exceeds_reach": exceeds,
                        "pose_cm": pose_cm(p1, p2, image_wh, cfg.focal_px, cfg.camera_distance_m)})
-    info["branch"] = branch
+    info["branch"] = ranked[0][0]
     return PlanResult(grasps, extras, info=info)
 
 
@@ -471,6 +522,11 @@ class FeaturesPlanner:
         t0 = time.perf_counter()
         rgb = scene.rgb()
         mask, seg_source, seg_info = common.planner_object_mask(scene)
+        top_info = None
+        if cfg.top_face and mask is not None and mask.any():
+            depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
+            depth = depth_fn() if callable(depth_fn) else None
+            mask, top_info = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
@@ -479,6 +535,8 @@ class FeaturesPlanner:
         result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]))
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source)
+        if top_info is not None:
+            info["top_face"] = top_info
         if seg_info.get("error"):
             info["segmentation_error"] = seg_info["error"]
         return PlanResult(result.grasps, result.extras, result.reason, timing, info)

@@ -1,11 +1,17 @@
 """SB-ConvNet: search-based post-processing of a grasp rectangle for multi-finger hands
 (sb-convnet-multifinger.txt, Sections III-IV).
 
-Per scene (:class:`SBConvNetPlanner`): a **base rectangle** from a source, ``geometric`` (training
-free: closing along the segmented object's minor axis through its centroid) or ``model:PATH``
-(a grasp model via :func:`toolkit.models.load`, ``predict_grasps``); a **GrabCut** object mask
-seeded by a household-detector box (``detector``) or else by the base rectangle, expanded
-(``segmentation: scene`` uses the scene segmentation instead); then :func:`plan_sbconvnet`:
+Per scene (:class:`SBConvNetPlanner`): a **base rectangle** from a source, ``model:PATH`` (the
+paper's route, primary whenever a model is given: a grasp model via :func:`toolkit.models.load`,
+``predict_grasps``) or ``geometric`` (training free, not the paper's: ``base: local_width``
+closes across the narrowest graspable part near the centre of the segmented object, see
+:func:`toolkit.planners.common.local_width_grasp`; ``base: minor_axis`` along the minor axis
+through the centroid); an object mask: a **GrabCut** seeded by a household-detector box
+(``detector``) or else by the base rectangle, expanded (the paper), or the scene segmentation
+(``segmentation: scene``; ``auto``, the default, is GrabCut for a model or a detector and the
+scene segmentation, already cross-checked between depth and colour, for the geometric base).
+Where the depth says the object is tall, the mask is cut to the face the hand meets from above
+(:func:`toolkit.planners.common.top_face_mask`). Then :func:`plan_sbconvnet`:
 
 1. **Centre tuning** (Sec. IV-A, Fig. 6), in the rectangle's frame (u = closing direction,
    v = across it): x - the centre moves to the middle of the object's extreme points on the line
@@ -18,7 +24,9 @@ seeded by a household-detector box (``detector``) or else by the base rectangle,
    The x balance is repeated on the final line.
 2. **Fingertip projection** (Sec. IV-B, eq. 1): fingertips sit ``k_u`` pixels outside the object's
    extreme points along u and fingers 2/3 ``k_v`` pixels either side of the axis, with
-   ``k_u = k_v = k0 - (Z_c / Z_0 - 1)``; the initial opening is the extent plus ``2 k_u``.
+   ``k_u = k_v = k0 - (Z_c / Z_0 - 1)`` (Z_c: the camera's distance to the object's top, the
+   configured camera-to-table distance less the object's height above the table measured in the
+   depth, never a raw range value); the initial opening is the extent plus ``2 k_u``.
    Hands: ``parallel`` (two opposing jaws) and ``three_finger`` (the paper's SDH: finger 1 fixed,
    closing along -u; fingers 2 and 3 on the other side, turned by -/+ theta_p).
 3. **Contacts and normals**: each finger closes along its direction until it meets the mask; the
@@ -47,7 +55,7 @@ from toolkit.geometry import Grasp2D
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
-__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
+__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers", "object_distance_m",
            "grabcut_mask", "geometric_base", "fingertip_offset_px"]
 
 HANDS = ("parallel", "three_finger")
@@ -59,10 +67,21 @@ class SBConvNetConfig:
 
     Attributes:
         source: ``geometric`` or ``model:PATH`` (grasp model) for the base rectangle.
+        base: the geometric base: ``local_width`` (narrowest graspable part near the centre) or
+            ``minor_axis`` (minor axis through the centroid).
+        max_opening_px: the hand's largest opening in pixels for the local-width base (about
+            0.10 m at Cornell's 0.7 m and 585 px focal length).
+        min_width_px / width_weight / parallel_tol: the local-width base's narrowest part, the
+            weight of narrowness against nearness to the centre, and the width change allowed
+            over the jaw (:func:`toolkit.planners.common.local_width_grasp`).
+        top_face: plan on the top face of tall objects (depth needed).
+        tall_min_m / top_band_frac: an object is tall above this height; its top face is the
+            mask where the height is within ``top_band_frac`` of the top.
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
         conf: confidence threshold for model outputs.
         base_top_k: base rectangles calibrated per scene (model source).
-        segmentation: ``grabcut`` (the paper) or ``scene`` (the scene segmentation mask).
+        segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
+            ``auto`` (grabcut with a model source or a detector, else scene).
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
             object the centre lies on; a centre off the object first moves to the nearest object
             pixel) or ``outer`` (first and last object pixel on the whole line).
@@ -70,7 +89,8 @@ class SBConvNetConfig:
         grabcut_expand: the base rectangle's seed box is a square of ``expand * max(w, h)``.
         grabcut_margin_px: crop margin around the seed box (GrabCut runs on the crop).
         hand: ``parallel`` or ``three_finger``.
-        k0_px / z0_mm / camera_distance_mm: eq. 1 (k0, Z_0, Z_c); depth overrides Z_c if given.
+        k0_px / z0_m / camera_distance_m: eq. 1 (k0, Z_0 and the camera-to-table distance; Z_c
+            is that less the object's height when depth gives it).
         finger_room_px: room needed on each side of the axis (y tuning); None = k_v.
         max_shift_px: largest y shift of the centre.
         pivot_step_deg / pivot_max_deg: pivot search grid (0..90 by 10).
@@ -78,21 +98,36 @@ class SBConvNetConfig:
         margin_px / jaw_px: calibrated rectangle opening margin and jaw size (height).
         lateral_threshold_px / power_threshold_px / power_height_m: Table I thresholds.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
+
+    Tuning: ``base``, ``width_weight``, ``min_width_px``, ``parallel_tol``, ``segmentation`` and
+    ``tall_min_m`` were chosen by object-wise 5-fold CV on the Cornell sample together with
+    synthetic seeds including the tall-box, low-contrast and strap classes
+    (``scripts/cv_planners.py``, README); ``margin_px`` / ``jaw_px`` come from neither paper and
+    were set on the Cornell sample when the planner was written; Table I and eq. 1 values are
+    the paper's.
     """
 
     source: str = "geometric"
+    base: str = "local_width"
+    max_opening_px: float = 85.0
+    min_width_px: float = 6.0
+    width_weight: float = 1.0
+    parallel_tol: float = 0.25
+    top_face: bool = True
+    tall_min_m: float = 0.05
+    top_band_frac: float = 0.25
     detector: str | None = None
     conf: float = 0.25
     base_top_k: int = 5
-    segmentation: str = "grabcut"
+    segmentation: str = "auto"
     extent: str = "outer"
     grabcut_iters: int = 3
     grabcut_expand: float = 2.0
     grabcut_margin_px: int = 20
     hand: str = "three_finger"
     k0_px: float = 20.0
-    z0_mm: float = 600.0
-    camera_distance_mm: float = 700.0
+    z0_m: float = 0.60
+    camera_distance_m: float = 0.70
     finger_room_px: float | None = None
     max_shift_px: float = 30.0
     pivot_step_deg: float = 10.0
@@ -110,8 +145,10 @@ class SBConvNetConfig:
             raise ValueError(f"source must be 'geometric' or 'model:PATH', got {self.source!r}")
         if self.hand not in HANDS:
             raise ValueError(f"hand must be one of {', '.join(HANDS)}, got {self.hand!r}")
-        if self.segmentation not in ("grabcut", "scene"):
-            raise ValueError(f"segmentation must be grabcut or scene, got {self.segmentation!r}")
+        if self.segmentation not in ("grabcut", "scene", "auto"):
+            raise ValueError(f"segmentation must be grabcut, scene or auto, got {self.segmentation!r}")
+        if self.base not in ("local_width", "minor_axis"):
+            raise ValueError(f"base must be local_width or minor_axis, got {self.base!r}")
         if self.extent not in ("run", "outer"):
             raise ValueError(f"extent must be run or outer, got {self.extent!r}")
         if self.pivot_step_deg <= 0 or not 0 <= self.pivot_max_deg <= 180:
@@ -122,10 +159,10 @@ class SBConvNetConfig:
 # hand model
 
 
-def fingertip_offset_px(config: SBConvNetConfig, camera_distance_mm: float | None = None) -> float:
-    """Eq. 1: ``k_u = k_v = k0 - (Z_c / Z_0 - 1)`` in pixels (at least 1)."""
-    zc = config.camera_distance_mm if camera_distance_mm is None else camera_distance_mm
-    return max(1.0, config.k0_px - (zc / config.z0_mm - 1.0))
+def fingertip_offset_px(config: SBConvNetConfig, camera_distance_m: float | None = None) -> float:
+    """Eq. 1: ``k_u = k_v = k0 - (Z_c / Z_0 - 1)`` in pixels (at least 1); Z_c in metres."""
+    zc = config.camera_distance_m if camera_distance_m is None else camera_distance_m
+    return max(1.0, config.k0_px - (zc / config.z0_m - 1.0))
 
 
 def hand_fingers(hand: str, opening_px: float, k_v: float, pivot_rad: float):
@@ -230,14 +267,15 @@ def _tune_centre(shape: common.MaskShape, centre, u, v, room_px: float, max_shif
 # the core
 
 
-def _object_distance_mm(depth: np.ndarray, mask: np.ndarray) -> float | None:
-    """Z_c of eq. 1: median depth over the object (metres in, millimetres out), or None."""
-    d = np.asarray(depth, dtype=np.float64)
-    if d.shape != mask.shape:
-        return None
-    vals = d[mask]
-    vals = vals[np.isfinite(vals) & (vals > 0)]
-    return float(np.median(vals) * 1000.0) if len(vals) else None
+def object_distance_m(table_distance_m: float, height_m: float | None) -> float:
+    """Z_c of eq. 1: the camera's distance to the object's top, in metres.
+
+    The camera-to-table distance less the object's height above the table. The height comes
+    from the depth *relative* to the table around the object, so it holds for a range image
+    (Cornell's ``d.tiff``: distances from the cloud's origin, not along the optical axis) as
+    well as for a z image; the range values themselves are never used as Z_c.
+    """
+    return float(table_distance_m) - (float(height_m) if height_m is not None else 0.0)
 
 
 def _grasp_type(width_px: float, height_m: float | None, across_px: float,
@@ -252,7 +290,7 @@ def _grasp_type(width_px: float, height_m: float | None, across_px: float,
 
 def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2D,
                    depth: np.ndarray | None = None, config: SBConvNetConfig | None = None,
-                   camera_distance_mm: float | None = None) -> PlanResult:
+                   camera_distance_m: float | None = None) -> PlanResult:
     """Calibrate one base grasp rectangle on an object mask (the paper's post-processing).
 
     Args:
@@ -261,8 +299,8 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
         base: the base rectangle (its angle is the closing direction).
         depth: ``(H, W)`` float metres, for the object height (grasp type), or None.
         config: options (defaults if None).
-        camera_distance_mm: Z_c for eq. 1 (default: the median depth over the object when
-            ``depth`` is given, else ``config.camera_distance_mm``).
+        camera_distance_m: Z_c for eq. 1 (default: :func:`object_distance_m` of
+            ``config.camera_distance_m`` and the object's height from ``depth``).
 
     Returns:
         One calibrated grasp with extras ``contacts``, ``pivot_deg``, ``grasp_type``, ``hand``,
@@ -275,9 +313,10 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
         return PlanResult([], [], reason="empty object mask")
     u = common.unit(base.angle_rad)
     v = np.array([-u[1], u[0]])
-    if camera_distance_mm is None and depth is not None:
-        camera_distance_mm = _object_distance_mm(depth, shape.mask)
-    k = fingertip_offset_px(cfg, camera_distance_mm)
+    height_m = common.object_height_m(depth, shape.mask) if depth is not None else None
+    if camera_distance_m is None:
+        camera_distance_m = object_distance_m(cfg.camera_distance_m, height_m)
+    k = fingertip_offset_px(cfg, camera_distance_m)
     room = k if cfg.finger_room_px is None else cfg.finger_room_px
     run = cfg.extent == "run"
     centre, info = _tune_centre(shape, np.array([base.x, base.y]), u, v, room, cfg.max_shift_px,
@@ -322,7 +361,6 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
     rect_centre = centre + u * (lo + hi) / 2.0
     width = (hi - lo) + cfg.margin_px
     grasp = Grasp2D(rect_centre[0], rect_centre[1], base.angle_rad, width, cfg.jaw_px, base.score)
-    height_m = common.object_height_m(depth, shape.mask) if depth is not None else None
     across = _extent(shape, rect_centre, v)
     across_px = float(across[1] - across[0]) if np.all(np.isfinite(across)) else 0.0
     gtype, rule = _grasp_type(hi - lo, height_m, across_px, cfg)
@@ -331,7 +369,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
               "grasp_type": gtype, "hand": cfg.hand, "initial_opening_px": opening0,
               "alignment_cost_rad": cost}
     info.update(grasp_type_rule=rule, object_height_m=height_m, extent_px=extent_px,
-                pivot_costs_rad=costs, k_px=k, camera_distance_mm=camera_distance_mm)
+                pivot_costs_rad=costs, k_px=k, camera_distance_m=camera_distance_m)
     return PlanResult([grasp], [extras], info=info)
 
 
@@ -340,10 +378,16 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
 
 
 def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig) -> Grasp2D | None:
-    """Training-free base: closing along the mask's minor axis through its centroid."""
+    """Training-free base: across the narrowest graspable part near the centre
+    (``base: local_width``) or along the minor axis through the centroid (``minor_axis``)."""
     shape = common.mask_shape(mask, config.min_mask_area_px) if mask is not None else None
     if shape is None:
         return None
+    if config.base == "local_width":
+        g, _, _ = common.local_width_grasp(shape, config.max_opening_px, config.jaw_px,
+                                           config.margin_px, config.min_width_px,
+                                           config.width_weight, config.parallel_tol)
+        return g
     g, _ = common.minor_axis_grasp(shape, config.jaw_px, config.margin_px,
                                    run=config.extent == "run")
     return g
@@ -385,6 +429,7 @@ def grabcut_mask(rgb: np.ndarray, box_xyxy, iters: int = 3, margin_px: int = 20)
     gc = np.zeros(crop.shape[:2], np.uint8)
     rect = (x0 - cx0, y0 - cy0, x1 - x0 + 1, y1 - y0 + 1)
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    cv2.setRNGSeed(0)  # GrabCut's k-means draws from OpenCV's global generator
     try:
         cv2.grabCut(crop, gc, rect, bgd, fgd, int(iters), cv2.GC_INIT_WITH_RECT)
     except cv2.error:
@@ -443,11 +488,18 @@ class SBConvNetPlanner:
         scene_mask = None
         t0 = time.perf_counter()
         model_path = common.parse_model_source(cfg.source, ("model",))
-        if model_path is None or cfg.segmentation == "scene":
+        seg_mode = cfg.segmentation
+        if seg_mode == "auto":
+            seg_mode = "grabcut" if (model_path is not None or cfg.detector) else "scene"
+        info["segmentation"] = seg_mode
+        if model_path is None or seg_mode == "scene":
             scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
             info["scene_segmentation"] = seg_source
             if seg_info.get("error"):
                 info["segmentation_error"] = seg_info["error"]
+            if cfg.top_face and scene_mask is not None and scene_mask.any():
+                scene_mask, info["top_face"] = common.top_face_mask(depth, scene_mask, cfg.tall_min_m,
+                                                                    cfg.top_band_frac)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
         # detection: base rectangles (and the detector box)
@@ -475,7 +527,7 @@ class SBConvNetPlanner:
         shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
         for base in bases:
             ts = time.perf_counter()
-            if cfg.segmentation == "scene":
+            if seg_mode == "scene":
                 mask = scene_mask
             else:
                 if det_box is not None:
@@ -486,6 +538,8 @@ class SBConvNetPlanner:
                 mask = grabcut_mask(rgb, box, cfg.grabcut_iters, cfg.grabcut_margin_px)
                 if mask is None:
                     mask = scene_mask
+                elif cfg.top_face:
+                    mask, _ = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
             tp = time.perf_counter()
             timing["segmentation"] += (tp - ts) * 1e3
             r = plan_sbconvnet(rgb, mask, base, depth, cfg)
