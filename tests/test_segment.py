@@ -149,3 +149,77 @@ def test_hole_policy():
     assert filled_all[240, 320] and filled_all[242 + 40, 322]
     keep_big = largest_object_component(speck, SegmentConfig(max_hole_px=400))
     assert not keep_big[240, 320] and keep_big[242 + 40, 322]
+
+
+# --------------------------------------------------------------------------------------------
+# rules of issue 14: every cue, cross-checked
+
+
+def flat_range(mask=None, height_m=0.03, seed=0):
+    """Range image of a tilted table with sensor noise (sigma 0.7 mm) and an object on it."""
+    rng = np.random.default_rng(seed)
+    r = tilted_range().astype(np.float64) + rng.normal(0.0, 0.0007, (H, W))
+    if mask is not None:
+        r = np.where(mask, r - height_m, r)
+    return r.astype(np.float32)
+
+
+def stick_mask():
+    m = np.zeros((H, W), np.uint8)
+    cv2.line(m, (250, 260), (400, 220), 1, 9)  # a 9 px wide stick, 155 px long
+    return m.astype(bool)
+
+
+def test_pale_thin_stick_is_found_from_weak_depth_and_weak_colour_together():
+    truth = stick_mask()
+    table = table_rgb()
+    rgb = table.copy()
+    rgb[truth] = np.clip(table[truth].astype(int) - (40, 30, 5), 0, 255)  # Lab distance ~14 < rgb_thresh
+    depth = flat_range(truth, height_m=0.004)  # 4 mm: below min_height_m (6 mm)
+    seg = segment_image_mask(FakeScene(rgb, depth))
+    assert seg.source == "depth" and iou(seg.mask, truth) > 0.6
+    # neither cue alone is enough
+    assert iou(segment_rgb(rgb), truth) < 0.3
+    cfg = SegmentConfig(fuse_rgb=False)
+    assert iou(segment_image_mask(FakeScene(rgb, depth), cfg).mask, truth) < 0.3
+
+
+def test_depth_speck_beside_a_large_colour_object_hands_over_to_colour():
+    flat = object_mask()  # a 100 x 60 dark sheet lying flat: no height
+    speck = np.zeros((H, W), bool)
+    speck[150:160, 200:210] = True  # 10 x 10 px of depth noise 2 cm high, apart from it
+    rgb = with_object(table_rgb(), flat)
+    seg = segment_image_mask(FakeScene(rgb, flat_range(speck, height_m=0.02)))
+    assert seg.source == "rgb" and seg.info["cue"] == "rgb (depth apart)"
+    assert iou(seg.mask, flat) > 0.9 and not seg.mask[speck].any()
+    assert "handed over" in seg.info["tried"]["depth"]
+
+
+def test_agreeing_cues_give_high_confidence_and_the_cue_is_recorded():
+    truth = object_mask()
+    seg = segment_image_mask(FakeScene(with_object(table_rgb(), truth), flat_range(truth)))
+    assert seg.info["cue"] == "depth+rgb" and seg.info["confidence"] > 0.9
+    only_rgb = segment_image_mask(FakeScene(with_object(table_rgb(), truth)))
+    assert only_rgb.info["cue"] == "rgb" and only_rgb.info["confidence"] == 0.5
+
+
+def test_object_touching_the_border_is_kept_the_surround_is_not():
+    m = np.zeros((H, W), bool)
+    m[380:480, 300:380] = True  # a box reaching the bottom border
+    rgb = with_object(table_rgb(), m)
+    seg = segment_image_mask(FakeScene(rgb, flat_range(m, height_m=0.05)))
+    assert iou(seg.mask, m) > 0.9
+    assert not largest_object_component(m, SegmentConfig(border_penalty=0.0)).any()
+
+
+def test_table_coloured_depth_noise_is_probable_foreground_and_removed():
+    truth = object_mask()
+    noise = np.zeros((H, W), bool)
+    noise[230:250, 380:430] = True  # table-coloured bump attached to the object, 8 mm high
+    depth = flat_range(truth, height_m=0.03)
+    depth = np.where(noise, depth - 0.008, depth).astype(np.float32)
+    rgb = with_object(table_rgb(), truth)
+    seg = segment_image_mask(FakeScene(rgb, depth))
+    assert seg.mask[noise].mean() < 0.2 and iou(seg.mask, truth) > 0.9
+    sure = segment_image_mask(FakeScene(rgb, depth), SegmentConfig(sure_height_m=0.0))
+    assert sure.mask[noise].mean() > 0.5  # every depth seed sure: the noise can never go

@@ -44,6 +44,7 @@ __all__ = [
     "Segmentation",
     "segment_image_mask",
     "cross_check",
+    "object_score",
     "height_above_table",
     "rgb_distance",
     "segment_background",
@@ -57,8 +58,9 @@ __all__ = [
 SOURCES = ("background", "depth", "cloud", "rgb")
 # a component touching the image border is an object (kept, its score lowered by
 # ``border_penalty``) only while its contact with the border is at most this share of its
-# bounding box's outline; the dark surround or a wall runs along the border (about half).
-BORDER_CONTACT_FRAC = 0.2
+# bounding box's outline (a box reaching in from one side: up to about a quarter); the
+# dark surround, the floor beyond the table's edge or a wall run along the border (about half).
+BORDER_CONTACT_FRAC = 0.3
 
 
 @dataclass(frozen=True)
@@ -82,9 +84,9 @@ class SegmentConfig:
         background_thresh: Lab distance to the background image that marks an object pixel.
         rgb_thresh: Lab distance to the fitted table colour that marks an object pixel.
         rgb_weak_thresh: weak colour evidence (see ``low_height_m``).
-        cross_check_ratio: the depth object and the colour object are compared; a depth
-            component this many times smaller than the colour object and mostly outside it (a
-            speck of depth noise beside a flat or pale object) hands over to the colour object.
+        cross_check_ratio: the depth object and the colour object are compared
+            (:func:`cross_check`); a depth object this many times smaller than a colour object it
+            touches is fused with it (a raised part of a mostly flat object).
         lightness_weight: weight of the L channel in Lab distances (< 1 keeps shadows background).
         grabcut: refine RGB and background-difference masks with GrabCut.
         grabcut_iters: GrabCut iterations.
@@ -141,7 +143,7 @@ class SegmentConfig:
     min_area_px: int = 60
     max_area_frac: float = 0.25
     border_margin_px: int = 2
-    border_penalty: float = 0.3
+    border_penalty: float = 0.05
     centre_sigma_frac: float = 0.35
     merge_dist_px: int = 6
     open_px: int = 1
@@ -605,31 +607,51 @@ def _cloud_range(cloud, shape: tuple[int, int]) -> np.ndarray | None:
     return out.reshape(h, w)
 
 
-def cross_check(depth_mask: np.ndarray, colour_mask: np.ndarray, ratio: float,
-                near_px: int = 6) -> tuple[str, float]:
+def object_score(mask: np.ndarray, config: SegmentConfig | None = None) -> float:
+    """The component choice's score of a whole mask: area x nearness to the image centre x
+    ``border_penalty`` when it touches the border band (0 for an empty mask)."""
+    cfg = config or SegmentConfig()
+    m = np.asarray(mask, dtype=bool)
+    area = float(m.sum())
+    if area == 0:
+        return 0.0
+    h, w = m.shape
+    ys, xs = np.nonzero(m)
+    b = cfg.border_margin_px
+    touches = xs.min() < b or ys.min() < b or xs.max() >= w - b or ys.max() >= h - b
+    sigma = cfg.centre_sigma_frac * min(h, w)
+    dist2 = (xs.mean() + 0.5 - w / 2.0) ** 2 + (ys.mean() + 0.5 - h / 2.0) ** 2
+    return area * float(np.exp(-dist2 / (2.0 * sigma * sigma))) * (cfg.border_penalty if touches else 1.0)
+
+
+def cross_check(depth_mask: np.ndarray, colour_mask: np.ndarray, config: SegmentConfig | None = None) -> tuple[str, float]:
     """Which cue a scene's object comes from when depth and colour both found one.
 
     Args:
         depth_mask / colour_mask: ``(H, W)`` bool objects chosen from each cue alone.
-        ratio: ``cross_check_ratio``.
-        near_px: objects closer than this are parts of one object (``merge_dist_px``).
+        config: ``cross_check_ratio``, ``merge_dist_px`` and the component-choice weights.
 
     Returns:
-        ``(verdict, agreement)``. When the depth object is at least ``ratio`` times smaller
-        than the colour object: ``"colour"`` if it lies apart from it (a speck of depth noise
-        beside a flat or pale object: the colour object is the object), ``"fuse"`` if it
-        touches it (a raised part of a mostly flat object: both together). Otherwise
-        ``"depth"`` (kept, and fused with the colour candidates that touch it). ``agreement``
-        is the IoU of the two objects (0 when one is empty).
+        ``(verdict, agreement)``. When the two objects lie apart (not within ``merge_dist_px``),
+        the cues disagree on where the object is, and the one the component choice itself
+        prefers wins (:func:`object_score`: a speck of depth noise beside a flat or pale object,
+        or a foot at the border beside glasses too flat for the depth, lose to the colour
+        object): ``"colour"`` or ``"depth"``. When they touch and the depth object is at least
+        ``cross_check_ratio`` times smaller (a raised part of a mostly flat object): ``"fuse"``
+        (both together). Otherwise ``"depth"`` (kept, and fused with the colour candidates that
+        touch it). ``agreement`` is the IoU of the two objects (0 when one is empty).
     """
+    cfg = config or SegmentConfig()
     a_d, a_c = int(depth_mask.sum()), int(colour_mask.sum())
     if a_d == 0 or a_c == 0:
         return ("depth" if a_d else "colour"), 0.0
     inter = int((depth_mask & colour_mask).sum())
     agreement = inter / float(a_d + a_c - inter)
-    if a_c >= ratio * a_d:
-        near = cv2.dilate(depth_mask.astype(np.uint8), _disk(max(near_px, 1))).astype(bool)
-        return ("fuse" if np.any(near & colour_mask) else "colour"), agreement
+    near = cv2.dilate(depth_mask.astype(np.uint8), _disk(max(cfg.merge_dist_px, 1))).astype(bool)
+    if not np.any(near & colour_mask):
+        return ("colour" if object_score(colour_mask, cfg) > object_score(depth_mask, cfg) else "depth"), agreement
+    if a_c >= cfg.cross_check_ratio * a_d:
+        return "fuse", agreement
     return "depth", agreement
 
 
@@ -637,9 +659,10 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
     """Object mask of a scene from its best available source (module docstring).
 
     Besides the ``tried`` list, ``info`` records the ``cue`` the mask came from (``background``,
-    ``depth``, ``depth+rgb``, ``rgb``, ``rgb (depth speck)``) and a ``confidence`` in [0, 1]: the
+    ``depth``, ``depth+rgb``, ``rgb``, ``rgb (depth apart)``) and a ``confidence`` in [0, 1]: the
     IoU between the objects two independent cues found (depth or background vs colour alone),
-    or 0.5 when only one cue decided (colour alone, or colour after a depth speck was rejected).
+    or 0.5 when only one cue decided (colour alone, or colour after the depth object, lying apart
+    from it, was rejected).
 
     Args:
         scene: a :class:`toolkit.cornell.Scene` (or anything with ``rgb()``, and optionally
@@ -681,7 +704,7 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
                 tried[source] = "absent"
                 continue
             mask = segment_background(rgb, bg, cfg)
-            confidence = cross_check(mask, colour_cue()[2], cfg.cross_check_ratio)[1]
+            confidence = cross_check(mask, colour_cue()[2], cfg)[1]
         elif source in ("depth", "cloud"):
             if depth_done:
                 continue
@@ -704,15 +727,15 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
             height_m, finfo = height_above_table(depth, cfg)
             cand = depth_candidates_from_height(height_m, finfo, cfg, dist if cfg.fuse_rgb else None)
             mask = largest_object_component(cand, cfg)
-            verdict, confidence = cross_check(mask, colour_obj, cfg.cross_check_ratio, cfg.merge_dist_px)
+            verdict, confidence = cross_check(mask, colour_obj, cfg)
             extra = {"height_sigma_m": finfo["sigma_m"], "height_thresholds_m": [finfo["weak_m"], finfo["strong_m"]],
                      "depth_area_px": int(mask.sum()), "colour_area_px": int(colour_obj.sum())}
             source, cue = src, src
             if mask.any() and verdict == "colour":
-                tried[src] = (f"handed over to colour (depth object {int(mask.sum())} px beside a colour "
-                              f"object of {int(colour_obj.sum())} px)")
+                tried[src] = (f"handed over to colour (depth object of {int(mask.sum())} px apart from a "
+                              f"colour object of {int(colour_obj.sum())} px the scene prefers)")
                 mask = segment_rgb(rgb, cfg, cand_c)
-                source, cue, confidence = "rgb", "rgb (depth speck)", 0.5
+                source, cue, confidence = "rgb", "rgb (depth apart)", 0.5
             elif cfg.fuse_rgb and mask.any():
                 if verdict == "fuse":
                     mask = mask | colour_obj

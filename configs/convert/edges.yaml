@@ -20,7 +20,7 @@ segment:                    # toolkit.segment.SegmentConfig
   min_area_px: 60
   max_area_frac: 0.25
   border_margin_px: 2
-  border_penalty: 0.3       # score factor for objects touching the border (kept, not dropped)
+  border_penalty: 0.05      # score factor for objects touching the border (kept, not dropped)
   centre_sigma_frac: 0.35
   merge_dist_px: 6
   open_px: 1

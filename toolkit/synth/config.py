@@ -37,6 +37,30 @@ DEFAULT_CATEGORIES: dict[str, dict] = {
                "corner_radius_m": [0.008, 0.016]},
 }
 
+# The hard classes of real Cornell scenes beyond its sample (issue 14): tall printed boxes seen in
+# perspective, pale / clear / thin objects close to the table's colour, and non-convex objects
+# with straps and handles. Available to every config (``category_weights`` picks them, see
+# ``configs/synth-hard.yaml``) but not in the default mix, so seeded default sets stay as they
+# were. ``colour_value`` / ``colour_saturation`` override the object's colour ranges (HSV).
+HARD_CATEGORIES: dict[str, dict] = {
+    "tall box": {"shape": "tall_box", "length_m": [0.07, 0.10], "width_m": [0.040, 0.060],
+                 "height_m": [0.10, 0.16]},
+    "toothbrush": {"shape": "stick", "length_m": [0.16, 0.19], "radius_m": [0.0040, 0.0055],
+                   "colour_value": [0.80, 0.95], "colour_saturation": [0.02, 0.15]},
+    "white tube": {"shape": "cylinder_lying", "radius_m": [0.010, 0.015], "length_m": [0.12, 0.16],
+                   "colour_value": [0.85, 0.97], "colour_saturation": [0.01, 0.06]},
+    "clear glass": {"shape": "cylinder_standing", "radius_m": [0.030, 0.038], "height_m": [0.08, 0.11],
+                    "colour_value": [0.82, 0.95], "colour_saturation": [0.01, 0.05]},
+    "hairbrush": {"shape": "hairbrush", "length_m": [0.20, 0.24], "width_m": [0.020, 0.028],
+                  "height_m": [0.012, 0.018], "head_m": [0.07, 0.09], "head_width_m": [0.055, 0.070]},
+    "goggles": {"shape": "goggles", "lens_m": [0.050, 0.060], "lens_height_m": [0.036, 0.044],
+                "bridge_m": [0.012, 0.020], "height_m": [0.020, 0.030], "strap_m": [0.008, 0.012],
+                "strap_reach_m": [0.06, 0.09]},
+    "strap camera": {"shape": "strap_camera", "length_m": [0.10, 0.12], "width_m": [0.045, 0.060],
+                     "height_m": [0.055, 0.070], "strap_m": [0.008, 0.012], "strap_reach_m": [0.05, 0.08]},
+}
+COLOUR_KEYS = ("colour_value", "colour_saturation")
+
 
 @dataclass
 class CameraConfig:
@@ -183,8 +207,9 @@ class SynthConfig:
             raise UserError("synth output.scenes_per_folder must be 1..100")
 
     def category_table(self) -> dict[str, dict]:
-        """DEFAULT_CATEGORIES merged with ``objects.categories`` overrides (per key)."""
-        out = {k: dict(v) for k, v in DEFAULT_CATEGORIES.items()}
+        """DEFAULT_CATEGORIES and HARD_CATEGORIES merged with ``objects.categories`` overrides
+        (per key)."""
+        out = {k: dict(v) for k, v in {**DEFAULT_CATEGORIES, **HARD_CATEGORIES}.items()}
         for name, spec in (self.objects.categories or {}).items():
             out.setdefault(name, {}).update(spec or {})
         return out

@@ -22,10 +22,10 @@ from toolkit.cornell.pcd_text import format_pcd_ascii_bytes
 from toolkit.io import atomic_write_bytes, atomic_write_image, atomic_write_json, atomic_write_text
 from toolkit.synth import meshes as M
 from toolkit.synth import render as R
-from toolkit.synth.config import SynthConfig
+from toolkit.synth.config import COLOUR_KEYS, SynthConfig
 from toolkit.synth.formats import format_rects
 from toolkit.synth.shapes import SHAPES, ObjectModel
-from toolkit.synth.truth import grasp_truth, outline_features, silhouette
+from toolkit.synth.truth import grasp_truth, outline_features, silhouette, top_face_truth
 
 STREAM_OBJECT, STREAM_SESSION, STREAM_SCENE, STREAM_BACKGROUND = 11, 22, 33, 44
 FORMAT_VERSION = 1
@@ -71,7 +71,8 @@ def sample_object(seed: int, k: int, cfg: SynthConfig) -> ObjectSpec:
     name = names[int(rng.choice(len(names), p=w / w.sum()))]
     spec = cats[name]
     scale = _u(rng, cfg.objects.size_scale)
-    params = {key: _u(rng, lo_hi) * scale for key, lo_hi in sorted(spec.items()) if key != "shape"}
+    params = {key: _u(rng, lo_hi) * scale for key, lo_hi in sorted(spec.items())
+              if key != "shape" and key not in COLOUR_KEYS}
     h = float(rng.random())
     s = _u(rng, cfg.objects.saturation)
     v = _u(rng, cfg.objects.value)
@@ -86,6 +87,12 @@ def sample_object(seed: int, k: int, cfg: SynthConfig) -> ObjectSpec:
     extent = max(params.get("length_m", 0.0), 2 * params.get("radius_m", 0.0), 0.03)
     size = {"label": (0.2 * extent, 0.12 * extent), "stripes": (0.12 * extent, 0.0),
             "two_tone": (0.22 * extent, 0.0)}.get(pattern, (0.0, 0.0))
+    if any(key in spec for key in COLOUR_KEYS):  # a low-contrast class: pale, clear, white
+        # drawn after everything else, so the classes without an override keep their stream
+        s = _u(rng, spec.get("colour_saturation", cfg.objects.saturation))
+        v = _u(rng, spec.get("colour_value", cfg.objects.value))
+        rgb = tuple(float(c) for c in colorsys.hsv_to_rgb(h, s, v))
+        rgb2 = tuple(float(c) for c in colorsys.hsv_to_rgb(h, s, max(0.0, v - 0.08)))
     return ObjectSpec(k, name, spec["shape"], params, rgb, shape_seed, pattern, rgb2, size)
 
 
@@ -300,11 +307,17 @@ def render_scene(i: int, seed: int, spec: ObjectSpec, session: R.Session, cfg: S
     cloud_text = (format_pcd_ascii_bytes(points_mm, rgb.reshape(-1, 3)[index], index, cfg.output.cloud_decimals)
                   if cfg.output.write_clouds else b"")
     depth = inpaint_depth(range_img, range_img > 0)
-    pos, neg = grasp_truth(model, T, session.camera, poly, mask, cfg.grasps, rng)
+    # a tall object's grasps close across its top face: the truth's chords are taken on the
+    # face's projection (the sides seen in perspective are no part of a top-down grasp)
+    top = model.info.get("top_face_outline")
+    gpoly, gmask = (poly, mask) if top is None else top_face_truth(top, model.height_m, T, session.camera)
+    pos, neg = grasp_truth(model, T, session.camera, gpoly, gmask, cfg.grasps, rng)
     pos_c, pos_r = _rect_corners(pos, cfg.output.rect_decimals)
     neg_c, neg_r = _rect_corners(neg, cfg.output.rect_decimals)
     edges, corners = outline_features(poly, cfg.truth)
     truth = {"edges": edges, "corners": corners, "positives": pos_r, "negatives": neg_r}
+    if top is not None:
+        truth["top_face"] = np.asarray(gpoly.exterior.coords)[:-1]
     record = _scene_record(i, spec, session, T, poly, mask, truth, len(index), cfg)
     return SceneResult(rgb, depth, cloud_text, mask, pos_c, neg_c, record, view.z_m,
                        session.camera.ray_dirs_camera(), points_mm, index)

@@ -350,6 +350,72 @@ def rounded_rect(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
     return obj
 
 
+def tall_box(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
+    """Tall printed box standing on its base (cereal, tea, medicine box), seen in perspective:
+    the image shows its top and one or two sides. A top-down hand closes across the top face, so
+    the grasps sit at ``z = height`` and ``info["top_face_outline"]`` gives that face (the truth's
+    chords are taken on its projection, not on the whole silhouette)."""
+    L, W, H = p["length_m"], p["width_m"], p["height_m"]
+    xy = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2]])
+    obj = _extruded_object(xy, H, {"outline": "rectangle", "top_face_outline": M.ccw(xy)})
+    obj.grasps = polygon_grasps(xy, H)
+    obj.long_axis = X
+    return obj
+
+
+def _strap(x_left: float, x_right: float, y0: float, reach: float, band: float, n: int) -> np.ndarray:
+    """Outline ``(K, 2)`` of a flat U-shaped strap: from ``(x_left, y0)`` round to ``(x_right,
+    y0)`` through ``y0 - reach``, ``band`` wide (half an ellipse, inner and outer edge)."""
+    cx, a = 0.5 * (x_left + x_right), 0.5 * (x_right - x_left)
+    t = np.linspace(math.pi, 2 * math.pi, n)
+    outer = np.column_stack([cx + (a + band / 2) * np.cos(t), y0 + (reach + band / 2) * np.sin(t)])
+    inner = np.column_stack([cx + (a - band / 2) * np.cos(t), y0 + (reach - band / 2) * np.sin(t)])
+    return M.ccw(np.concatenate([outer, inner[::-1]]))
+
+
+def hairbrush(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
+    """Hairbrush: a straight handle (-x) and a wider, taller oval head (+x). Grasps across the
+    handle only (the head's bristles are no grasp); not convex, the centroid near the neck."""
+    L, w, h = p["length_m"], p["width_m"], p["height_m"]
+    hl, hw = p["head_m"], p["head_width_m"]
+    x0, x1 = -L / 2, L / 2 - 0.85 * hl
+    handle = np.array([[x0, -w / 2], [x1, -w / 2], [x1, w / 2], [x0, w / 2]])
+    head = M.ellipse(hl / 2, hw / 2, res(hl / 2)) + np.array([L / 2 - hl / 2, 0.0])
+    parts = [M.extrude(handle, 0.0, h), M.extrude(head, 0.0, 1.8 * h)]
+    grasps = [_g(x0 + f * (x1 - x0), 0, h, Y, "across_handle") for f in (0.5, 0.3, 0.7, 0.4)]
+    return ObjectModel(parts, grasps, long_axis=X, height_m=1.8 * h, radius_m=L / 2, info={"handle": True})
+
+
+def goggles(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
+    """Goggles: two oval lenses joined by a narrow bridge, and a thin flat strap looping behind
+    them. Grasps across each lens (its short axis); the bridge and the strap are no grasp."""
+    a, b, h = p["lens_m"] / 2, p["lens_height_m"] / 2, p["height_m"]
+    gap = p["bridge_m"]
+    cx = a + gap / 2
+    lenses = [M.extrude(M.ellipse(a, b, res(a)) + np.array([sx * cx, 0.0]), 0.0, h) for sx in (-1, 1)]
+    bridge = np.array([[-cx + 0.6 * a, -0.2 * b], [cx - 0.6 * a, -0.2 * b], [cx - 0.6 * a, 0.25 * b],
+                       [-cx + 0.6 * a, 0.25 * b]])
+    band = p["strap_m"]
+    strap = _strap(-cx - a + band / 2, cx + a - band / 2, -0.2 * b, p["strap_reach_m"], band, 24)
+    parts = lenses + [M.extrude(bridge, 0.0, 0.7 * h), M.extrude(strap, 0.0, 0.003)]
+    grasps = [_g(sx * cx, 0, h, Y, "across_lens") for sx in (-1, 1)]
+    return ObjectModel(parts, grasps, long_axis=X, height_m=h, radius_m=cx + a + band,
+                       info={"strap": True})
+
+
+def strap_camera(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
+    """Compact camera: a box body with a thin flat strap looping beside it. Grasps across the
+    body's narrow width at its top (``info["top_face_outline"]``: the body's top face)."""
+    L, W, H = p["length_m"], p["width_m"], p["height_m"]
+    body = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2]])
+    band = p["strap_m"]
+    strap = _strap(-0.35 * L, 0.35 * L, -W / 2 + band, p["strap_reach_m"], band, 24)
+    parts = [M.extrude(body, 0.0, H), M.extrude(strap, 0.0, 0.003)]
+    grasps = polygon_grasps(body, H)
+    return ObjectModel(parts, grasps, long_axis=X, height_m=H, radius_m=math.hypot(L / 2, W / 2 + p["strap_reach_m"]),
+                       info={"strap": True, "top_face_outline": M.ccw(body)})
+
+
 def _drop_short_edges(xy: np.ndarray, min_len: float) -> np.ndarray:
     """Merge vertices closer than ``min_len`` (keeps generated polygons free of slivers)."""
     keep = [xy[0]]
@@ -377,4 +443,8 @@ SHAPES: dict[str, Callable[[dict, Res, np.random.Generator], ObjectModel]] = {
     "convex_polygon": convex_polygon,
     "nonconvex_polygon": nonconvex_polygon,
     "rounded_rect": rounded_rect,
+    "tall_box": tall_box,
+    "hairbrush": hairbrush,
+    "goggles": goggles,
+    "strap_camera": strap_camera,
 }

@@ -49,6 +49,29 @@ def silhouette(parts_world, camera: Camera):
     return _clean(out)
 
 
+def top_face_truth(outline_xy: np.ndarray, z_m: float, T_wo: np.ndarray, camera: Camera):
+    """The projected top face of an extruded object: the polygon and its raster.
+
+    Args:
+        outline_xy: ``(K, 2)`` the face's outline in the object frame, at height ``z_m``.
+        T_wo: ``(4, 4)`` object to world.
+        camera: the scene's camera.
+
+    Returns:
+        ``(shapely Polygon in pixels, (H, W) bool mask)``: the chords and the jaw clearance of a
+        top-down grasp are measured on this face, not on the whole silhouette.
+    """
+    import cv2
+
+    pts = np.column_stack([outline_xy, np.full(len(outline_xy), float(z_m))])
+    world = pts @ T_wo[:3, :3].T + T_wo[:3, 3]
+    uv = camera.project(world)
+    poly = shapely.Polygon(uv).buffer(0)
+    mask = np.zeros((camera.height, camera.width), np.uint8)
+    cv2.fillPoly(mask, [np.round(uv * 16).astype(np.int32)], 1, shift=4)
+    return poly, mask.astype(bool)
+
+
 def _clean(geom, min_hole_px2: float = 2.0):
     """Drop numerical slivers: tiny holes and tiny pieces; remove duplicate vertices."""
     pieces = [g for g in getattr(geom, "geoms", [geom]) if g.area > 1.0]

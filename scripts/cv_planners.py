@@ -1,0 +1,161 @@
+"""Object-wise cross-validation of the 2D planners' tunable rules (issue 14's tuning discipline).
+
+For each planner a small grid of candidate settings is scored per scene (top-1, full image,
+exact IoU) on the Cornell sample and on seeded synthetic sets: the default classes and the hard
+classes (``configs/synth-hard.yaml``: tall boxes, low-contrast, straps and handles). Then, for
+each of the 5 object-wise folds of the sample, the setting with the best mean of (sample
+training-fold accuracy, synthetic tuning accuracy) is chosen and scored on the held-out fold;
+the held-out accuracies give mean +- std. The synthetic tuning seed (0) is never a reported
+figure: the synthetic figures use seed 1234, per hard class.
+
+Usage::
+
+    PYTHONPATH=. python scripts/cv_planners.py [--cornell ROOT] [--out eval/cv_planners.json]
+        [--planner features|sbconvnet|both] [--per-class 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+GRIDS = {
+    "features": {"unrepresentative": ["rotational", "edges"], "tall_min_m": [0.04, 0.05, 0.07]},
+    "sbconvnet": {"base": ["local_width", "minor_axis"], "width_weight": [0.5, 1.0, 2.0],
+                  "segmentation": ["auto", "grabcut"], "tall_min_m": [0.05]},
+}
+TUNE_SEED, REPORT_SEED = 0, 1234
+
+
+def _settings(planner: str) -> list[dict]:
+    grid = GRIDS[planner]
+    out = []
+    for values in itertools.product(*grid.values()):
+        s = dict(zip(grid.keys(), values))
+        if s.get("base") == "minor_axis" and s.get("width_weight") != 1.0:
+            continue  # the minor-axis base ignores the width weight
+        out.append(s)
+    return out
+
+
+def _generate(root: Path, seed: int, weights: dict | None, n: int) -> Path:
+    from toolkit.synth import generate_dataset
+    from toolkit.synth.config import SynthConfig
+
+    cfg = SynthConfig()
+    cfg.output.write_clouds = False
+    if weights is not None:
+        cfg.objects.category_weights = weights
+    generate_dataset(root, n_scenes=n, seed=seed, config=cfg, workers=1)
+    return root
+
+
+def _synthetic_sets(tmp: Path, seed: int, per_class: int) -> dict[str, Path]:
+    from toolkit.synth.config import HARD_CATEGORIES
+
+    sets = {"default": _generate(tmp / f"default-{seed}", seed, None, 30)}
+    for name in HARD_CATEGORIES:
+        sets[name] = _generate(tmp / f"{name.replace(' ', '_')}-{seed}", seed, {name: 1.0}, per_class)
+    return sets
+
+
+def _correct(planner: str, settings: dict, root: Path) -> dict[str, bool]:
+    """Top-1 correctness per scene id."""
+    from toolkit.cornell import CornellDataset
+    from toolkit.metrics import MetricConfig, evaluate
+    from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
+    from toolkit.planners.sbconvnet import SBConvNetConfig, SBConvNetPlanner
+
+    P, C = (FeaturesPlanner, FeaturesConfig) if planner == "features" else (SBConvNetPlanner, SBConvNetConfig)
+    p, cfg = P(), C(**settings)
+    ds = CornellDataset(root)
+    out = {}
+    for i in ds.ids:
+        sc = ds.scene(i)
+        r = p.plan_scene(sc, cfg)
+        out[i] = evaluate({i: r.grasps}, {i: sc.positive_corners()}, MetricConfig(top_k=1)).accuracy >= 1.0
+    return out
+
+
+def _acc(correct: dict[str, bool], ids=None) -> float:
+    ids = list(correct) if ids is None else list(ids)
+    return sum(correct[i] for i in ids) / max(len(ids), 1)
+
+
+def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: dict[str, Path]) -> dict:
+    from toolkit.cornell import CornellDataset, splits
+
+    split = splits.make_object_split(CornellDataset(sample), folds=5, seed=0, val_fraction=0.0)
+    settings = _settings(planner)
+    table = []
+    for s in settings:
+        sample_c = _correct(planner, s, sample)
+        synth_c = {k: _correct(planner, s, r) for k, r in tune_sets.items()}
+        synth_acc = statistics.mean(_acc(c) for c in synth_c.values())
+        table.append({"settings": s, "sample": sample_c, "synth_tune": synth_acc})
+        print(f"{planner} {s}: sample {_acc(sample_c):.3f} synthetic(seed {TUNE_SEED}) {synth_acc:.3f}", flush=True)
+    folds = []
+    for k, fold in enumerate(split.folds):
+        test = list(fold.test)
+        train = [i for i in sample_c if i not in set(test)]
+        best = max(table, key=lambda t: (0.5 * _acc(t["sample"], train) + 0.5 * t["synth_tune"]))
+        folds.append({"fold": k, "chosen": best["settings"], "test_ids": test,
+                      "test_accuracy": _acc(best["sample"], test)})
+    default = _settings_default(planner)
+    dflt = next((t for t in table if t["settings"] == default), None)
+    dflt_folds = [_acc(dflt["sample"], f.test) for f in split.folds] if dflt else []
+    rep = {k: _acc(_correct(planner, default, r)) for k, r in report_sets.items()}
+    accs = [f["test_accuracy"] for f in folds]
+    return {"planner": planner, "protocol": "full image, exact IoU, top-1", "split": "object-wise 5-fold (seed 0)",
+            "group_rule": getattr(split, "group_rule", None),
+            "cv_mean": statistics.mean(accs), "cv_std": statistics.pstdev(accs), "folds": folds,
+            "default": default, "default_fold_mean": statistics.mean(dflt_folds) if dflt_folds else None,
+            "default_fold_std": statistics.pstdev(dflt_folds) if dflt_folds else None,
+            "default_sample_accuracy": _acc(dflt["sample"]) if dflt else None,
+            "synthetic_report_seed": REPORT_SEED, "synthetic_report": rep,
+            "grid": [{"settings": t["settings"], "sample": _acc(t["sample"]), "synth_tune": t["synth_tune"]}
+                     for t in table]}
+
+
+def _settings_default(planner: str) -> dict:
+    from toolkit.planners.features import FeaturesConfig
+    from toolkit.planners.sbconvnet import SBConvNetConfig
+
+    cfg = FeaturesConfig() if planner == "features" else SBConvNetConfig()
+    return {k: getattr(cfg, k) for k in GRIDS[planner]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cornell", default=str(REPO.parent / "shared" / "data" / "cornell-sample"))
+    ap.add_argument("--planner", default="both", choices=["features", "sbconvnet", "both"])
+    ap.add_argument("--per-class", type=int, default=8, help="synthetic scenes per hard class")
+    ap.add_argument("--out", default=str(REPO / "eval" / "cv_planners.json"))
+    args = ap.parse_args()
+    from toolkit.io import atomic_write_json
+
+    planners = ["features", "sbconvnet"] if args.planner == "both" else [args.planner]
+    with tempfile.TemporaryDirectory(prefix="grasptk-cv-") as tmp:
+        tune = _synthetic_sets(Path(tmp) / "tune", TUNE_SEED, args.per_class)
+        report = _synthetic_sets(Path(tmp) / "report", REPORT_SEED, args.per_class)
+        results = [run_cv(p, Path(args.cornell), tune, report) for p in planners]
+    for r in results:
+        print(f"{r['planner']}: object-wise 5-fold CV {100 * r['cv_mean']:.1f} +- {100 * r['cv_std']:.1f} % "
+              f"(chosen per fold: {[f['chosen'] for f in r['folds']]}); defaults "
+              f"{100 * r['default_fold_mean']:.1f} +- {100 * r['default_fold_std']:.1f} % per fold, "
+              f"sample {100 * r['default_sample_accuracy']:.1f} %; synthetic seed {REPORT_SEED}: "
+              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["synthetic_report"].items()))
+    atomic_write_json(Path(args.out), results)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
