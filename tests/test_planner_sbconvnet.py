@@ -298,3 +298,82 @@ def test_random_masks_and_bases_never_crash():
         assert r.grasps or r.reason
         for g in r.grasps:
             assert np.isfinite([g.x, g.y, g.width]).all() and g.width > 0
+
+
+# --------------------------------------------------------------------------------------------
+# issue 14: local width, top faces
+
+
+def brush_mask():
+    """A hairbrush: a 24 px handle (x 150..330) and a 70 px oval head (x 330..420)."""
+    m = np.zeros((H, W), np.uint8)
+    m[228:252, 150:340] = 1
+    cv2.ellipse(m, (375, 240), (45, 35), 0, 0, 360, 1, -1)
+    return m.astype(bool)
+
+
+def test_local_width_base_grasps_a_brush_across_its_handle():
+    mask = brush_mask()
+    shape = common.mask_shape(mask)
+    assert shape.centroid[0] > 290  # the centroid sits near the neck: the minor axis is off the handle
+    g = geometric_base(mask, SBConvNetConfig())
+    assert 150 < g.x < 330 and abs(g.y - 240) < 3  # on the handle
+    assert angle_diff(g.angle_rad, math.pi / 2) < math.radians(3)  # closing across it
+    assert g.width == pytest.approx(24 + 10, abs=2.0)
+
+
+def test_local_width_base_avoids_a_thin_strap_loop():
+    m = np.zeros((H, W), np.uint8)
+    m[215:265, 280:360] = 1  # a 80 x 50 camera body
+    cv2.ellipse(m, (320, 265), (35, 60), 0, 0, 180, 1, 4)  # a 4 px strap looping below it
+    g = geometric_base(m.astype(bool), SBConvNetConfig())
+    assert 280 <= g.x <= 360 and 215 <= g.y <= 265  # on the body
+    assert g.width == pytest.approx(50 + 10, abs=3.0)  # across its narrow side
+
+
+def test_local_width_base_on_a_disc_wider_than_the_reach_falls_back_to_the_minor_axis():
+    _, _, info = common.local_width_grasp(common.mask_shape(disc_mask(320, 240, 60)), 85.0, 20.0, 10.0)
+    assert info["rule"] == "minor_axis"
+
+
+def tall_box_scene(h_m=0.12):
+    """A tall box in perspective: top face 60 x 40 px at (300..360, 200..240) and its front side
+    seen below it (rows 240..290) whose height falls from the top to the table."""
+    top = rect_mask(300, 200, 360, 240)
+    side = rect_mask(300, 240, 360, 290)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    table = 0.9 + 0.0001 * (yy - 240)
+    height = np.where(top, h_m, 0.0) + np.where(side, h_m * (290 - yy) / 50.0, 0.0)
+    return top, top | side, table - height
+
+
+def test_tall_box_top_face_is_what_both_planners_grasp():
+    top, mask, depth = tall_box_scene()
+    face, info = common.top_face_mask(depth, mask)
+    assert info["tall"] and info["height_m"] == pytest.approx(0.12, abs=0.005)
+    iou = (face & top).sum() / (face | top).sum()
+    assert iou > 0.85
+    low_face, low_info = common.top_face_mask(depth, mask, tall_min_m=0.2)
+    assert not low_info["tall"] and np.array_equal(low_face, mask)
+    # both planners, through plan_scene with this depth
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[mask] = (40, 60, 160)
+
+    class Scene(_FakeScene):
+        pass
+
+    from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
+
+    for planner, cfg in ((SBConvNetPlanner(), SBConvNetConfig(segmentation="scene")),
+                         (FeaturesPlanner(), FeaturesConfig())):
+        import toolkit.planners.common as cm
+
+        orig = cm.planner_object_mask
+        cm.planner_object_mask = lambda scene, config=None: (mask, "fake", {})
+        try:
+            r = planner.plan_scene(Scene(rgb, depth), cfg)
+        finally:
+            cm.planner_object_mask = orig
+        g = r.grasps[0]
+        assert 200 <= g.y <= 240 and 300 <= g.x <= 360, planner  # centre on the top face
+        assert r.info["top_face"]["cut"]

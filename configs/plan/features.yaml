@@ -24,7 +24,7 @@ unrepresentative: rotational  # poor features: rotational | edges (see FeaturesC
 exceeds_reach_score: 0.01   # no chord fits: Alg. 3's shortest chord, flagged exceeds_reach, score x this
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
-top_band_frac: 0.25         # top face = height within this share of the top
+top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
 margin_px: 10.0             # opening = contact distance + margin
 jaw_px: 20.0                # jaw size (rectangle height)
 max_grasps: 5

@@ -8,7 +8,7 @@ width_weight: 1.0           # narrowness vs nearness to the centre (object-wise 
 parallel_tol: 0.25          # width change allowed over the jaw
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
-top_band_frac: 0.25         # top face = height within this share of the top
+top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
 detector: null              # household detector seeding GrabCut: PATH or detector:PATH
 conf: 0.25
 base_top_k: 5               # base rectangles calibrated per scene (model source)

@@ -41,6 +41,7 @@ __all__ = [
 ]
 
 _SAMPLE_STEP_PX = 1.0
+TOP_BAND_FLOOR_M = 0.008  # top_face_mask: the face's height band is never narrower (sensor noise)
 
 
 # --------------------------------------------------------------------------------------------
@@ -554,13 +555,14 @@ def object_height_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 1
 
 
 def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float = 0.05,
-                  band_frac: float = 0.25, min_area_frac: float = 0.3) -> tuple[np.ndarray, dict]:
+                  band_frac: float = 0.1, min_area_frac: float = 0.3) -> tuple[np.ndarray, dict]:
     """The face of a tall object that a hand coming from above meets.
 
     A tall object seen in perspective shows its side faces too, but a top-down grasp closes
     across its top. Where the object's height (:func:`object_height_m`) is at least
     ``tall_min_m``, the top face is the mask where the height is within ``band_frac`` of the top
-    (largest component, holes filled: an open cup's rim gives its opening). It replaces the
+    (at least ``TOP_BAND_FLOOR_M``, about 3 sigma of a Kinect's depth noise at 0.7 m; largest
+    component, holes filled: an open cup's rim gives its opening). It replaces the
     mask when it covers at least ``min_area_frac`` of it (a bottle's neck does not: the hand
     takes the body).
 
@@ -583,8 +585,9 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     info: dict[str, Any] = {"tall": top >= tall_min_m, "height_m": top}
     if top < tall_min_m:
         return m, info
-    with np.errstate(invalid="ignore"):
-        face = np.nan_to_num(hc, nan=-1.0) >= (1.0 - band_frac) * top
+    band = max(band_frac * top, TOP_BAND_FLOOR_M)
+    info["band_m"] = band
+    face = np.nan_to_num(hc, nan=-1.0) >= top - band
     face = cv2.morphologyEx(face.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)) > 0
     full = np.zeros_like(m)
     full[y0:y1, x0:x1] = face & m[y0:y1, x0:x1]

@@ -137,7 +137,7 @@ class FeaturesConfig:
     exceeds_reach_score: float = 0.01
     top_face: bool = True
     tall_min_m: float = 0.05
-    top_band_frac: float = 0.25
+    top_band_frac: float = 0.1
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):

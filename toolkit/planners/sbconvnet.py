@@ -115,7 +115,7 @@ class SBConvNetConfig:
     parallel_tol: float = 0.25
     top_face: bool = True
     tall_min_m: float = 0.05
-    top_band_frac: float = 0.25
+    top_band_frac: float = 0.1
     detector: str | None = None
     conf: float = 0.25
     base_top_k: int = 5
