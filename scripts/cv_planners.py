@@ -49,6 +49,8 @@ def _generate(root: Path, seed: int, weights: dict | None, n: int) -> Path:
     from toolkit.synth import generate_dataset
     from toolkit.synth.config import SynthConfig
 
+    if (root / "synth.json").is_file():  # cached (--synth-dir)
+        return root
     cfg = SynthConfig()
     cfg.output.write_clouds = False
     if weights is not None:
@@ -138,11 +140,13 @@ def main() -> int:
     ap.add_argument("--planner", default="both", choices=["features", "sbconvnet", "both"])
     ap.add_argument("--per-class", type=int, default=8, help="synthetic scenes per hard class")
     ap.add_argument("--out", default=str(REPO / "eval" / "cv_planners.json"))
+    ap.add_argument("--synth-dir", default=None, help="keep the generated synthetic sets here (reused)")
     args = ap.parse_args()
     from toolkit.io import atomic_write_json
 
     planners = ["features", "sbconvnet"] if args.planner == "both" else [args.planner]
     with tempfile.TemporaryDirectory(prefix="grasptk-cv-") as tmp:
+        tmp = args.synth_dir or tmp
         tune = _synthetic_sets(Path(tmp) / "tune", TUNE_SEED, args.per_class)
         report = _synthetic_sets(Path(tmp) / "report", REPORT_SEED, args.per_class)
         results = [run_cv(p, Path(args.cornell), tune, report) for p in planners]

@@ -4,6 +4,7 @@ source: geometric           # geometric (training free, below) | model:PATH (the
 base: local_width           # geometric base: local_width (narrowest graspable part near the centre) | minor_axis
 max_opening_px: 85.0        # hand's largest opening (~0.10 m at 0.7 m, f 585 px)
 min_width_px: 6.0           # local-width base: narrower chords are not graspable
+min_width_frac: 0.25        # ... nor chords under this share of the thickest part (straps, cords)
 width_weight: 1.0           # narrowness vs nearness to the centre (object-wise CV)
 parallel_tol: 0.25          # width change allowed over the jaw
 top_face: true              # tall objects: plan on the top face (depth needed)

@@ -393,9 +393,41 @@ def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float) -> n
     return n if float(n @ u) >= 0 else -n
 
 
+def _middle_of_part(centre: np.ndarray, v: np.ndarray, width: np.ndarray, good: np.ndarray,
+                    k: int, tol: float) -> int:
+    """Index of the candidate nearest the middle of candidate ``k``'s part.
+
+    The part: graspable candidates whose width is within ``tol`` of ``width[k]``, lying on
+    ``k``'s axis (within half its width of the line through ``centre[k]`` along ``v[k]``), and
+    chained to ``k`` along it with gaps of at most ``max(width[k], 10)`` px.
+    """
+    rel = centre - centre[k]
+    along = rel @ v[k]
+    off = np.abs(rel @ np.array([-v[k][1], v[k][0]]))
+    with np.errstate(invalid="ignore"):
+        member = good & (np.abs(width / width[k] - 1.0) <= tol) & (off <= width[k] / 2.0)
+    idx = np.flatnonzero(member)
+    if len(idx) <= 1:
+        return k
+    order = idx[np.argsort(along[idx])]
+    pos = along[order]
+    gap = max(float(width[k]), 10.0)
+    at = int(np.flatnonzero(order == k)[0])
+    lo = at
+    while lo > 0 and pos[lo] - pos[lo - 1] <= gap:
+        lo -= 1
+    hi = at
+    while hi < len(pos) - 1 and pos[hi + 1] - pos[hi] <= gap:
+        hi += 1
+    middle = 0.5 * (pos[lo] + pos[hi])
+    part = order[lo:hi + 1]
+    return int(part[np.argmin(np.abs(along[part] - middle))])
+
+
 def local_width_grasp(shape: MaskShape, reach_px: float, jaw_px: float, margin_px: float = 0.0,
                       min_width_px: float = 4.0, width_weight: float = 1.0,
-                      parallel_tol: float = 0.25, max_candidates: int = 100, score: float = 1.0):
+                      parallel_tol: float = 0.25, max_candidates: int = 100, score: float = 1.0,
+                      min_width_frac: float = 0.25):
     """A grasp across the narrowest graspable part near the centre (the local-width base).
 
     Candidates are the ridge of the mask's distance transform (the medial axis: every point
@@ -404,16 +436,20 @@ def local_width_grasp(shape: MaskShape, reach_px: float, jaw_px: float, margin_p
     candidate is graspable when the chord is at least ``min_width_px`` and, with
     ``margin_px``, within ``reach_px``, and the jaws meet parallel sides: the chords
     ``jaw_px / 2`` either side along the part are within ``parallel_tol`` of its width (not a
-    tip, a corner or a strap's end). Among graspable candidates the cost
-    ``|centre - centroid| / sqrt(area) + width_weight * width / reach`` is the smallest: near the
+    tip, a corner or a strap's end), and not thinner than ``min_width_frac`` of the object's
+    thickest part (a strap or a cord beside a body). Among graspable candidates the cost
+    ``|centre - centroid| / sqrt(area) + width_weight * width / reach`` picks the part: near the
     centre of mass, the narrower part preferred (a brush's handle over its head, a bar across
-    rather than along). Without a graspable candidate the minor-axis grasp is returned.
+    rather than along); the grasp is then moved to the middle of that part (the stretch of
+    graspable candidates of about the same width along it: the middle of a handle, not its end
+    at the neck). Without a graspable candidate the minor-axis grasp is returned.
 
     Args:
         shape: the mask.
         reach_px: the gripper's largest opening in pixels.
         jaw_px / margin_px / score: the grasp's height, opening margin and score.
-        min_width_px: narrower chords are not graspable (mask noise, thin straps).
+        min_width_px: narrower chords are not graspable (mask noise).
+        min_width_frac: chords narrower than this share of the thickest part are not graspable.
         width_weight: weight of the width term in the cost.
         parallel_tol: relative width change allowed over the jaw.
         max_candidates: ridge points examined (evenly subsampled).
@@ -470,12 +506,14 @@ def local_width_grasp(shape: MaskShape, reach_px: float, jaw_px: float, margin_p
         side = np.stack(side, axis=1)
         with np.errstate(invalid="ignore"):
             parallel = np.all(np.abs(side / width[:, None] - 1.0) <= parallel_tol, axis=1)
-            good = (np.isfinite(width) & (width >= min_width_px) & (width + margin_px <= reach_px)
-                    & parallel)
+            thick = 2.0 * float(dt.max())  # the object's thickest part
+            good = (np.isfinite(width) & (width >= max(min_width_px, min_width_frac * thick))
+                    & (width + margin_px <= reach_px) & parallel)
         if np.any(good):
             cost = (np.linalg.norm(centre - shape.centroid, axis=1) / math.sqrt(shape.area_px)
                     + width_weight * width / reach_px)
-            k = int(np.argmin(np.where(good, cost, np.inf)))
+            k = _middle_of_part(centre, v, width, good, int(np.argmin(np.where(good, cost, np.inf))),
+                                parallel_tol)
             uk = _across_sides(shape, centre[k], u[k], width[k], jaw_px)
             ek = line_runs(shape, centre[k][None], uk[None], reach_px + 2.0 * jaw_px)[0]
             if np.all(np.isfinite(ek)):

@@ -71,9 +71,11 @@ class SBConvNetConfig:
             ``minor_axis`` (minor axis through the centroid).
         max_opening_px: the hand's largest opening in pixels for the local-width base (about
             0.10 m at Cornell's 0.7 m and 585 px focal length).
-        min_width_px / width_weight / parallel_tol: the local-width base's narrowest part, the
-            weight of narrowness against nearness to the centre, and the width change allowed
-            over the jaw (:func:`toolkit.planners.common.local_width_grasp`).
+        min_width_px / min_width_frac / width_weight / parallel_tol: the local-width base's
+            narrowest part (in pixels, and as a share of the object's thickest part: straps and
+            cords are no grasp), the weight of narrowness against nearness to the centre, and
+            the width change allowed over the jaw
+            (:func:`toolkit.planners.common.local_width_grasp`).
         top_face: plan on the top face of tall objects (depth needed).
         tall_min_m / top_band_frac: an object is tall above this height; its top face is the
             mask where the height is within ``top_band_frac`` of the top.
@@ -111,6 +113,7 @@ class SBConvNetConfig:
     base: str = "local_width"
     max_opening_px: float = 85.0
     min_width_px: float = 6.0
+    min_width_frac: float = 0.25
     width_weight: float = 1.0
     parallel_tol: float = 0.25
     top_face: bool = True
@@ -386,7 +389,8 @@ def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig) -> Grasp2D 
     if config.base == "local_width":
         g, _, _ = common.local_width_grasp(shape, config.max_opening_px, config.jaw_px,
                                            config.margin_px, config.min_width_px,
-                                           config.width_weight, config.parallel_tol)
+                                           config.width_weight, config.parallel_tol,
+                                           min_width_frac=config.min_width_frac)
         return g
     g, _ = common.minor_axis_grasp(shape, config.jaw_px, config.margin_px,
                                    run=config.extent == "run")
