@@ -695,6 +695,36 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
             colour["object"] = largest_object_component(_clean(colour["cand"], cfg.open_px), cfg)
         return colour["dist"], colour["cand"], colour["object"]
 
+    depth_cache: dict[str, object] = {}
+
+    def depth_cue(source: str):
+        """(depth (H, W) m or None, "depth" / "cloud", reason when unusable); loaded once."""
+        if source not in depth_cache:
+            depth = call("depth") if source == "depth" else None
+            src = "depth"
+            if depth is None and "cloud" in cfg.sources:
+                cloud = call("cloud")
+                depth = _cloud_range(cloud, shape) if cloud is not None else None
+                src = "cloud"
+            reason = None
+            if depth is None:
+                reason = "absent"
+            else:
+                depth = np.nan_to_num(np.asarray(depth, dtype=np.float64), nan=0.0)
+                if depth.shape != shape:
+                    reason, depth = f"shape {depth.shape} != image {shape}", None
+            depth_cache[source] = (depth, src, reason)
+        return depth_cache[source]
+
+    def depth_object(depth):
+        """(height (H, W) m, fit info, depth-alone object (H, W) bool), computed once."""
+        if "object" not in depth_cache:
+            height_m, finfo = height_above_table(depth, cfg)
+            dist = colour_cue()[0] if cfg.fuse_rgb else None
+            cand = depth_candidates_from_height(height_m, finfo, cfg, dist)
+            depth_cache["object"] = (height_m, finfo, largest_object_component(cand, cfg))
+        return depth_cache["object"]
+
     depth_done = False
     for source in cfg.sources:
         cue, confidence, extra = source, 0.5, {}
@@ -705,28 +735,27 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
                 continue
             mask = segment_background(rgb, bg, cfg)
             confidence = cross_check(mask, colour_cue()[2], cfg)[1]
+            depth = depth_cue("depth")[0] if ("depth" in cfg.sources or "cloud" in cfg.sources) else None
+            if depth is not None and mask.any():
+                # the background difference misses what looks like the table (clear, pale): the
+                # depth object joins it where the two touch (a clear glass stands tall)
+                _, _, d_obj = depth_object(depth)
+                verdict, agreement = cross_check(d_obj, mask, cfg)
+                if d_obj.any() and verdict != "colour":
+                    near = cv2.dilate(d_obj.astype(np.uint8), _disk(max(cfg.merge_dist_px, 1))).astype(bool)
+                    if np.any(near & mask):
+                        mask = largest_object_component(mask | d_obj, cfg)
+                        cue, confidence = "background+depth", agreement
         elif source in ("depth", "cloud"):
             if depth_done:
                 continue
-            depth = call("depth") if source == "depth" else None
-            src = "depth"
-            if depth is None:
-                cloud = call("cloud")
-                depth = _cloud_range(cloud, shape) if cloud is not None else None
-                src = "cloud"
-            if depth is not None:
-                depth = np.nan_to_num(np.asarray(depth, dtype=np.float64), nan=0.0)
-            if depth is None:
-                tried[source] = "absent"
-                continue
             depth_done = True
-            if depth.shape != shape:
-                tried[src] = f"shape {depth.shape} != image {shape}"
+            depth, src, reason = depth_cue(source)
+            if depth is None:
+                tried[src if reason != "absent" else source] = reason
                 continue
             dist, cand_c, colour_obj = colour_cue()
-            height_m, finfo = height_above_table(depth, cfg)
-            cand = depth_candidates_from_height(height_m, finfo, cfg, dist if cfg.fuse_rgb else None)
-            mask = largest_object_component(cand, cfg)
+            height_m, finfo, mask = depth_object(depth)
             verdict, confidence = cross_check(mask, colour_obj, cfg)
             extra = {"height_sigma_m": finfo["sigma_m"], "height_thresholds_m": [finfo["weak_m"], finfo["strong_m"]],
                      "depth_area_px": int(mask.sum()), "colour_area_px": int(colour_obj.sum())}
