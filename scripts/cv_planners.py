@@ -28,21 +28,22 @@ sys.path.insert(0, str(REPO))
 
 GRIDS = {
     "features": {"unrepresentative": ["rotational", "edges"], "tall_min_m": [0.04, 0.05, 0.07]},
-    "sbconvnet": {"base": ["local_width", "minor_axis"], "width_weight": [0.5, 1.0, 2.0],
-                  "segmentation": ["auto", "grabcut"], "tall_min_m": [0.05]},
+    "sbconvnet": {"base": ["local_width"], "width_weight": [0.5, 1.0, 2.0],
+                  "min_width_frac": [0.15, 0.25, 0.35], "segmentation": ["auto"]},
+}
+# settings outside the product grid (the old routes, for comparison and choice)
+EXTRA = {
+    "features": [],
+    "sbconvnet": [{"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "auto"},
+                  {"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "grabcut"},
+                  {"base": "local_width", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "grabcut"}],
 }
 TUNE_SEED, REPORT_SEED = 0, 1234
 
 
 def _settings(planner: str) -> list[dict]:
     grid = GRIDS[planner]
-    out = []
-    for values in itertools.product(*grid.values()):
-        s = dict(zip(grid.keys(), values))
-        if s.get("base") == "minor_axis" and s.get("width_weight") != 1.0:
-            continue  # the minor-axis base ignores the width weight
-        out.append(s)
-    return out
+    return [dict(zip(grid.keys(), values)) for values in itertools.product(*grid.values())] + EXTRA[planner]
 
 
 def _generate(root: Path, seed: int, weights: dict | None, n: int) -> Path:

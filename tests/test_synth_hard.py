@@ -1,0 +1,70 @@
+"""The hard synthetic classes of issue 14 (tall boxes, low-contrast, straps and handles): exact
+truth, and the default mix left as it was."""
+
+from __future__ import annotations
+
+import colorsys
+import json
+
+import numpy as np
+import pytest
+import shapely
+
+from toolkit.synth import SynthConfig, generate_dataset
+from toolkit.synth import dataset as D
+from toolkit.synth.config import DEFAULT_CATEGORIES, HARD_CATEGORIES
+
+
+def _one_class(tmp_path, name: str, n: int = 1):
+    cfg = SynthConfig()
+    cfg.output.write_clouds = False
+    cfg.objects.category_weights = {name: 1.0}
+    root = generate_dataset(tmp_path / name.replace(" ", "_"), n_scenes=n, seed=5, config=cfg)
+    return list(json.loads((root / "synth.json").read_text())["scenes"].values())
+
+
+def test_default_mix_has_no_hard_class_and_their_draws_leave_default_objects_unchanged():
+    cfg = SynthConfig()
+    assert set(cfg.objects.category_weights) == set(DEFAULT_CATEGORIES)
+    assert not set(HARD_CATEGORIES) & set(DEFAULT_CATEGORIES)
+    # an object of a default class is drawn the same whether or not hard classes are weighted 0
+    with_hard = SynthConfig()
+    with_hard.objects.category_weights = {**cfg.objects.category_weights, **{k: 0.0 for k in HARD_CATEGORIES}}
+    for k in range(5):
+        assert D.sample_object(3, k, cfg) == D.sample_object(3, k, with_hard)
+
+
+def test_tall_box_truth_is_on_its_top_face(tmp_path):
+    recs = _one_class(tmp_path, "tall box", 2)
+    for rec in recs:
+        face = shapely.Polygon(rec["top_face"])
+        sil = shapely.Polygon(rec["silhouette"]["exterior"])
+        assert face.area < 0.95 * sil.area  # the sides show in perspective
+        assert rec["positives"]
+        for p in rec["positives"]:
+            # the chord spans the top face: centre on it, opening = face chord + margins
+            assert face.buffer(1.0).contains(shapely.Point(p["x"], p["y"]))
+            u = np.array([np.cos(p["angle_rad"]), np.sin(p["angle_rad"])])
+            c = np.array([p["x"], p["y"]])
+            chord = face.intersection(shapely.LineString([c - 400 * u, c + 400 * u])).length
+            full = sil.intersection(shapely.LineString([c - 400 * u, c + 400 * u])).length
+            assert chord < p["width"] and chord <= full + 1e-6
+
+
+@pytest.mark.parametrize("name", ["toothbrush", "white tube", "clear glass"])
+def test_low_contrast_classes_are_pale(tmp_path, name):
+    rec = _one_class(tmp_path, name)[0]
+    _, s, v = colorsys.rgb_to_hsv(*rec["object_rgb"])
+    spec = HARD_CATEGORIES[name]
+    assert spec["colour_value"][0] - 1e-6 <= v <= spec["colour_value"][1] + 1e-6
+    assert s <= spec["colour_saturation"][1] + 1e-6
+    assert rec["positives"]
+
+
+@pytest.mark.parametrize("name", ["hairbrush", "strap camera"])
+def test_handle_and_strap_classes_have_grasps_on_the_graspable_part(tmp_path, name):
+    rec = _one_class(tmp_path, name)[0]
+    kinds = {p["kind"] for p in rec["positives"]}
+    assert kinds <= ({"across_handle"} if name == "hairbrush" else {"parallel_faces"})
+    sil = shapely.Polygon(rec["silhouette"]["exterior"], rec["silhouette"]["holes"])
+    assert sil.convex_hull.area > 1.15 * sil.area  # not convex: the head, the strap loop
