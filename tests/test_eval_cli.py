@@ -154,3 +154,19 @@ def test_no_problem_when_scene_has_no_depth(cornell_sample, tmp_path):
     assert s.depth() is None and s.cloud() is None and s.background_rgb() is None
     assert s.negatives() is not None and len(s.negatives()) == 0
     assert np.asarray(s.positive_corners()).shape[1:] == (4, 2)
+
+
+def test_info_segment_records_cue_and_confidence_per_scene(cornell_sample, tmp_path, capsys):
+    root = tmp_path / "root"
+    (root / "01").mkdir(parents=True)
+    for f in sorted((cornell_sample / "01").glob("pcd010[0-2]*")):
+        shutil.copy(f, root / "01" / f.name)
+    assert main(["info", str(root), "--json", "--segment"]) == 0
+    seg = json.loads(capsys.readouterr().out)["segmentation"]
+    assert seg["scenes"] == 3 and len(seg["per_scene"]) == 3
+    for row in seg["per_scene"]:
+        assert row["cue"] in ("depth+rgb", "depth", "rgb", "rgb (depth apart)", "background", "background+depth")
+        assert 0.0 <= row["confidence"] <= 1.0 and row["area_px"] > 0
+    assert sum(seg["cues"].values()) == 3
+    assert main(["info", str(root), "--segment"]) == 0
+    assert "median confidence" in capsys.readouterr().out

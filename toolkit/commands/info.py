@@ -1,9 +1,14 @@
-"""``grasptk info ROOT [--json] [--strict]``: what a Cornell-layout root holds and what is wrong.
+"""``grasptk info ROOT [--json] [--strict] [--segment]``: what a Cornell-layout root holds and what is wrong.
 
 Counts scenes, positive/negative rectangles, NaN rectangles dropped, empty label files and missing
 optional files, and lists every malformed file (label files that do not parse, images and depth
 files that do not decode, clouds with a broken header) with the reason. Exit 0 whatever it finds;
 ``--strict`` exits 2 when there is any problem. ``--json`` prints the JSON object to stdout.
+``--segment`` also segments every scene (:func:`toolkit.segment.segment_image_mask`, defaults)
+and records per scene the source, the cue used and the confidence (the agreement of two
+independent cues; 0.5 when one cue decided), with a summary (scenes per cue, median confidence,
+the scenes below 0.5 listed first): where the object masks, the object boxes and the 2D
+planners can be trusted.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strict", action="store_true", help="exit 2 when any problem is found")
     parser.add_argument("--no-decode", dest="decode", action="store_false",
                         help="skip decoding images and depth files (faster, finds fewer problems)")
+    parser.add_argument("--segment", action="store_true",
+                        help="segment every scene: per-scene source, cue and confidence (~0.1 s a scene)")
 
 
 def format_summary(info: dict) -> str:
@@ -34,14 +41,58 @@ def format_summary(info: dict) -> str:
     lines.append("missing     " + (", ".join(f"{k}: {v}" for k, v in missing.items()) if missing else "nothing"))
     lines.append(f"problems    {len(info['problems'])}")
     lines += [f"  {p['file']}: {p['reason']}" for p in info["problems"]]
+    seg = info.get("segmentation")
+    if seg:
+        cues = ", ".join(f"{k}: {v}" for k, v in seg["cues"].items())
+        lines.append(f"segmentation {seg['scenes']} scenes; cues {cues}; median confidence "
+                     f"{seg['median_confidence']:.2f}; {len(seg['low_confidence'])} below 0.5")
+        lines += [f"  {s['id']}: {s['cue']} confidence {s['confidence']:.2f} ({s['area_px']} px)"
+                  for s in seg["low_confidence"]]
     return "\n".join(lines)
+
+
+def segmentation_summary(ds) -> dict:
+    """Per-scene source, cue and confidence of the scene segmentation, and a summary.
+
+    Args:
+        ds: a :class:`toolkit.cornell.CornellDataset`.
+
+    Returns:
+        ``{"scenes", "cues": {cue: count}, "median_confidence", "low_confidence": [...],
+        "per_scene": [{"id", "source", "cue", "confidence", "area_px"}]}``; a scene whose files
+        do not load is listed with cue ``error`` and the reason.
+    """
+    import statistics
+
+    from toolkit.segment import segment_image_mask
+
+    rows = []
+    for image_id in ds.ids:
+        try:
+            seg = segment_image_mask(ds.scene(image_id))
+            rows.append({"id": image_id, "source": seg.source, "cue": seg.info.get("cue", seg.source),
+                         "confidence": round(float(seg.info.get("confidence", 0.0)), 3),
+                         "area_px": int(seg.info.get("area_px", 0))})
+        except (UserError, ValueError, OSError) as exc:
+            rows.append({"id": image_id, "source": "none", "cue": "error", "confidence": 0.0,
+                         "area_px": 0, "error": str(exc)})
+    cues: dict[str, int] = {}
+    for r in rows:
+        cues[r["cue"]] = cues.get(r["cue"], 0) + 1
+    low = sorted((r for r in rows if r["confidence"] < 0.5), key=lambda r: r["confidence"])
+    return {"scenes": len(rows), "cues": cues,
+            "median_confidence": statistics.median([r["confidence"] for r in rows]) if rows else 0.0,
+            "low_confidence": low, "per_scene": rows}
 
 
 def run(args: argparse.Namespace) -> int:
     from toolkit.cornell import CornellDataset
     from toolkit.cornell.validate import inspect_dataset
 
-    info = inspect_dataset(CornellDataset(args.root), decode_images=args.decode)
+    ds = CornellDataset(args.root)
+    info = inspect_dataset(ds, decode_images=args.decode)
+    if getattr(args, "segment", False):
+        info["segmentation"] = segmentation_summary(ds)
     if args.json:
         print(json.dumps(info, indent=2))
     else:
