@@ -223,3 +223,18 @@ def test_table_coloured_depth_noise_is_probable_foreground_and_removed():
     assert seg.mask[noise].mean() < 0.2 and iou(seg.mask, truth) > 0.9
     sure = segment_image_mask(FakeScene(rgb, depth), SegmentConfig(sure_height_m=0.0))
     assert sure.mask[noise].mean() > 0.5  # every depth seed sure: the noise can never go
+
+
+def test_background_difference_is_joined_by_the_depth_of_a_clear_glass():
+    truth = np.zeros((H, W), np.uint8)
+    cv2.circle(truth, (320, 240), 40, 1, -1)
+    truth = truth.astype(bool)
+    bg = table_rgb(1)
+    rgb = bg.copy()
+    rim = truth & ~cv2.erode(truth.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    crescent = rim & (np.mgrid[0:H, 0:W][1] < 320)
+    rgb[crescent] = (90, 90, 110)  # only the shadowed rim differs from the empty table
+    only_bg = segment_image_mask(FakeScene(rgb, None, bg))
+    assert only_bg.source == "background" and iou(only_bg.mask, truth) < 0.5
+    seg = segment_image_mask(FakeScene(rgb, flat_range(truth, height_m=0.09), bg))
+    assert seg.info["cue"] == "background+depth" and iou(seg.mask, truth) > 0.9
