@@ -377,3 +377,14 @@ def test_tall_box_top_face_is_what_both_planners_grasp():
         g = r.grasps[0]
         assert 200 <= g.y <= 240 and 300 <= g.x <= 360, planner  # centre on the top face
         assert r.info["top_face"]["cut"]
+
+
+def test_a_rounded_top_is_not_cut_to_a_strip():
+    # a can lying down, 70 mm across: its height rises smoothly to the ridge, no flat face
+    mask = rect_mask(260, 205, 380, 275)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    r_px, r_m = 35.0, 0.035
+    x = np.clip((yy - 240.0) / r_px, -1, 1)
+    height = np.where(mask, r_m + r_m * np.sqrt(1 - x * x), 0.0)
+    face, info = common.top_face_mask(0.9 - height, mask)
+    assert info["tall"] and not info["flat_top"] and np.array_equal(face, mask)

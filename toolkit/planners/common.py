@@ -41,6 +41,7 @@ __all__ = [
 ]
 
 _SAMPLE_STEP_PX = 1.0
+FLAT_TOP_TOL = 0.15  # top_face_mask: a top is flat when doubling its band adds at most this share
 TOP_BAND_FLOOR_M = 0.008  # top_face_mask: the face's height band is never narrower (sensor noise)
 
 
@@ -602,14 +603,16 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     (at least ``TOP_BAND_FLOOR_M``, about 3 sigma of a Kinect's depth noise at 0.7 m; largest
     component, holes filled: an open cup's rim gives its opening). It replaces the
     mask when it covers at least ``min_area_frac`` of it (a bottle's neck does not: the hand
-    takes the body).
+    takes the body), and only for a flat top (doubling the band adds at most ``FLAT_TOP_TOL`` of
+    its pixels: a box's top ends in an edge, a lying can's does not).
 
     Args:
         depth: ``(H, W)`` float metres, or None.
         mask: ``(H, W)`` bool object mask.
 
     Returns:
-        ``(mask (H, W) bool, info)`` with ``tall``, ``height_m`` and, when cut, ``top_area_frac``.
+        ``(mask (H, W) bool, info)`` with ``tall``, ``height_m``, ``flat_top`` and, when cut,
+        ``top_area_frac`` and ``cut``.
     """
     import cv2
 
@@ -625,7 +628,14 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
         return m, info
     band = max(band_frac * top, TOP_BAND_FLOOR_M)
     info["band_m"] = band
-    face = np.nan_to_num(hc, nan=-1.0) >= top - band
+    hv = np.nan_to_num(hc, nan=-1.0)
+    face = hv >= top - band
+    # a flat top ends in an edge: twice the band adds only the sides' top strip. A rounded top
+    # (a bottle or a can lying down, a shoe) keeps widening, and the whole mask is its grasp.
+    n1, n2 = int(face.sum()), int((hv >= top - 2.0 * band).sum())
+    info["flat_top"] = bool(n2 <= (1.0 + FLAT_TOP_TOL) * max(n1, 1))
+    if not info["flat_top"]:
+        return m, info
     face = cv2.morphologyEx(face.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)) > 0
     full = np.zeros_like(m)
     full[y0:y1, x0:x1] = face & m[y0:y1, x0:x1]
