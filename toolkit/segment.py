@@ -10,23 +10,34 @@ One object mask per scene, from the best source the scene has, in this order:
    is fitted to the range image by iteratively trimmed least squares, starting from the image
    centre (a plane seen through a pinhole camera is a smooth function of the pixel, and a
    quadratic follows it, slight tilt and lens included, to about 2 mm on Cornell, with no
-   intrinsics needed). Pixels at least ``min_height_m`` nearer the camera than the surface are
-   above the table. Thin parts (glasses' arms, a pen lying flat) are below depth resolution
+   intrinsics needed); the quadratic's low-frequency misfit (a few mm) is removed by the
+   table's own residual smoothed over the table pixels (:func:`height_above_table`). Pixels at
+   least ``min_height_m`` (or 3 sigma of the table's noise) above it are object; pixels only
+   ``low_height_m`` above it are object where the colour also differs weakly from the table
+   (pale, thin and clear objects need both cues). The depth object and the colour object are
+   cross-checked (:func:`cross_check`): apart, the one the component choice prefers wins (a
+   speck of depth noise beside a flat dark sheet hands over to colour); touching, a small depth
+   part joins the colour object. Thin parts (glasses' arms, a pen lying flat) are below depth resolution
    and pale parts are hard in colour, so with ``fuse_rgb`` the depth mask is joined by the
    colour candidates (step 3) that touch it, and ``grabcut_fused`` snaps the union to the
-   image's colour edges (the inpainted depth outline is blocky). The source stays ``depth``.
+   image's colour edges (the inpainted depth outline is blocky); depth seeds are *probable*
+   foreground there unless clearly raised (``sure_height_m``). The source stays ``depth``. With
+   a background image, the depth object that touches the background difference joins it.
 3. ``rgb``: Cornell's light table top. The table's colour is modelled the same way (a quadratic
    surface per Lab channel fitted robustly to the bright, low-chroma pixels), pixels far from it
    are candidates, and GrabCut, seeded from the chosen candidate component, refines the outline
    inside a small window around it.
 
 Every source gives a candidate mask; :func:`largest_object_component` then keeps the object:
-components touching the image border (the table edge, the dark surround, the wall) or larger
-than ``max_area_frac`` of the image are dropped, the best of the rest is picked by area weighted
-by nearness to the image centre, pieces within ``merge_dist_px`` of it are kept with it (glasses,
+components larger than ``max_area_frac`` of the image, or touching the image border along a
+large share of their outline (the table edge, the dark surround, the wall), are dropped; an
+object reaching the border is kept with its score lowered (``border_penalty``); the best is
+picked by area weighted by nearness to the image centre, pieces within ``merge_dist_px`` of it are kept with it (glasses,
 a shoe's laces), and holes are filled (all of them by default, see ``max_hole_px``). A source
 whose result fails the sanity checks (no component, too small) hands over to the next one;
-``Segmentation.info["tried"]`` records what was tried and why a source was rejected.
+``Segmentation.info["tried"]`` records what was tried and why a source was rejected,
+``info["cue"]`` the cue the mask came from and ``info["confidence"]`` the agreement of two
+independent cues (``grasptk info --segment`` lists them per scene).
 
 All functions are pure, deterministic and picklable (numpy + OpenCV only); a 640x480 Cornell
 scene takes about 60 ms of CPU.
@@ -116,12 +127,14 @@ class SegmentConfig:
             pixels at least this high above the table (clearly raised, far above the noise) are
             *sure* foreground. 0 makes every depth seed sure (the old behaviour).
 
-    Tuning: ``low_height_m``, ``noise_k``, ``rgb_weak_thresh``, ``cross_check_ratio`` and
-    ``border_penalty`` were chosen by object-wise 5-fold CV on the Cornell sample (30 scenes)
-    together with synthetic seeds including the low-contrast, tall-box and strap classes
-    (``scripts/cv_planners.py``, README "Segmentation that checks itself"); the older values
-    (``min_height_m``, ``rgb_thresh``, ``max_hole_px``, ...) were set on the Cornell sample alone
-    and are kept as they were.
+    Tuning: ``low_height_m`` (2.5 mm) is about 3 sigma of the table's height noise after the
+    local correction, measured on all 30 Cornell-sample scenes (0.73-0.80 mm), with ``noise_k``
+    the usual 3; ``rgb_weak_thresh`` is half of ``rgb_thresh``. These and ``cross_check_ratio``,
+    ``border_penalty``, ``sure_height_m`` were not fitted: they were checked on the Cornell sample
+    (grasp centres inside the mask unchanged, 139 / 144 by nearest pixel before and after) and on
+    the synthetic hard classes of seed 0 (``scripts/cv_planners.py``, which tunes the planners'
+    rules by object-wise CV). The older values (``min_height_m``, ``rgb_thresh``,
+    ``max_hole_px``, ...) were set on the Cornell sample alone and are kept as they were.
     """
 
     sources: tuple[str, ...] = ("background", "depth", "cloud", "rgb")
