@@ -133,7 +133,9 @@ class SegmentConfig:
     ``border_penalty``, ``sure_height_m`` were not fitted: they were checked on the Cornell sample
     (grasp centres inside the mask unchanged, 139 / 144 by nearest pixel before and after) and on
     the synthetic hard classes of seed 0 (``scripts/cv_planners.py``, which tunes the planners'
-    rules by object-wise CV). The older values (``min_height_m``, ``rgb_thresh``,
+    rules by object-wise CV); ``sure_height_m`` was lowered from 12 to 10 mm on the synthetic
+    toothbrushes (8-11 mm tall, table-coloured: 34 / 45 grasp centres inside the mask at 12 mm,
+    43 / 45 at 8-10 mm; the Cornell sample is unchanged at all three). The older values (``min_height_m``, ``rgb_thresh``,
     ``max_hole_px``, ...) were set on the Cornell sample alone and are kept as they were.
     """
 
@@ -163,7 +165,7 @@ class SegmentConfig:
     close_px: int = 2
     fuse_rgb: bool = True
     grabcut_fused: bool = True
-    sure_height_m: float = 0.012
+    sure_height_m: float = 0.010
     max_hole_px: int = -1
 
     def __post_init__(self) -> None:

@@ -28,7 +28,7 @@ segment:                    # toolkit.segment.SegmentConfig
   max_hole_px: -1           # -1 fills every hole; N fills holes up to N px (keeps tape-roll openings)
   fuse_rgb: true            # depth mask + touching colour candidates (thin parts, pale objects)
   grabcut_fused: true       # snap the fused mask to colour edges with GrabCut
-  sure_height_m: 0.012      # depth seeds are probable foreground unless this high above the table
+  sure_height_m: 0.010      # depth seeds are probable foreground unless this high above the table
 edges:                      # toolkit.labels.edges.EdgeConfig
   split_eps_px: 1.0         # RDP tolerance cutting the outline into straight pieces
   merge_angle_deg: 12.0     # neighbours closer in direction may merge ...
