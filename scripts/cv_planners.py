@@ -27,16 +27,17 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 GRIDS = {
-    "features": {"unrepresentative": ["rotational", "edges"], "tall_min_m": [0.04, 0.05, 0.07]},
-    "sbconvnet": {"base": ["local_width"], "width_weight": [0.5, 1.0, 2.0],
-                  "min_width_frac": [0.15, 0.25, 0.35], "segmentation": ["auto"]},
+    "features": {"unrepresentative": ["rotational", "edges"], "tall_min_m": [0.05, 0.07]},
+    "sbconvnet": {"base": ["local_width"], "width_weight": [0.5, 1.0, 2.0], "min_width_frac": [0.25],
+                  "segmentation": ["auto"]},
 }
-# settings outside the product grid (the old routes, for comparison and choice)
+# settings outside the product grid (the old routes and single-parameter variations)
 EXTRA = {
     "features": [],
-    "sbconvnet": [{"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "auto"},
-                  {"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "grabcut"},
-                  {"base": "local_width", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "grabcut"}],
+    "sbconvnet": [{"base": "local_width", "width_weight": 1.0, "min_width_frac": f, "segmentation": "auto"}
+                  for f in (0.15, 0.35)]
+                 + [{"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "auto"},
+                    {"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "grabcut"}],
 }
 TUNE_SEED, REPORT_SEED = 0, 1234
 
