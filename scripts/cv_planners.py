@@ -27,7 +27,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 GRIDS = {
-    "features": {"unrepresentative": ["rotational", "edges"], "tall_min_m": [0.05, 0.07]},
+    # unrepresentative: rotational-first vs edges was CV-chosen for the labeller (edges, README);
+    # the labeller now records the test only, so it is no longer a free setting for it
+    "features": {"tall_min_m": [0.05, 0.07]},
     "sbconvnet": {"base": ["local_width"], "width_weight": [0.5, 1.0, 2.0], "min_width_frac": [0.25],
                   "segmentation": ["auto"]},
 }

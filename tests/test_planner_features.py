@@ -412,3 +412,14 @@ def test_random_masks_and_features_never_crash():
         for e in r.extras[: len(r.grasps)]:
             assert np.all(np.isfinite(e["contacts"])) and e["branch"] in (
                 "parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
+
+
+def test_features_taken_from_the_mask_itself_keep_the_edge_branches():
+    # the labeller's features come from the mask: a poor abstract shape says the outline has
+    # few straight edges, not that detections are wrong, so it is recorded and not acted on
+    pts = box_points(320, 240, 60, 40)
+    far = [OrientedBox(300, 220, 8, 4, 0.0, class_name="edge"), OrientedBox(300, 260, 8, 4, 0.0, class_name="edge"),
+           OrientedBox(292, 240, 4, 4, 0.0, class_name="corner")]
+    r = plan_features(poly_mask(pts), far, FeaturesConfig(), features_from_mask=True)
+    assert r.info["shape"]["features_representative"] is False
+    assert r.extras[0]["branch"] == "parallel_edges"

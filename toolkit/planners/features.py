@@ -91,11 +91,14 @@ class FeaturesConfig:
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
         centroid_offset_ok: largest offset of the abstract shape's centroid from the segmented
             one, as a share of sqrt(A_g), for "features represent the object".
-        unrepresentative: what the paper's comparison (Alg. 1 line 7) does when the features
-            are a poor representation of the segmented object: ``rotational`` (the
+        unrepresentative: what the paper's comparison (Alg. 1 line 7) does when a detector's
+            features are a poor representation of the segmented object: ``rotational`` (the
             segmentation is trusted over the detections: the rotational search about the
-            segmented centroid gives the first grasp, the edge branches' grasps follow it), ``edges``
-            (recorded only, the edge branches as usual).
+            segmented centroid gives the first grasp, the edge branches' grasps follow it),
+            ``edges`` (recorded only, the edge branches as usual). It applies to ``model:PATH``
+            detections; the ``labeller`` extracts its features from the mask itself, so there
+            the test is recorded only (object-wise CV over the Cornell sample and synthetic
+            seed 0 preferred that for the labeller: see README).
         exceeds_reach_score: when no chord of any branch fits the gripper, Alg. 3's shortest
             chord is returned flagged ``exceeds_reach``, its score multiplied by this (ranked
             below every feasible grasp).
@@ -105,7 +108,7 @@ class FeaturesConfig:
             tall box seen in perspective shows its sides, but a top-down gripper closes across
             its top.
 
-    Tuning: ``unrepresentative``, ``centroid_offset_ok`` and ``tall_min_m`` were chosen by object-wise 5-fold
+    Tuning: ``unrepresentative`` (for the labeller) and ``tall_min_m`` were chosen by object-wise 5-fold
     CV on the Cornell sample together with synthetic seeds (``scripts/cv_planners.py``); the
     paper gives no values. ``jaw_px`` / ``margin_px`` come from neither paper (set on the Cornell
     sample when the planner was written).
@@ -382,7 +385,8 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
 
 def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                   config: FeaturesConfig | None = None,
-                  image_wh: tuple[int, int] | None = None) -> PlanResult:
+                  image_wh: tuple[int, int] | None = None,
+                  features_from_mask: bool = False) -> PlanResult:
     """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
 
     Args:
@@ -390,6 +394,9 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         features: oriented ``edge`` / ``corner`` boxes in pixels.
         config: planner options (defaults if None).
         image_wh: image (width, height) for eq. 14; defaults to the mask's, else 640 x 480.
+        features_from_mask: the features were extracted from ``mask`` itself (the ``labeller``
+            source), so the representativeness test cannot find poor detections: it is recorded
+            and not acted on (a low area ratio only says the outline has few straight edges).
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -439,7 +446,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
 
     # (branch, contacts) candidates, best first
     ranked: list[tuple[str, tuple]] = []
-    rotational_first = not representative and cfg.unrepresentative == "rotational"
+    rotational_first = (not representative and cfg.unrepresentative == "rotational"
+                        and not features_from_mask)
     rinfo: dict[str, Any] | None = None
     if rotational_first:
         pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
@@ -532,7 +540,8 @@ class FeaturesPlanner:
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
         t2 = time.perf_counter()
         timing["detection"] = (t2 - t1) * 1e3
-        result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]))
+        result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]),
+                               features_from_mask=cfg.source == "labeller")
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source)
         if top_info is not None:
