@@ -11,7 +11,7 @@ figure: the synthetic figures use seed 1234, per hard class.
 Usage::
 
     PYTHONPATH=. python scripts/cv_planners.py [--cornell ROOT] [--out eval/cv_planners.json]
-        [--planner features|sbconvnet|both] [--per-class 8]
+        [--planner features|sbconvnet|both] [--per-class 8] [--synth-dir DIR] [--defaults-only]
 """
 
 from __future__ import annotations
@@ -130,6 +130,21 @@ def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: 
                      for t in table]}
 
 
+def defaults_figures(planner: str, sample: Path, report_sets: dict[str, Path]) -> dict:
+    """The shipped defaults only: per-fold accuracy on the sample and the synthetic report."""
+    from toolkit.cornell import CornellDataset, splits
+
+    split = splits.make_object_split(CornellDataset(sample), folds=5, seed=0, val_fraction=0.0)
+    c = _correct(planner, {}, sample)
+    folds = [_acc(c, f.test) for f in split.folds]
+    return {"planner": planner, "protocol": "full image, exact IoU, top-1",
+            "split": "object-wise 5-fold (seed 0)", "group_rule": getattr(split, "group_rule", None),
+            "fold_accuracies": folds, "fold_mean": statistics.mean(folds), "fold_std": statistics.pstdev(folds),
+            "sample_accuracy": _acc(c), "wrong": [i for i, v in c.items() if not v],
+            "synthetic_report_seed": REPORT_SEED,
+            "synthetic_report": {k: _acc(_correct(planner, {}, r)) for k, r in report_sets.items()}}
+
+
 def _settings_default(planner: str) -> dict:
     from toolkit.planners.features import FeaturesConfig
     from toolkit.planners.sbconvnet import SBConvNetConfig
@@ -145,14 +160,26 @@ def main() -> int:
     ap.add_argument("--per-class", type=int, default=8, help="synthetic scenes per hard class")
     ap.add_argument("--out", default=str(REPO / "eval" / "cv_planners.json"))
     ap.add_argument("--synth-dir", default=None, help="keep the generated synthetic sets here (reused)")
+    ap.add_argument("--defaults-only", action="store_true",
+                    help="score the shipped defaults only (per-fold sample accuracy, synthetic report)")
     args = ap.parse_args()
     from toolkit.io import atomic_write_json
 
     planners = ["features", "sbconvnet"] if args.planner == "both" else [args.planner]
     with tempfile.TemporaryDirectory(prefix="grasptk-cv-") as tmp:
         tmp = args.synth_dir or tmp
-        tune = _synthetic_sets(Path(tmp) / "tune", TUNE_SEED, args.per_class)
         report = _synthetic_sets(Path(tmp) / "report", REPORT_SEED, args.per_class)
+        if args.defaults_only:
+            results = [defaults_figures(p, Path(args.cornell), report) for p in planners]
+            for r in results:
+                print(f"{r['planner']} defaults: object-wise 5-fold {100 * r['fold_mean']:.1f} +- "
+                      f"{100 * r['fold_std']:.1f} % (folds {[round(100 * a, 1) for a in r['fold_accuracies']]}), "
+                      f"sample {100 * r['sample_accuracy']:.1f} %; synthetic seed {REPORT_SEED}: "
+                      + ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["synthetic_report"].items()))
+            atomic_write_json(Path(args.out), results)
+            print(f"wrote {args.out}")
+            return 0
+        tune = _synthetic_sets(Path(tmp) / "tune", TUNE_SEED, args.per_class)
         results = [run_cv(p, Path(args.cornell), tune, report) for p in planners]
     for r in results:
         print(f"{r['planner']}: object-wise 5-fold CV {100 * r['cv_mean']:.1f} +- {100 * r['cv_std']:.1f} % "
