@@ -30,7 +30,7 @@ GRIDS = {
     # unrepresentative: rotational-first vs edges was CV-chosen for the labeller (edges, README);
     # the labeller now records the test only, so it is no longer a free setting for it
     "features": {"tall_min_m": [0.05, 0.07]},
-    "sbconvnet": {"base": ["local_width"], "width_weight": [0.5, 1.0, 2.0], "min_width_frac": [0.25],
+    "sbconvnet": {"base": ["local_width"], "width_weight": [1.0, 2.0, 4.0], "min_width_frac": [0.25],
                   "segmentation": ["auto"]},
 }
 # settings outside the product grid (the old routes and single-parameter variations)

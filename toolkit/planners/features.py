@@ -108,10 +108,12 @@ class FeaturesConfig:
             tall box seen in perspective shows its sides, but a top-down gripper closes across
             its top.
 
-    Tuning: ``unrepresentative`` (for the labeller) and ``tall_min_m`` were chosen by object-wise 5-fold
-    CV on the Cornell sample together with synthetic seeds (``scripts/cv_planners.py``); the
-    paper gives no values. ``jaw_px`` / ``margin_px`` come from neither paper (set on the Cornell
-    sample when the planner was written).
+    Tuning (object-wise 5-fold CV, ``scripts/cv_planners.py``, sample training folds and
+    synthetic seed 0 together): for the labeller, acting on the representativeness test
+    (``rotational``) lost to recording it (chosen on 4 of 5 folds: sample 80.0 vs 76.7 %,
+    synthetic 67.5 vs 76.5 %), so the labeller records it; ``tall_min_m`` 0.05 over 0.07 (5 of 5
+    folds). ``centroid_offset_ok`` keeps the value the planner had; ``jaw_px`` / ``margin_px``
+    come from neither paper (set on the Cornell sample when the planner was written).
     """
 
     source: str = "labeller"

@@ -101,12 +101,15 @@ class SBConvNetConfig:
         lateral_threshold_px / power_threshold_px / power_height_m: Table I thresholds.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
 
-    Tuning: ``base``, ``width_weight``, ``min_width_px``, ``parallel_tol``, ``segmentation`` and
-    ``tall_min_m`` were chosen by object-wise 5-fold CV on the Cornell sample together with
-    synthetic seeds including the tall-box, low-contrast and strap classes
-    (``scripts/cv_planners.py``, README); ``margin_px`` / ``jaw_px`` come from neither paper and
-    were set on the Cornell sample when the planner was written; Table I and eq. 1 values are
-    the paper's.
+    Tuning (object-wise 5-fold CV, ``scripts/cv_planners.py``: per fold the setting with the
+    best mean of the sample's training folds and synthetic seed 0, default and hard classes):
+    ``width_weight`` 2.0 (chosen on 5 of 5 folds over 0.5 / 1 / 2), ``base`` ``local_width`` over
+    ``minor_axis``, ``min_width_frac`` 0.25 over 0.15 / 0.35, ``segmentation`` ``auto`` over
+    ``grabcut`` for the geometric base. ``min_width_px``, ``parallel_tol``, ``tall_min_m`` and
+    ``top_band_frac`` were not varied (set from the object sizes they separate);
+    ``max_opening_px`` is 0.10 m at Cornell's assumed camera. ``margin_px`` / ``jaw_px`` come from
+    neither paper and were set on the Cornell sample when the planner was written; Table I and
+    eq. 1 values are the paper's.
     """
 
     source: str = "geometric"
@@ -114,7 +117,7 @@ class SBConvNetConfig:
     max_opening_px: float = 85.0
     min_width_px: float = 6.0
     min_width_frac: float = 0.25
-    width_weight: float = 1.0
+    width_weight: float = 2.0
     parallel_tol: float = 0.25
     top_face: bool = True
     tall_min_m: float = 0.05
