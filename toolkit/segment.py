@@ -754,9 +754,12 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
             if depth is not None and mask.any():
                 # the background difference misses what looks like the table (clear, pale): the
                 # depth object joins it where the two touch (a clear glass stands tall)
+                # (only where it misses at least half of the depth object: an object the
+                # background difference found whole keeps its exact outline)
                 _, _, d_obj = depth_object(depth)
                 verdict, agreement = cross_check(d_obj, mask, cfg)
-                if d_obj.any() and verdict != "colour":
+                missed = int((d_obj & ~mask).sum()) >= 0.5 * max(int(d_obj.sum()), 1)
+                if d_obj.any() and verdict != "colour" and missed:
                     near = cv2.dilate(d_obj.astype(np.uint8), _disk(max(cfg.merge_dist_px, 1))).astype(bool)
                     if np.any(near & mask):
                         mask = largest_object_component(mask | d_obj, cfg)
