@@ -59,8 +59,9 @@ __all__ = [
     "local_ground",
 ]
 
+# a cloud whose coordinates exceed this many "metres" is taken to be in mm
 MM_GUESS_ABS_M = 50.0
-MAX_RANSAC_POINTS = 30_000  # the table plane is searched on at most this many (voxel) points  # a cloud whose coordinates exceed this many "metres" is taken to be in mm
+MAX_PLANE_EVAL_POINTS = 20_000  # RANSAC plane hypotheses are scored on at most this many points
 
 
 # --------------------------------------------------------------------------------------------
@@ -330,40 +331,70 @@ def crop_range(points_m: np.ndarray, min_z_m: float, max_z_m: float) -> np.ndarr
 # planes
 
 
+def _plane_hypotheses(points_m: np.ndarray, n_hyp: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Planes through random 3-point samples: ``(normals (H, 3), offsets (H,))``, degenerate
+    samples dropped."""
+    idx = rng.integers(0, len(points_m), size=(int(n_hyp), 3))
+    a, b, c = points_m[idx[:, 0]], points_m[idx[:, 1]], points_m[idx[:, 2]]
+    n = np.cross(b - a, c - a)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12
+    n = n[ok] / norm[ok, None]
+    return n, -np.einsum("ij,ij->i", n, a[ok])
+
+
+def _count_inliers(points_m: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
+                   threshold_m: float, chunk: int = 64) -> np.ndarray:
+    """``(H,)`` number of ``points_m`` within ``threshold_m`` of each hypothesis."""
+    counts = np.zeros(len(normals), np.int64)
+    for s in range(0, len(normals), chunk):
+        d = points_m @ normals[s:s + chunk].T + offsets[s:s + chunk]
+        counts[s:s + chunk] = np.count_nonzero(np.abs(d) <= threshold_m, axis=0)
+    return counts
+
+
 def fit_plane_ransac(points_m: np.ndarray, threshold_m: float, iterations: int = 500,
-                     seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
-    """RANSAC plane (Open3D ``segment_plane``) refined by least squares on its inliers.
+                     seed: int = 0, max_eval_points: int = MAX_PLANE_EVAL_POINTS
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+    """RANSAC plane scored on points (not area), refined by least squares on its inliers.
+
+    Hypotheses come from 3-point samples of a numpy generator seeded with ``seed`` and are
+    counted on at most ``max_eval_points`` points drawn with the same generator, so the same
+    input and seed always give the same plane (Open3D's ``segment_plane`` is multi-threaded and
+    is not reproducible across runs).
 
     Args:
         points_m: ``(N, 3)``.
         threshold_m: inlier distance.
         iterations: RANSAC hypotheses.
-        seed: Open3D's random seed, for reproducible planes.
+        seed: the random seed.
+        max_eval_points: hypotheses are scored on a random subset of this many points.
 
     Returns:
         ``(plane (4,), inliers (K,) int64)`` with ``plane = (a, b, c, d)``, unit normal, or None
         when there are fewer than 3 points or no plane.
     """
-    import open3d as o3d
-
-    if len(points_m) < 3:
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) < 3:
         return None
-    o3d.utility.random.seed(int(seed))
-    pcd = _o3d_cloud(points_m)
-    try:
-        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-            model, inliers = pcd.segment_plane(threshold_m, 3, int(iterations))
-    except RuntimeError:
+    rng = np.random.default_rng(int(seed))
+    ev = p if len(p) <= max_eval_points else p[np.sort(rng.choice(len(p), max_eval_points, replace=False))]
+    normals, offsets = _plane_hypotheses(ev, iterations, rng)
+    if len(normals) == 0:
         return None
-    inliers = np.asarray(inliers, dtype=np.int64)
+    best = int(np.argmax(_count_inliers(ev, normals, offsets, threshold_m)))
+    plane = np.r_[normals[best], offsets[best]]
+    inliers = np.flatnonzero(np.abs(plane_distances(p, plane)) <= threshold_m)
     if len(inliers) < 3:
         return None
-    plane = refine_plane_lsq(points_m[inliers])
-    inliers = np.flatnonzero(np.abs(plane_distances(points_m, plane)) <= threshold_m)
-    if len(inliers) < 3:
-        plane = np.asarray(model, dtype=np.float64)
-        plane = plane / np.linalg.norm(plane[:3])
-        inliers = np.flatnonzero(np.abs(plane_distances(points_m, plane)) <= threshold_m)
+    # least squares on the inliers in shrinking bands: a wide band's slab of a plane is tilted
+    # by whatever stands within it (objects' bottoms), a narrow one around a refined plane is not
+    for band in (threshold_m, threshold_m / 2.0, threshold_m / 4.0):
+        sel = np.flatnonzero(np.abs(plane_distances(p, plane)) <= band)
+        if len(sel) < max(3, len(inliers) // 4):
+            break
+        plane = refine_plane_lsq(p[sel])
+    inliers = np.flatnonzero(np.abs(plane_distances(p, plane)) <= threshold_m)
     return plane, inliers
 
 
@@ -533,19 +564,31 @@ class SegmentConfig:
     """Scene segmentation settings (metres).
 
     Attributes:
-        min_z_m, max_z_m: range crop on camera z (the cutting-plane paper drops ``z > 1 m``;
-            Cornell's table lies at 0.8-1.9 m, hence the default).
-        table: ``"auto"`` (use the RANSAC plane when it looks like a support: it holds
-            ``table_min_fraction`` of the points, the rest is not behind it, and its footprint is
-            ``table_area_ratio`` times that of the points above it), ``"require"`` (a scene
-            with a table: the footprint test is skipped, since walls behind a table also stand
-            above it; no plane -> empty result) or ``"none"`` (the cloud is one object).
-        plane_threshold_m, plane_iterations: RANSAC inlier distance and hypotheses.
-        plane_voxel_m: voxel size the plane is searched on (speed; 0 = all points).
-        table_min_fraction: share of points the plane must hold to count as a table.
-        table_area_ratio: in ``auto`` mode the plane's footprint must exceed the other points'
-            footprint (both projected on it) by this factor: a table is wider than what stands
-            on it, a box face is not.
+        min_z_m, max_z_m: range crop on camera z. ``max_z_m`` is the cutting-plane paper's
+            ``p_z > 1 m`` crop; it adapts to farther scenes (see ``crop_depth_m``).
+        crop_depth_m: the crop is ``max(max_z_m, z_near + crop_depth_m)``, ``z_near`` the
+            ``crop_near_percentile`` of the cloud's z: a scene whose nearest part is farther
+            than the paper's (a higher or farther camera) keeps the same depth of scene behind
+            its nearest part (0 = the fixed crop). See :func:`crop_limit_m`.
+        crop_near_percentile: percentile of z taken as the scene's nearest part.
+        table: ``"auto"`` (use a support plane when one is found, else the cloud is one
+            segmented object), ``"require"`` (a scene with a table: no plane -> empty result;
+            the footprint-ratio test is skipped, since walls behind a table also stand above it)
+            or ``"none"`` (the cloud is one object).
+        plane_threshold_m, plane_iterations: RANSAC inlier distance and hypotheses per plane.
+        plane_candidates: planes extracted one after the other (each from the points the
+            previous ones left) as support candidates.
+        table_min_fraction: share of the cropped points a candidate must hold.
+        table_area_ratio: in ``auto`` mode a candidate's footprint (occupied cells) must exceed
+            that of the points above it by this factor: a table is wider than what stands on
+            it, a box face is not.
+        footprint_cell_m: cell size of footprints (occupied cells of points projected on the
+            plane; sparse far noise occupies few cells, unlike a convex hull).
+        max_object_extent_m: a cluster whose extent (1-99 % range along its principal axes)
+            exceeds this is not an object (a wall, a cabinet, the floor): it does not count for
+            a support candidate, and without a plane a cloud this large is not planned.
+        dominant_fraction: a cluster holding more than this share of the cropped cloud is not
+            planned (one blob: the scene was not separated) and a warning says so.
         min_height_m, max_height_m: kept points lie this far above the plane.
         cluster_tolerance_m: Euclidean clustering distance.
         cluster_voxel_m: clustering runs on voxel centroids of this size.
@@ -554,24 +597,34 @@ class SegmentConfig:
             (``min_neighbors = 0`` disables it).
         smooth: project each cluster's points onto local planes (MLS-like) before planning
             (applied by the planners to each cluster; :func:`smooth_points`).
-        seed: RANSAC seed.
+        seed: the seed of every random step of the segmentation (RANSAC samples and subsets).
         table_model: ``"plane"`` (heights above the RANSAC plane) or ``"quadric"``: heights
-            above a quadratic surface fitted, robustly, around the plane (for Cornell's derived
-            depth, whose ranges come from the robot frame's origin and so bend the back-projected
-            table by centimetres; see datasets/CAMERA.md).
+            above a quadratic surface fitted, robustly, around the plane (for a table that is
+            not quite flat in the cloud, e.g. Cornell's derived depth without a calibration;
+            see datasets/CAMERA.md).
         quadric_bands_m: the shrinking bands of the quadric's trimmed least-squares passes.
         ground_cell_m: with the quadric, also remove the table's local offset on cells of this
             size (:func:`local_ground`; 0 = off).
+
+    The defaults of the support tests (``table_min_fraction``, ``table_area_ratio``,
+    ``footprint_cell_m``, ``max_object_extent_m``, ``dominant_fraction``) were set on the
+    synthetic scenes of the tests (a table with a far wall and floor beyond its edge, sparse
+    far noise, a cluster filling the cloud) and checked on the shared real clouds.
     """
 
     min_z_m: float = 0.05
-    max_z_m: float = 2.5
+    max_z_m: float = 1.0
+    crop_depth_m: float = 0.6
+    crop_near_percentile: float = 1.0
     table: str = "auto"
     plane_threshold_m: float = 0.008
     plane_iterations: int = 300
-    plane_voxel_m: float = 0.005
+    plane_candidates: int = 4
     table_min_fraction: float = 0.10
     table_area_ratio: float = 2.0
+    footprint_cell_m: float = 0.02
+    max_object_extent_m: float = 0.6
+    dominant_fraction: float = 0.5
     min_height_m: float = 0.008
     max_height_m: float = 0.6
     cluster_tolerance_m: float = 0.015
@@ -597,6 +650,11 @@ class Segmentation:
         up: ``(3,)`` unit "up" direction (the plane normal, else ``-y`` of the camera).
         reason: why ``clusters`` is empty, else None.
         n_valid: points left after the range crop.
+        warnings: what the caller should tell the user (no support plane in a scene, one
+            cluster holding most of the cloud); each is one line.
+        info: how the segmentation went: ``max_z_m`` (the crop used), ``support`` (``plane``,
+            ``none`` or ``off``), ``candidates`` (per plane tried: inlier share, why it was
+            rejected or its score), ``skipped`` (clusters not planned, with the reason).
     """
 
     clusters: list[np.ndarray]
@@ -604,10 +662,11 @@ class Segmentation:
     up: np.ndarray
     reason: str | None = None
     n_valid: int = 0
+    warnings: tuple[str, ...] = ()
+    info: dict = field(default_factory=dict)
 
 
 CAMERA_UP = np.array([0.0, -1.0, 0.0])  # camera y points down
-
 
 
 def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
@@ -619,35 +678,189 @@ def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
     a /= np.linalg.norm(a)
     return a, np.cross(n, a)
 
-def _footprint_area(points_m: np.ndarray, plane: np.ndarray) -> float:
-    """Area (m^2) of the convex hull of points projected onto the plane."""
-    import cv2
 
+def crop_limit_m(points_m: np.ndarray, cfg: SegmentConfig) -> float:
+    """The range crop's far limit: ``max(max_z_m, z_near + crop_depth_m)`` (see SegmentConfig).
+
+    ``z_near`` is the ``crop_near_percentile`` of the z of the finite points beyond ``min_z_m``.
+    """
+    if cfg.crop_depth_m <= 0:
+        return float(cfg.max_z_m)
+    z = np.asarray(points_m)[:, 2]
+    with np.errstate(invalid="ignore"):
+        z = z[np.isfinite(z) & (z > cfg.min_z_m)]
+    if len(z) == 0:
+        return float(cfg.max_z_m)
+    return float(max(cfg.max_z_m, np.percentile(z, cfg.crop_near_percentile) + cfg.crop_depth_m))
+
+
+def extent_m(points_m: np.ndarray) -> float:
+    """A cloud's size: the largest 1-99 % range of its points along its principal axes (m)."""
     if len(points_m) < 3:
         return 0.0
-    points_m = points_m[:: max(1, len(points_m) // 4000)]  # a hull of a strided subset is enough
-    n = plane[:3]
-    a, b = plane_basis(n)
-    uv = np.column_stack([points_m @ a, points_m @ b]).astype(np.float32)
-    hull = cv2.convexHull(uv)
-    return float(cv2.contourArea(hull))
+    sub = points_m[:: max(1, len(points_m) // 20000)]
+    c, _, axes = pca(sub)
+    proj = (sub - c) @ axes
+    lo, hi = np.percentile(proj, [1.0, 99.0], axis=0)
+    return float(np.max(hi - lo))
 
 
-def _is_table(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
-              cfg: SegmentConfig) -> bool:
-    """Whether a RANSAC plane is the support of the rest (and not, say, a face of one box)."""
-    if len(inliers) < cfg.table_min_fraction * len(points_m):
-        return False
+@dataclass(frozen=True)
+class Footprint:
+    """Occupied cells of points projected on a plane.
+
+    Attributes:
+        basis: ``(2, 3)`` the plane's in-plane unit axes.
+        origin: ``(2,)`` plane coordinates (m) of the grid's corner.
+        cell_m: cell size.
+        occupied: ``(U, V)`` bool: cells holding at least ``min_points`` points, closed by one
+            cell (a cell between occupied ones counts).
+        filled: ``occupied`` with its holes filled (what an object standing on it hides).
+    """
+
+    basis: np.ndarray
+    origin: np.ndarray
+    cell_m: float
+    occupied: np.ndarray
+    filled: np.ndarray
+
+    @property
+    def area_m2(self) -> float:
+        """Area of the occupied cells."""
+        return float(np.count_nonzero(self.occupied)) * self.cell_m ** 2
+
+    def contains(self, points_m: np.ndarray) -> np.ndarray:
+        """``(N,)`` bool: the points' projections fall in a filled cell."""
+        iu, iv = _cells(points_m, self.basis, self.origin, self.cell_m)
+        ok = (iu >= 0) & (iv >= 0) & (iu < self.filled.shape[0]) & (iv < self.filled.shape[1])
+        out = np.zeros(len(iu), bool)
+        out[ok] = self.filled[iu[ok], iv[ok]]
+        return out
+
+
+def _cells(points_m, basis, origin, cell_m) -> tuple[np.ndarray, np.ndarray]:
+    uv = np.asarray(points_m) @ basis.T
+    ij = np.floor((uv - origin) / cell_m).astype(np.int64)
+    return ij[:, 0], ij[:, 1]
+
+
+def plane_footprint(points_m: np.ndarray, plane, cell_m: float, min_points: int = 2,
+                    max_cells: int = 4_000_000) -> Footprint:
+    """The :class:`Footprint` of ``(N, 3)`` points on ``plane`` (cells of ``cell_m``)."""
+    from scipy import ndimage
+
+    plane = np.asarray(plane, dtype=np.float64)
+    basis = np.stack(plane_basis(plane[:3]))
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) == 0:
+        empty = np.zeros((1, 1), bool)
+        return Footprint(basis, np.zeros(2), cell_m, empty, empty)
+    uv = p @ basis.T
+    origin = uv.min(axis=0) - cell_m
+    iu, iv = _cells(p, basis, origin, cell_m)
+    shape = (int(iu.max()) + 2, int(iv.max()) + 2)
+    if shape[0] * shape[1] > max_cells:  # a plane kilometres wide: coarser cells
+        return plane_footprint(points_m, plane, cell_m * 2.0, min_points, max_cells)
+    counts = np.zeros(shape, np.int64)
+    np.add.at(counts, (iu, iv), 1)
+    occ = counts >= min_points
+    occ = ndimage.binary_closing(occ, structure=np.ones((3, 3), bool), border_value=0) | occ
+    filled = ndimage.binary_fill_holes(occ)
+    return Footprint(basis, origin, cell_m, occ, filled)
+
+
+def _compact_support_points(above_m: np.ndarray, plane, cfg: SegmentConfig) -> int:
+    """How many of the points above a plane form compact (object-sized) groups on it.
+
+    The points are projected on the plane's footprint grid; 8-connected groups of occupied
+    cells no longer than ``max_object_extent_m`` count (a wall seen over a floor is one long
+    group; a mug and a box on a table are two small ones).
+    """
+    from scipy import ndimage
+
+    if len(above_m) == 0:
+        return 0
+    fp = plane_footprint(above_m, plane, cfg.footprint_cell_m, min_points=1)
+    labels, n = ndimage.label(fp.occupied, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return 0
+    iu, iv = _cells(above_m, fp.basis, fp.origin, fp.cell_m)
+    lab = labels[iu, iv]
+    total = 0
+    for k, sl in enumerate(ndimage.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        size_m = max(sl[0].stop - sl[0].start, sl[1].stop - sl[1].start) * fp.cell_m
+        if size_m <= cfg.max_object_extent_m:
+            total += int(np.count_nonzero(lab == k))
+    return total
+
+
+def support_candidates(points_m: np.ndarray, cfg: SegmentConfig, viewpoint_m
+                       ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Up to ``plane_candidates`` RANSAC planes, each found on the points the previous ones
+    left: ``[(plane (4,) normal towards the viewpoint, inliers (K,) rows of points_m)]``.
+
+    Planes holding fewer than ``table_min_fraction`` of the points end the search.
+    """
+    out = []
+    remaining = np.arange(len(points_m))
+    min_inliers = max(3, int(cfg.table_min_fraction * len(points_m)))
+    for k in range(max(1, cfg.plane_candidates)):
+        if len(remaining) < min_inliers:
+            break
+        fit = fit_plane_ransac(points_m[remaining], cfg.plane_threshold_m, cfg.plane_iterations,
+                               cfg.seed + k)
+        if fit is None:
+            break
+        plane = orient_plane_towards(fit[0], viewpoint_m)
+        inl = np.flatnonzero(np.abs(plane_distances(points_m, plane)) <= cfg.plane_threshold_m)
+        if len(inl) < min_inliers:
+            break
+        out.append((plane, inl))
+        left = np.ones(len(points_m), bool)
+        left[inl] = False
+        remaining = remaining[left[remaining]]
+    return out
+
+
+def judge_support(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
+                  cfg: SegmentConfig) -> dict:
+    """Whether a plane supports the rest of the cloud, and how well.
+
+    Tests (on the points that are not inliers, heights measured along the plane's normal):
+
+    * something stands on it: at least ``min_cluster_points`` points above it;
+    * the rest is not behind it: inside the plane's own footprint (filled occupied cells),
+      fewer points lie below it than above it. A box face has the box behind it; a table has
+      the floor and walls beyond its edge below it, but outside its footprint;
+    * in ``auto`` mode, its footprint is ``table_area_ratio`` times that of the points above;
+    * score: the points above it that form compact groups (:func:`_compact_support_points`).
+
+    Returns:
+        ``{"fraction", "ok", "reason" (when not ok), "score", "n_above", "n_below"}``.
+    """
     rest = np.ones(len(points_m), bool)
     rest[inliers] = False
-    d = plane_distances(points_m[rest], plane)
-    above = points_m[rest][(d > cfg.min_height_m) & (d < cfg.max_height_m)]
-    n_below = int(np.count_nonzero((d < -cfg.min_height_m) & (d > -cfg.max_height_m)))
-    if n_below > len(above):  # the rest lies behind the plane: it is a face of the object
-        return False
-    if len(above) < cfg.min_cluster_points or cfg.table == "require":
-        return True
-    return _footprint_area(points_m[inliers], plane) >= cfg.table_area_ratio * _footprint_area(above, plane)
+    r = points_m[rest]
+    d = plane_distances(r, plane)
+    above_mask = (d > cfg.min_height_m) & (d < cfg.max_height_m)
+    above = r[above_mask]
+    rep = {"fraction": round(len(inliers) / max(len(points_m), 1), 4), "n_above": int(len(above))}
+    if len(above) < cfg.min_cluster_points:
+        return {**rep, "ok": False, "reason": "nothing stands on it", "score": 0}
+    fp = plane_footprint(points_m[inliers], plane, cfg.footprint_cell_m)
+    below = r[(d < -cfg.min_height_m) & (d > -cfg.max_height_m)]
+    n_below = int(np.count_nonzero(fp.contains(below))) if len(below) else 0
+    rep["n_below"] = n_below
+    if n_below > len(above):
+        return {**rep, "ok": False, "reason": "the rest lies behind it (a face of an object)", "score": 0}
+    if cfg.table == "auto":
+        ratio = fp.area_m2 / max(plane_footprint(above, plane, cfg.footprint_cell_m).area_m2, 1e-12)
+        rep["footprint_ratio"] = round(ratio, 3)
+        if ratio < cfg.table_area_ratio:
+            return {**rep, "ok": False, "reason": "not wider than what stands on it", "score": 0}
+    return {**rep, "ok": True, "score": _compact_support_points(above, plane, cfg)}
 
 
 def object_up(points_m: np.ndarray, max_angle_deg: float = 45.0) -> np.ndarray:
@@ -724,9 +937,30 @@ def local_ground(heights_m: np.ndarray, u_m: np.ndarray, v_m: np.ndarray, cell_m
     return smooth[cell]
 
 
+def _object_clusters(q: np.ndarray, keep: np.ndarray, cfg: SegmentConfig) -> list[np.ndarray]:
+    """Clusters of ``q[keep]`` after size limits and radius outlier removal (rows of ``q``)."""
+    out = []
+    for c in cluster_points(q[keep], cfg.cluster_tolerance_m, cfg.min_cluster_points, cfg.cluster_voxel_m):
+        if len(c) > cfg.max_cluster_points:
+            continue
+        idx = keep[c]
+        inl = remove_radius_outliers(q[idx], cfg.outlier_radius_m, cfg.outlier_min_neighbors)
+        if len(inl) >= cfg.min_cluster_points:
+            out.append(idx[inl])
+    out.sort(key=len, reverse=True)
+    return out
+
+
 def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
                   viewpoint_m=(0.0, 0.0, 0.0)) -> Segmentation:
-    """Split a scene into object clusters standing on a table plane.
+    """Split a scene into object clusters standing on a support plane.
+
+    Steps: the range crop (:func:`crop_limit_m`); up to ``plane_candidates`` RANSAC planes
+    (:func:`support_candidates`), each judged by :func:`judge_support`, the best-scoring
+    support kept; the points above it clustered; clusters holding more than
+    ``dominant_fraction`` of the cloud are set aside with a warning. Without a support plane
+    (``auto``) the cloud is one segmented object when it is object-sized
+    (``max_object_extent_m``), else nothing is planned and a warning says why.
 
     Args:
         points_m: ``(N, 3)`` points (NaN rows allowed, e.g. a flattened organized cloud).
@@ -740,49 +974,73 @@ def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
     cfg = cfg or SegmentConfig()
     if cfg.table not in ("auto", "require", "none"):
         raise UserError(f"segment.table must be auto, require or none, got {cfg.table!r}")
+    if cfg.table_model not in ("plane", "quadric"):
+        raise UserError(f"segment.table_model must be plane or quadric, got {cfg.table_model!r}")
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
-    valid = np.flatnonzero(crop_range(p, cfg.min_z_m, cfg.max_z_m)) if cfg.table != "none" else \
-        np.flatnonzero(np.all(np.isfinite(p), axis=1))
-    if len(valid) == 0 and cfg.table == "auto":
-        # an object-frame cloud (e.g. centred on the object): no camera range to crop
-        valid = np.flatnonzero(np.all(np.isfinite(p), axis=1))
+    finite = np.flatnonzero(np.all(np.isfinite(p), axis=1))
+    info: dict = {"seed": int(cfg.seed)}
+    if cfg.table == "none":
+        valid = finite
+    else:
+        max_z = crop_limit_m(p[finite], cfg)
+        info["max_z_m"] = round(max_z, 4)
+        valid = np.flatnonzero(crop_range(p, cfg.min_z_m, max_z))
+        if len(valid) == 0 and cfg.table == "auto":
+            # an object-frame cloud (e.g. centred on the object): no camera range to crop
+            valid = finite
+            info["max_z_m"] = None
     if len(valid) == 0:
-        return Segmentation([], None, CAMERA_UP, "no finite points in range", 0)
+        return Segmentation([], None, CAMERA_UP, "no finite points in range", 0, info=info)
     q = p[valid]
     plane = None
     keep = np.arange(len(q))
+    warnings: list[str] = []
     if cfg.table != "none":
-        search = q
-        if cfg.plane_voxel_m > 0 and len(q) > 5000:
-            _, search = voxel_grid(q, cfg.plane_voxel_m)
-        search = search[:: max(1, len(search) // MAX_RANSAC_POINTS)]
-        fit = fit_plane_ransac(search, cfg.plane_threshold_m, cfg.plane_iterations, cfg.seed)
-        if fit is not None:
-            cand = orient_plane_towards(fit[0], viewpoint_m)
-            d_all = plane_distances(q, cand)
-            inl = np.flatnonzero(np.abs(d_all) <= cfg.plane_threshold_m)
-            if _is_table(q, cand, inl, cfg):
-                plane = cand
-                if cfg.table_model == "quadric":
-                    d_all = quadric_heights(q, cand, cfg.quadric_bands_m,
-                                            ground_cell_m=cfg.ground_cell_m)
-                elif cfg.table_model != "plane":
-                    raise UserError(f"segment.table_model must be plane or quadric, got {cfg.table_model!r}")
-                keep = np.flatnonzero((d_all > cfg.min_height_m) & (d_all < cfg.max_height_m))
-        if plane is None and cfg.table == "require":
-            return Segmentation([], None, CAMERA_UP, "no table plane found", len(valid))
+        best = None
+        info["candidates"] = []
+        cands = support_candidates(q, cfg, viewpoint_m)
+        reps = [judge_support(q, cand, inl, cfg) for cand, inl in cands]
+        for (cand, inl), rep in zip(cands, reps):
+            info["candidates"].append({"plane": [round(float(v), 5) for v in cand], **rep})
+            if rep["ok"] and (best is None or (rep["score"], len(inl)) > (best[2]["score"], len(best[1]))):
+                best = (cand, inl, rep)
+        if best is None:  # an empty table: a wide plane with nothing on it (not a face)
+            best = next(((c, i, r) for (c, i), r in zip(cands, reps)
+                         if r["reason"] == "nothing stands on it"
+                         and extent_m(q[i]) > cfg.max_object_extent_m), None)
+        if best is not None:
+            plane = best[0]
+            d_all = plane_distances(q, plane) if cfg.table_model == "plane" else \
+                quadric_heights(q, plane, cfg.quadric_bands_m, ground_cell_m=cfg.ground_cell_m)
+            keep = np.flatnonzero((d_all > cfg.min_height_m) & (d_all < cfg.max_height_m))
+        elif cfg.table == "require":
+            info["support"] = "none"
+            return Segmentation([], None, CAMERA_UP, "no table plane found", len(valid),
+                                ("no support plane found: nothing planned",), info)
+    info["support"] = "off" if cfg.table == "none" else ("plane" if plane is not None else "none")
     up = plane[:3].copy() if plane is not None else object_up(q)
     if len(keep) < cfg.min_cluster_points:
-        return Segmentation([], plane, up, f"only {len(keep)} points above the table", len(valid))
-    clusters = cluster_points(q[keep], cfg.cluster_tolerance_m, cfg.min_cluster_points,
-                              cfg.cluster_voxel_m)
-    out = []
+        return Segmentation([], plane, up, f"only {len(keep)} points above the table", len(valid),
+                            tuple(warnings), info)
+    clusters = _object_clusters(q, keep, cfg)
+    out, skipped = [], []
     for c in clusters:
-        if len(c) > cfg.max_cluster_points:
+        share = len(c) / len(q)
+        size = extent_m(q[c])
+        if plane is None and cfg.table == "auto" and size > cfg.max_object_extent_m:
+            why = (f"no support plane found and the cloud is {size:.2f} m across (more than "
+                   f"{cfg.max_object_extent_m:g} m): not one object, not planned")
+        elif plane is not None and share > cfg.dominant_fraction:
+            why = (f"one cluster holds {100 * share:.0f} % of the cloud ({size:.2f} m across): "
+                   f"the scene was not separated into objects, not planned")
+        else:
+            out.append(valid[c])
             continue
-        idx = keep[c]
-        inl = remove_radius_outliers(q[idx], cfg.outlier_radius_m, cfg.outlier_min_neighbors)
-        if len(inl) >= cfg.min_cluster_points:
-            out.append(valid[idx[inl]])
-    reason = None if out else f"no cluster of at least {cfg.min_cluster_points} points"
-    return Segmentation(out, plane, up / np.linalg.norm(up), reason, len(valid))
+        skipped.append({"n_points": int(len(c)), "extent_m": round(size, 4), "reason": why})
+        warnings.append(why)
+    info["skipped"] = skipped
+    if plane is None and cfg.table == "auto" and out:
+        info["note"] = "no support plane: the cloud is planned as one segmented object"
+    reason = None if out else (skipped[0]["reason"] if skipped else
+                               f"no cluster of at least {cfg.min_cluster_points} points")
+    return Segmentation(out, plane, up / np.linalg.norm(up), reason, len(valid), tuple(warnings), info)

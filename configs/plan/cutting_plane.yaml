@@ -3,13 +3,18 @@
 # paper's Barrett hand (tip width 25 mm, maximum aperture 335 mm). See toolkit/planners/cutting_plane.py.
 segment:
   min_z_m: 0.05
-  max_z_m: 2.5
+  max_z_m: 1.0
+  crop_depth_m: 0.6
+  crop_near_percentile: 1.0
   table: auto
   plane_threshold_m: 0.008
   plane_iterations: 300
-  plane_voxel_m: 0.005
+  plane_candidates: 4
   table_min_fraction: 0.1
   table_area_ratio: 2.0
+  footprint_cell_m: 0.02
+  max_object_extent_m: 0.6
+  dominant_fraction: 0.5
   min_height_m: 0.008
   max_height_m: 0.6
   cluster_tolerance_m: 0.015
@@ -28,19 +33,24 @@ segment:
   ground_cell_m: 0.0
 scene_segment:
   min_z_m: 0.05
-  max_z_m: 2.5
+  max_z_m: 1.0
+  crop_depth_m: 0.6
+  crop_near_percentile: 1.0
   table: require
   plane_threshold_m: 0.012
   plane_iterations: 300
-  plane_voxel_m: 0.005
+  plane_candidates: 4
   table_min_fraction: 0.1
   table_area_ratio: 2.0
+  footprint_cell_m: 0.02
+  max_object_extent_m: 0.6
+  dominant_fraction: 0.5
   min_height_m: 0.008
   max_height_m: 0.6
   cluster_tolerance_m: 0.015
   cluster_voxel_m: 0.004
   min_cluster_points: 50
-  max_cluster_points: 2000000
+  max_cluster_points: 60000
   outlier_radius_m: 0.01
   outlier_min_neighbors: 3
   smooth: false

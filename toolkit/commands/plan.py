@@ -147,6 +147,8 @@ def _run_cloud(cls, cfg, args) -> int:
     if not cloud.is_file():
         raise UserError(f"{cloud}: point cloud file not found")
     result = planner.plan_cloud_file(cloud, cfg)
+    for w in result.get("warnings", []):
+        print(f"warning: {cloud}: {w}", file=sys.stderr)
     out = Path(args.out)
     atomic_write_json(out, jsonable(result))
     atomic_write_json(_config_path(out), {"planner": cls.name, "cloud": str(cloud),

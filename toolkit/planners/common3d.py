@@ -303,6 +303,65 @@ def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[
     return sorted(clusters, key=dist)
 
 
+def planner_seeds(config) -> dict[str, int]:
+    """Every ``seed`` field of a planner config, by dotted path (``{"segment.seed": 0, ...}``):
+    the seeds of every random step, recorded with the output."""
+    out: dict[str, int] = {}
+
+    def walk(obj, prefix):
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                walk(v, f"{prefix}{f.name}.")
+            elif f.name == "seed":
+                out[f"{prefix}{f.name}"] = int(v)
+
+    if dataclasses.is_dataclass(config):
+        walk(config, "")
+    return out
+
+
+def object_sizes_m(points_m: np.ndarray, up) -> dict[str, float]:
+    """An object's size in the support frame: ``{"narrow", "wide", "height"}`` (m).
+
+    ``narrow`` and ``wide`` are the sides of the minimum-area rectangle of the points projected
+    along ``up``, measured as the 1-99 % range along its axes (a few flying pixels do not widen
+    it); ``height`` the 1-99 % range along ``up``.
+    """
+    import cv2
+
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) < 3:
+        return {"narrow": 0.0, "wide": 0.0, "height": 0.0}
+    a, b = pc.plane_basis(unit(up))
+    uv = np.column_stack([p @ a, p @ b])
+    (_, _), (_, _), ang = cv2.minAreaRect(uv.astype(np.float32))
+    t = math.radians(ang)
+    axes = np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+    lo, hi = np.percentile(uv @ axes.T, [1.0, 99.0], axis=0)
+    side = np.sort(hi - lo)
+    h = p @ unit(up)
+    return {"narrow": float(side[0]), "wide": float(side[1]),
+            "height": float(np.percentile(h, 99.0) - np.percentile(h, 1.0))}
+
+
+def size_reason(sizes: dict[str, float], limits: GripperLimits) -> str | None:
+    """Why the gripper cannot hold an object of these sizes in any direction, else None.
+
+    Narrower than the finger tip: every size below ``min_width_m``. Wider than the aperture:
+    the narrow side and the height both above ``max_width_m`` (a grasp closes across the
+    object horizontally or, from the side, vertically).
+    """
+    if max(sizes.values()) < limits.min_width_m:
+        return (f"narrower than the finger tip: {1000 * max(sizes.values()):.0f} mm across at most, "
+                f"tip width {1000 * limits.min_width_m:.0f} mm")
+    widest_needed = min(sizes["narrow"], sizes["height"])
+    if widest_needed > limits.max_width_m:
+        return (f"wider than the gripper's aperture: {1000 * sizes['narrow']:.0f} mm across and "
+                f"{1000 * sizes['height']:.0f} mm high, aperture {1000 * limits.max_width_m:.0f} mm")
+    return None
+
+
 # --------------------------------------------------------------------------------------------
 # the planner base
 
@@ -329,15 +388,22 @@ class CloudPlannerBase:
 
     def _plan_objects(self, points_m, seg: pc.Segmentation, viewpoint_m, config, smooth=False):
         """Plan each cluster: ``[(k, rows, points, ObjectPlan, ms)]``; ``smooth`` applies the
-        optional MLS-like smoothing to each cluster first (contacts are then smoothed points)."""
+        optional MLS-like smoothing to each cluster first (contacts are then smoothed points).
+        An object the gripper cannot hold in any direction (:func:`size_reason`) is not planned
+        and gets the reason."""
         objects = []
         for k, rows in enumerate(seg.clusters):
             obj = pc.smooth_points(points_m[rows]) if smooth else points_m[rows]
             t0 = time.perf_counter()
+            sizes = object_sizes_m(obj, seg.up)
+            why = size_reason(sizes, config.gripper)
             try:
-                plan = self.plan_object(obj, seg.up, viewpoint_m, config, table_plane=seg.plane)
+                plan = ObjectPlan([], {"reason": why}) if why else \
+                    self.plan_object(obj, seg.up, viewpoint_m, config, table_plane=seg.plane)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 plan = ObjectPlan([], {"reason": f"planning failed: {exc}"})
+            plan = ObjectPlan(plan.grasps, {"size_m": {k2: round(v, 4) for k2, v in sizes.items()},
+                                            **plan.info}, plan.timing_ms)
             ranked = sorted(plan.grasps, key=lambda g: -g.grasp.score)[: config.max_grasps]
             objects.append((k, rows, obj, ObjectPlan(ranked, plan.info, plan.timing_ms), _ms(t0)))
         return objects
@@ -362,9 +428,12 @@ class CloudPlannerBase:
         timing["planning"] = _ms(t1)
         out: dict[str, Any] = {"planner": self.name, "objects": objects, "timing_ms": timing,
                                "table_plane": None if seg.plane is None else
-                               [round(float(v), 6) for v in seg.plane]}
+                               [round(float(v), 6) for v in seg.plane],
+                               "seeds": planner_seeds(config), "segmentation": seg.info}
         if seg.reason:
             out["reason"] = seg.reason
+        if seg.warnings:
+            out["warnings"] = list(seg.warnings)
         return out
 
     def plan_cloud_file(self, path, config=None) -> dict:
@@ -399,7 +468,9 @@ class CloudPlannerBase:
         seg = pc.segment_scene(sc.points_m, config.scene_segment, viewpoint)
         t_seg = _ms(t1)
         info = {"cloud_source": sc.source, "intrinsics": sc.k_source, "n_points": len(sc.points_m),
-                "n_objects": len(seg.clusters)}
+                "n_objects": len(seg.clusters), "seeds": planner_seeds(config)}
+        if seg.warnings:
+            info["warnings"] = list(seg.warnings)
         if not seg.clusters:
             return PlanResult([], reason=seg.reason, timing_ms={"cloud": t_cloud, "segmentation": t_seg},
                               info=info)
