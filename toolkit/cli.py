@@ -29,6 +29,7 @@ COMMANDS: dict[str, str] = {
     "bench": "bench",
     "demo": "demo",
     "compare": "compare",
+    "calibrate": "calibrate",
 }
 
 

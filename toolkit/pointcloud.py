@@ -586,7 +586,8 @@ class SegmentConfig:
             plane; sparse far noise occupies few cells, unlike a convex hull).
         max_object_extent_m: a cluster whose extent (1-99 % range along its principal axes)
             exceeds this is not an object (a wall, a cabinet, the floor): it does not count for
-            a support candidate, and without a plane a cloud this large is not planned.
+            a support candidate, it is not planned, and without a plane a cloud this large is
+            not planned.
         dominant_fraction: a cluster holding more than this share of the cropped cloud is not
             planned (one blob: the scene was not separated) and a warning says so.
         min_height_m, max_height_m: kept points lie this far above the plane.
@@ -761,8 +762,7 @@ def plane_footprint(points_m: np.ndarray, plane, cell_m: float, min_points: int 
     shape = (int(iu.max()) + 2, int(iv.max()) + 2)
     if shape[0] * shape[1] > max_cells:  # a plane kilometres wide: coarser cells
         return plane_footprint(points_m, plane, cell_m * 2.0, min_points, max_cells)
-    counts = np.zeros(shape, np.int64)
-    np.add.at(counts, (iu, iv), 1)
+    counts = np.bincount(iu * shape[1] + iv, minlength=shape[0] * shape[1]).reshape(shape)
     occ = counts >= min_points
     occ = ndimage.binary_closing(occ, structure=np.ones((3, 3), bool), border_value=0) | occ
     filled = ndimage.binary_fill_holes(occ)
@@ -1033,6 +1033,11 @@ def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
         elif plane is not None and share > cfg.dominant_fraction:
             why = (f"one cluster holds {100 * share:.0f} % of the cloud ({size:.2f} m across): "
                    f"the scene was not separated into objects, not planned")
+        elif plane is not None and size > cfg.max_object_extent_m:
+            # background standing on or behind the support (a wall, a cabinet): not an object
+            skipped.append({"n_points": int(len(c)), "extent_m": round(size, 4),
+                            "reason": f"{size:.2f} m across, larger than an object: not planned"})
+            continue
         else:
             out.append(valid[c])
             continue

@@ -62,6 +62,9 @@ scene_segment:
   - 0.01
   ground_cell_m: 0.02
 scene_source: cloud
+scene_camera: auto
+scene_opening_scale: 1.0
+scene_jaw: gripper
 scene_pick: central
 scene_max_objects: 1
 gripper:

@@ -32,9 +32,33 @@ def format_summary(info: dict) -> str:
              f"empty_files {info['empty_files']} label files with no rectangle"]
     missing = {k: v for k, v in info["missing"].items() if v}
     lines.append("missing     " + (", ".join(f"{k}: {v}" for k, v in missing.items()) if missing else "nothing"))
+    cam = info.get("camera")
+    if cam is not None:
+        lines.append(f"camera      {cam['source']}: fx {cam['fx']:.1f} px, range origin "
+                     f"{cam['range_origin_m']} m" + (f", table RMS {1000 * cam['rms_after_m']:.1f} mm "
+                     f"(nominal {1000 * cam['rms_before_m']:.1f} mm)" if "rms_after_m" in cam else ""))
     lines.append(f"problems    {len(info['problems'])}")
     lines += [f"  {p['file']}: {p['reason']}" for p in info["problems"]]
     return "\n".join(lines)
+
+
+def camera_summary(root, problems: list) -> dict:
+    """The Cornell camera the point-cloud planners will use for ``root`` (its calibration file,
+    else the nominal model); a broken calibration file is listed as a problem."""
+    from toolkit.cornell.camera import NOMINAL, camera_for
+    from toolkit.errors import InputFileError
+
+    try:
+        cam = camera_for(root)
+    except InputFileError as exc:
+        problems.append({"file": exc.path, "reason": exc.reason})
+        cam = NOMINAL
+    out = {"source": cam.source, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy,
+           "range_origin_m": [round(float(v), 4) for v in cam.range_origin_m]}
+    for key in ("rms_before_m", "rms_after_m", "n_scenes"):
+        if key in cam.report:
+            out[key] = cam.report[key]
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.cornell.validate import inspect_dataset
 
     info = inspect_dataset(CornellDataset(args.root), decode_images=args.decode)
+    info["camera"] = camera_summary(args.root, info["problems"])
     if args.json:
         print(json.dumps(info, indent=2))
     else:

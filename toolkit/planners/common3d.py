@@ -32,16 +32,13 @@ from toolkit.planners.base import PlanResult
 
 IMAGE_W, IMAGE_H = 640, 480
 
-# The Cornell approximation (datasets/CAMERA.md): a Kinect-like 640x480 camera, focal length
-# 580 px (the Kinect v1 depth camera's nominal focal length; the table of the sample's derived
-# depth is flattest near it), principal point at the image centre (corner-origin pixels).
-CORNELL_FX = CORNELL_FY = 580.0
-CORNELL_CX, CORNELL_CY = 320.0, 240.0
-
 
 def cornell_K() -> np.ndarray:
-    """``(3, 3)`` intrinsics documented for Cornell's derived depth (an approximation)."""
-    return pc.intrinsics_matrix(CORNELL_FX, CORNELL_FY, CORNELL_CX, CORNELL_CY)
+    """``(3, 3)`` intrinsics of Cornell's nominal camera (:data:`toolkit.cornell.camera.NOMINAL`,
+    the documented approximation of datasets/CAMERA.md)."""
+    from toolkit.cornell.camera import NOMINAL
+
+    return NOMINAL.K
 
 
 # --------------------------------------------------------------------------------------------
@@ -152,6 +149,12 @@ def view_score(center_m, approach, viewpoint_m) -> float:
 
 
 def _find_synth_json(scene) -> Path | None:
+    return find_root_file(scene, "synth.json")
+
+
+def find_root_file(scene, name: str) -> Path | None:
+    """A file ``name`` in the scene's root: the dataset root when the scene knows it, else the
+    folder of its files or the folder above (``ROOT/01/pcd0100d.tiff`` -> ``ROOT/name``)."""
     root = getattr(scene, "root", None)
     cands = [Path(root)] if root else []
     files = getattr(scene, "files", None)
@@ -161,8 +164,8 @@ def _find_synth_json(scene) -> Path | None:
             cands += [Path(p).parent, Path(p).parent.parent]
             break
     for c in cands:
-        if (c / "synth.json").is_file():
-            return c / "synth.json"
+        if (c / name).is_file():
+            return c / name
     return None
 
 
@@ -186,7 +189,8 @@ def _k_from_obj(obj) -> np.ndarray | None:
 
 def scene_intrinsics(scene) -> tuple[np.ndarray, str]:
     """``(K (3, 3), source)``: ``synth.json`` in the scene's root (per-scene ``K`` if listed,
-    else the root's), else the Cornell approximation of ``datasets/CAMERA.md``."""
+    else the root's), else ``(cornell_K(), "cornell-approximation")`` (the caller then picks the
+    Cornell camera: :func:`toolkit.cornell.camera.camera_for`)."""
     path = _find_synth_json(scene)
     if path is not None:
         try:
@@ -232,8 +236,12 @@ class SceneCloud:
     k_source: str = ""
 
 
-def scene_cloud(scene, prefer: str = "cloud") -> SceneCloud | None:
+def scene_cloud(scene, prefer: str = "cloud", camera: str = "auto") -> SceneCloud | None:
     """The scene's cloud: the ``.txt`` cloud (``prefer="cloud"``, when present), else depth.
+
+    Depth is back-projected with ``synth.json``'s intrinsics when the root has them, else with
+    the Cornell camera ``camera`` names (:func:`toolkit.cornell.camera.camera_for`: ``auto`` =
+    the root's ``cornell_camera.json`` calibration when present, else the nominal model).
 
     Returns None when the scene has neither.
     """
@@ -247,7 +255,16 @@ def scene_cloud(scene, prefer: str = "cloud") -> SceneCloud | None:
     if depth is None:
         return None
     h, w = depth.shape
-    org = pc.depth_to_cloud(depth, K, depth_is_range=True).reshape(-1, 3)
+    if synthetic:
+        org = pc.depth_to_cloud(depth, K, depth_is_range=True).reshape(-1, 3)
+    else:
+        from toolkit.cornell.camera import CALIBRATION_FILE, camera_for, range_to_cloud
+
+        calib = find_root_file(scene, CALIBRATION_FILE)
+        cam = camera_for(None if calib is None else calib.parent, camera)
+        org = range_to_cloud(depth, cam).reshape(-1, 3)
+        K = cam.K
+        k_src = "cornell-approximation" if cam.source == "nominal" else f"calibration:{cam.source}"
     ok = np.flatnonzero(np.all(np.isfinite(org), axis=1))
     return SceneCloud(org[ok], ok.astype(np.int64), K, "depth", w, k_src)
 
@@ -259,8 +276,8 @@ def _pixel_scale(sc: SceneCloud, i0: int, i1: int, uv: np.ndarray) -> float:
     return d2 / d3 if d3 > 1e-9 else 0.0
 
 
-def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray,
-                  limits: GripperLimits) -> tuple[Grasp2D, list[list[float]]]:
+def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray, limits: GripperLimits,
+                  opening_scale: float = 1.0, jaw: str = "gripper") -> tuple[Grasp2D, list[list[float]]]:
     """Project an object grasp to a Grasp2D through its contacts' pixels.
 
     The contacts are cloud points, so their pixels are exact (``pixel_index``, pixel centres);
@@ -271,17 +288,27 @@ def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray,
         og: the grasp (contact indices refer to the object's points).
         rows: ``(M,)`` rows of ``sc.points_m`` that form the object's points.
         limits: for the jaw size.
+        opening_scale: the rectangle's opening is the contacts' separation times this plus the
+            clearance (the gripper opens wider than the object before closing; Cornell's
+            rectangles are drawn at that pre-grasp opening).
+        jaw: ``"gripper"`` (the jaw size ``limits.jaw_size_m``) or ``"half_opening"`` (half the
+            rectangle's opening, the reference metric's convention for predicted rectangles).
 
     Returns:
         ``(grasp2d, contacts_px [[x, y], [x, y]])``.
     """
+    if jaw not in ("gripper", "half_opening"):
+        raise UserError(f"scene_jaw must be 'gripper' or 'half_opening', got {jaw!r}")
     i0, i1 = int(rows[og.contact_idx[0]]), int(rows[og.contact_idx[1]])
     r, c = np.divmod(sc.pixel_index[[i0, i1]], sc.width)
     uv = np.column_stack([c + 0.5, r + 0.5]).astype(np.float64)
     scale = _pixel_scale(sc, i0, i1, uv)
     sep_m = float(np.linalg.norm(sc.points_m[i1] - sc.points_m[i0]))
-    margin_px = max(og.grasp.width - sep_m, 0.0) * scale
-    g2 = Grasp2D.from_contacts(uv[0], uv[1], height=max(limits.jaw_size_m * scale, 1.0),
+    sep_px = float(np.linalg.norm(uv[1] - uv[0]))
+    margin_px = max(og.grasp.width - sep_m, 0.0) * scale + (opening_scale - 1.0) * sep_px
+    opening_px = sep_px + margin_px
+    height = opening_px / 2.0 if jaw == "half_opening" else limits.jaw_size_m * scale
+    g2 = Grasp2D.from_contacts(uv[0], uv[1], height=max(height, 1.0),
                                margin_px=margin_px, score=og.grasp.score)
     return g2, uv.tolist()
 
@@ -455,7 +482,7 @@ class CloudPlannerBase:
         config = config or self.Config()
         t0 = time.perf_counter()
         try:
-            sc = scene_cloud(scene, config.scene_source)
+            sc = scene_cloud(scene, config.scene_source, getattr(config, "scene_camera", "auto"))
         except UserError as exc:
             return PlanResult([], reason=str(exc))
         if sc is None or len(sc.points_m) == 0:
@@ -482,7 +509,8 @@ class CloudPlannerBase:
         objects = self._plan_objects(sc.points_m, seg, viewpoint, config, config.scene_segment.smooth)
         for k, rows, _obj, plan, _dt in objects:
             for og in plan.grasps:
-                g2, uv = project_grasp(sc, og, rows, config.gripper)
+                g2, uv = project_grasp(sc, og, rows, config.gripper, config.scene_opening_scale,
+                                       config.scene_jaw)
                 extra = {"object": k, "width_m": round(og.grasp.width, 5), "contacts_px": uv,
                          "contacts_m": np.round(og.contacts_m, 5).tolist(), **og.extra}
                 if og.grasp.kind:

@@ -76,8 +76,10 @@ class CuttingPlaneConfig:
     """Settings of the ``cutting_plane`` planner (metres, degrees).
 
     Attributes:
-        segment, scene_segment, scene_source, scene_max_objects, max_grasps: as for every
-            point-cloud planner (``--cloud`` files / Cornell scenes).
+        segment, scene_segment, scene_source, scene_camera, scene_opening_scale, scene_jaw,
+            scene_max_objects, max_grasps: as
+            for every point-cloud planner (``--cloud`` files / Cornell scenes; see
+            :class:`~toolkit.planners.primitives.PrimitivesConfig`).
         gripper: ``min_width_m`` = tip width, ``max_width_m`` = maximum aperture.
         plane_band_m: half-thickness of ``gamma`` around the cutting plane (1 cm).
         parallel_tolerance_deg: the main axis counts as parallel to the table within this angle.
@@ -96,6 +98,9 @@ class CuttingPlaneConfig:
     segment: pc.SegmentConfig = field(default_factory=pc.SegmentConfig)
     scene_segment: pc.SegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
+    scene_camera: str = "auto"
+    scene_opening_scale: float = 1.0
+    scene_jaw: str = "gripper"
     scene_pick: str = "central"
     scene_max_objects: int = 1
     gripper: GripperLimits = field(default_factory=_barrett)

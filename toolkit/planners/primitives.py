@@ -153,6 +153,14 @@ class PrimitivesConfig:
         segment: segmentation of ``--cloud`` files (table ``auto``: segmented object clouds work).
         scene_segment: segmentation of Cornell-layout scenes (a table is required).
         scene_source: ``cloud`` (the ``.txt`` cloud when present, else depth) or ``depth``.
+        scene_camera: the Cornell camera behind ``d.tiff`` (:mod:`toolkit.cornell.camera`):
+            ``auto`` (the root's ``cornell_camera.json`` from ``grasptk calibrate``, else the
+            nominal approximation), ``nominal``, or a calibration file.
+        scene_opening_scale, scene_jaw: how a grasp is drawn as a Cornell rectangle
+            (:func:`toolkit.planners.common3d.project_grasp`): the opening is the contacts'
+            separation times ``scene_opening_scale`` plus the clearance; the jaw is the
+            gripper's (``gripper``) or half the opening (``half_opening``, the reference
+            metric's convention).
         scene_max_objects: clusters planned per Cornell scene (largest first).
         gripper: opening limits; ``max_width_m`` is the paper's Omega.
         max_grasps: grasps kept per object.
@@ -164,6 +172,9 @@ class PrimitivesConfig:
     segment: pc.SegmentConfig = field(default_factory=pc.SegmentConfig)
     scene_segment: pc.SegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
+    scene_camera: str = "auto"
+    scene_opening_scale: float = 1.0
+    scene_jaw: str = "gripper"
     scene_pick: str = "central"
     scene_max_objects: int = 1
     gripper: GripperLimits = field(default_factory=_default_gripper)
