@@ -661,11 +661,11 @@ class TorchGraspNetPredictor(_GraspNetPredictorBase):
     """A ``.pt`` checkpoint of a grasp-network run (or a live model) served with PyTorch."""
 
     def __init__(self, weights: str | os.PathLike | None = None, device: str | None = None,
-                 model=None, cfg: GraspNetworkConfig | None = None) -> None:
+                 model=None, cfg: GraspNetworkConfig | None = None, checkpoint: dict | None = None) -> None:
         import torch
 
-        if model is None:
-            ckpt = read_checkpoint(weights)
+        if model is None:  # ``checkpoint``: an already read ``read_checkpoint`` dict
+            ckpt = checkpoint if checkpoint is not None else read_checkpoint(weights)
             cfg = resolve_config(ckpt["config"])
             model = _model_from_state(cfg, ckpt["model_state"])
         self.cfg = cfg

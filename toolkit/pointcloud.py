@@ -61,7 +61,7 @@ __all__ = [
 
 # a cloud whose coordinates exceed this many "metres" is taken to be in mm
 MM_GUESS_ABS_M = 50.0
-MAX_PLANE_EVAL_POINTS = 20_000  # RANSAC plane hypotheses are scored on at most this many points
+MAX_PLANE_EVAL_POINTS = 6_000  # RANSAC plane hypotheses are scored on at most this many points
 
 
 # --------------------------------------------------------------------------------------------

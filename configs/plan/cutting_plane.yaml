@@ -45,7 +45,7 @@ scene_segment:
   footprint_cell_m: 0.02
   max_object_extent_m: 0.6
   dominant_fraction: 0.5
-  min_height_m: 0.008
+  min_height_m: 0.005
   max_height_m: 0.6
   cluster_tolerance_m: 0.015
   cluster_voxel_m: 0.004
@@ -63,8 +63,8 @@ scene_segment:
   ground_cell_m: 0.02
 scene_source: cloud
 scene_camera: auto
-scene_opening_scale: 1.0
-scene_jaw: gripper
+scene_opening_scale: 2.0
+scene_jaw: half_opening
 scene_pick: central
 scene_max_objects: 1
 gripper:

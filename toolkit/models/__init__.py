@@ -97,11 +97,7 @@ def load(path: str | os.PathLike, imgsz: int | None = None, device: str | None =
     p = Path(path)
     if not p.exists():
         raise UserError(f"{p}: model not found")
-    from toolkit.grasp_network import (
-        is_grasp_network_bundle,
-        is_grasp_network_checkpoint,
-        load_bundle,
-    )
+    from toolkit.grasp_network import is_grasp_network_bundle, load_bundle
 
     if p.is_dir() or p.suffix.lower() == ".onnx":
         if is_grasp_network_bundle(p):
@@ -110,8 +106,14 @@ def load(path: str | os.PathLike, imgsz: int | None = None, device: str | None =
 
         return OnnxPredictor(p, threads=threads)
     if p.suffix.lower() == ".pt":
-        if is_grasp_network_checkpoint(p):
-            return load_bundle(p, device=device)
+        from toolkit.grasp_network import TorchGraspNetPredictor, read_checkpoint
+
+        try:  # read once: a grasp-network checkpoint is served from this very read
+            ckpt = read_checkpoint(p)
+        except UserError:  # not one (an Ultralytics checkpoint fails at its first class)
+            ckpt = None
+        if ckpt is not None:
+            return TorchGraspNetPredictor(p, device=device, checkpoint=ckpt)
         from toolkit.models.ultralytics_adapter import UltralyticsPredictor
 
         return UltralyticsPredictor(p, imgsz=imgsz, device=device)

@@ -133,10 +133,12 @@ class ProtrusionConfig:
 
 def _default_scene_segment() -> pc.SegmentConfig:
     # Cornell scenes: a table is required; its derived depth bends the table a little (the
-    # ranges are measured from the robot frame, not the camera), hence the quadric table; walls
-    # behind the table form huge clusters, dropped by size
+    # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
+    # most of it), hence the quadric table; walls behind the table are larger than an object and
+    # dropped. min_height_m 5 mm (not 8): Cornell has many flat objects; chosen by object-wise
+    # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm)
     return pc.SegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
-                            min_height_m=0.008, ground_cell_m=0.02, max_cluster_points=60000)
+                            min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000)
 
 
 def _default_gripper() -> GripperLimits:
@@ -173,8 +175,10 @@ class PrimitivesConfig:
     scene_segment: pc.SegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
     scene_camera: str = "auto"
-    scene_opening_scale: float = 1.0
-    scene_jaw: str = "gripper"
+    # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
+    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws)
+    scene_opening_scale: float = 1.6
+    scene_jaw: str = "half_opening"
     scene_pick: str = "central"
     scene_max_objects: int = 1
     gripper: GripperLimits = field(default_factory=_default_gripper)

@@ -1,0 +1,29 @@
+"""toolkit.models.load reads a ``.pt`` once (issue 16)."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def test_models_load_reads_a_grasp_network_pt_once(tmp_path, monkeypatch):
+    torch = pytest.importorskip("torch")
+    from toolkit import grasp_network as gn
+    from toolkit.config import to_dict
+    from toolkit.models import load
+    from toolkit.models.grconvnet import build_model
+
+    cfg = gn.GraspNetworkConfig()
+    path = tmp_path / "best.pt"
+    gn._save_checkpoint(path, {"task": gn.TASK, "config": to_dict(cfg),
+                               "model_state": build_model(cfg.net).state_dict()})
+    calls = []
+    real = torch.load
+
+    def counting_load(*args, **kwargs):
+        calls.append(args[0])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(torch, "load", counting_load)
+    predictor = load(path)
+    assert predictor.task == "grasp"
+    assert len(calls) == 1
