@@ -5,8 +5,8 @@ y down, z forward, unless a file says otherwise); Open3D objects never leave thi
 ``open3d`` is imported inside the functions that need it.
 
 * :func:`read_cloud` reads PCD (ASCII, binary, binary_compressed; organized clouds with NaN
-  holes) and PLY. The PCD header is checked here first, so a truncated or empty file is an
-  :class:`~toolkit.errors.InputFileError` rather than Open3D's printed warning and empty cloud.
+  holes) with the project's one PCD reader (:mod:`toolkit.pcd`), and PLY with Open3D; a
+  truncated or empty file is an :class:`~toolkit.errors.InputFileError`.
 * :func:`depth_to_cloud` turns a depth image (Cornell's derived ``d.tiff`` holds the Euclidean
   *range* ``|p|``, not z) into an organized ``(H, W, 3)`` cloud with a pinhole camera. Pixel
   ``(col, row)`` is sampled at its centre ``(col + 0.5, row + 0.5)``, the convention of
@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import math
 import os
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from toolkit.errors import InputFileError, UserError
+from toolkit.pcd import PcdHeader, decode_rgb
 
 __all__ = [
     "Cloud",
@@ -91,52 +91,8 @@ class Cloud:
         return len(self.points_m)
 
 
-@dataclass(frozen=True)
-class PcdInfo:
-    """The parts of a PCD header needed to validate the body."""
-
-    fields: tuple[str, ...]
-    sizes: tuple[int, ...]
-    counts: tuple[int, ...]
-    width: int
-    height: int
-    points: int
-    data: str
-    header_bytes: int
-
-
-def _parse_pcd_header(raw: bytes, source: str) -> PcdInfo:
-    keys: dict[str, list[str]] = {}
-    pos = 0
-    lineno = 0
-    while True:
-        end = raw.find(b"\n", pos)
-        if end < 0:
-            raise InputFileError(source, "PCD header has no DATA line (truncated or not a PCD file)")
-        lineno += 1
-        line = raw[pos:end].decode("ascii", errors="replace").strip()
-        pos = end + 1
-        if not line or line.startswith("#"):
-            continue
-        parts = line.split()
-        keys[parts[0].upper()] = parts[1:]
-        if parts[0].upper() == "DATA":
-            break
-    try:
-        fields = tuple(keys["FIELDS"])
-        sizes = tuple(int(v) for v in keys.get("SIZE", ["4"] * len(fields)))
-        counts = tuple(int(v) for v in keys.get("COUNT", ["1"] * len(fields)))
-        width = int(keys["WIDTH"][0])
-        height = int(keys.get("HEIGHT", ["1"])[0])
-        points = int(keys.get("POINTS", [str(width * height)])[0])
-        data = keys["DATA"][0].lower()
-    except (KeyError, IndexError, ValueError) as exc:
-        raise InputFileError(source, f"bad PCD header ({exc.__class__.__name__}: {exc})", line=lineno) from None
-    if not (len(sizes) == len(counts) == len(fields)):
-        raise InputFileError(source, "PCD header FIELDS/SIZE/COUNT lengths differ")
-    if data not in ("ascii", "binary", "binary_compressed"):
-        raise InputFileError(source, f"unknown PCD DATA kind {data!r}")
-    return PcdInfo(fields, sizes, counts, width, height, points, data, pos)
+#: The PCD header type (one PCD reader: :mod:`toolkit.pcd`).
+PcdInfo = PcdHeader
 
 
 def read_pcd_info(path: str | os.PathLike) -> PcdInfo:
@@ -145,34 +101,13 @@ def read_pcd_info(path: str | os.PathLike) -> PcdInfo:
     Raises:
         InputFileError: empty file, bad header, or a body shorter than the header promises.
     """
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise InputFileError(p, f"cannot read ({exc.strerror or exc})") from None
-    if not raw.strip():
-        raise InputFileError(p, "empty file")
-    info = _parse_pcd_header(raw, str(p))
-    body = raw[info.header_bytes:]
-    row_bytes = sum(s * c for s, c in zip(info.sizes, info.counts))
-    if info.data == "ascii":
-        n_rows = sum(1 for ln in body.splitlines() if ln.strip())
-        if n_rows < info.points:
-            raise InputFileError(p, f"truncated: header says {info.points} points, body has {n_rows} rows")
-    elif info.data == "binary":
-        if len(body) < info.points * row_bytes:
-            raise InputFileError(p, f"truncated: binary body has {len(body)} bytes, "
-                                    f"{info.points} points need {info.points * row_bytes}")
-    else:
-        if len(body) < 8:
-            raise InputFileError(p, "truncated: binary_compressed body has no size fields")
-        compressed, uncompressed = struct.unpack("<II", body[:8])
-        if len(body) - 8 < compressed:
-            raise InputFileError(p, f"truncated: compressed body has {len(body) - 8} of {compressed} bytes")
-        if uncompressed != info.points * row_bytes:
-            raise InputFileError(p, f"binary_compressed size {uncompressed} does not match "
-                                    f"{info.points} points of {row_bytes} bytes")
-    return info
+    return _read_pcd(Path(path))[0]
+
+
+def _read_pcd(p: Path) -> tuple[PcdHeader, dict[str, np.ndarray]]:
+    from toolkit.pcd import read_pcd
+
+    return read_pcd(p)
 
 
 def _scale_to_m(points: np.ndarray, units: str, source: str) -> np.ndarray:
@@ -201,35 +136,37 @@ def read_cloud(path: str | os.PathLike, units: str = "auto") -> Cloud:
     Raises:
         InputFileError: missing, empty, truncated or unreadable file, or no finite point.
     """
-    import open3d as o3d
-
     p = Path(path)
     if not p.is_file():
         raise InputFileError(p, "file not found")
     ext = p.suffix.lower()
-    info = None
+    shape = None
     if ext == ".pcd":
-        info = read_pcd_info(p)
-        if info.points == 0:
+        header, cols = _read_pcd(p)
+        if header.points == 0:
             raise InputFileError(p, "the cloud has no points")
+        pts = np.column_stack([cols["x"], cols["y"], cols["z"]]).astype(np.float64)
+        colour = next((f for f in ("rgb", "rgba") if f in cols), None)
+        colors = None if colour is None else \
+            decode_rgb(cols[colour], header.types[header.fields.index(colour)]).astype(np.float64) / 255.0
+        shape = (header.height, header.width) if header.height > 1 else None
     elif ext == ".ply":
+        import open3d as o3d
+
         if p.stat().st_size == 0:
             raise InputFileError(p, "empty file")
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            pcd = o3d.io.read_point_cloud(str(p), remove_nan_points=False, remove_infinite_points=False)
+        pts = np.asarray(pcd.points, dtype=np.float64)
+        if len(pts) == 0:
+            raise InputFileError(p, "Open3D read no points (corrupt or unsupported file)")
+        colors = np.asarray(pcd.colors, dtype=np.float64) if pcd.has_colors() else None
     else:
         raise InputFileError(p, f"unsupported point-cloud format {ext!r} (use .pcd or .ply)")
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        pcd = o3d.io.read_point_cloud(str(p), remove_nan_points=False, remove_infinite_points=False)
-    pts = np.asarray(pcd.points, dtype=np.float64)
-    if len(pts) == 0:
-        raise InputFileError(p, "Open3D read no points (corrupt or unsupported file)")
-    if info is not None and len(pts) != info.points:
-        raise InputFileError(p, f"Open3D read {len(pts)} of {info.points} points")
-    colors = np.asarray(pcd.colors, dtype=np.float64) if pcd.has_colors() else None
     ok = np.all(np.isfinite(pts), axis=1)
     if not ok.any():
         raise InputFileError(p, "every point is NaN or infinite")
     index = np.flatnonzero(ok).astype(np.int64)
-    shape = (info.height, info.width) if info is not None and info.height > 1 else None
     pts = _scale_to_m(pts[ok], units, str(p))
     return Cloud(pts, None if colors is None else colors[ok], index, shape, str(p))
 

@@ -33,8 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit import pcd
 from toolkit.errors import InputFileError, UserError
 from toolkit.geometry import GraspArray
+from toolkit.pcd import PcdHeader
 
 __all__ = [
     "IMAGE_H",
@@ -293,132 +295,33 @@ class CornellCloud:
         return self._scatter(r, h, w, np.nan)
 
 
-@dataclass(frozen=True)
-class PcdHeader:
-    """The header of an ASCII PCD file.
-
-    Attributes:
-        fields: field names in column order.
-        types: PCD type letters (``F``, ``U``, ``I``) per field (``F`` when not given).
-        points: number of points (``POINTS``, else ``WIDTH * HEIGHT``).
-        width, height: as given (``points`` x 1 when absent).
-        data: the ``DATA`` kind (always ``ascii`` here).
-        n_lines: header line count including the ``DATA`` line (body rows start after it).
-    """
-
-    fields: tuple[str, ...]
-    types: tuple[str, ...]
-    points: int
-    width: int
-    height: int
-    data: str
-    n_lines: int
-
-
-_PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
-             "POINTS", "DATA")
 _REQUIRED_FIELDS = ("x", "y", "z", "index")
 
 
 def parse_pcd_header(lines, source: str = "<text>") -> PcdHeader:
-    """Parse PCD header lines up to and including ``DATA``.
-
-    Args:
-        lines: an iterable of header lines (more lines may follow; reading stops at ``DATA``).
-        source: name used in errors.
+    """Parse the header of a Cornell cloud (:func:`toolkit.pcd.parse_pcd_header`, the one PCD
+    reader) and check what a Cornell cloud needs.
 
     Raises:
         InputFileError: no ``DATA`` line, ``DATA`` other than ``ascii``, an unknown keyword, a
             ``FIELDS`` line without ``x y z index``, ``COUNT`` other than 1, a bad number, or
             ``TYPE`` of the wrong length.
     """
-    kv: dict[str, list[str]] = {}
-    n = 0
-    for n, raw in enumerate(lines, start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        key, *vals = line.split()
-        key = key.upper()
-        if key not in _PCD_KEYS:
-            raise InputFileError(source, f"bad PCD header: unknown keyword {key!r}", line=n)
-        kv[key] = vals
-        if key == "DATA":
-            break
-    else:
-        raise InputFileError(source, "bad PCD header: no DATA line")
-    data = (kv["DATA"] or [""])[0].lower()
-    if data != "ascii":
-        raise InputFileError(source, f"unsupported PCD DATA {data or '(empty)'!r}: only ascii is read", line=n)
-    fields = tuple(f.lower() for f in kv.get("FIELDS", []))
-    missing = [f for f in _REQUIRED_FIELDS if f not in fields]
-    if missing:
-        raise InputFileError(source, f"bad PCD header: FIELDS lacks {' '.join(missing)} (got {' '.join(fields) or 'none'})")
-    types = tuple(t.upper() for t in kv.get("TYPE", ["F"] * len(fields)))
-    if len(types) != len(fields):
-        raise InputFileError(source, f"bad PCD header: {len(types)} TYPE entries for {len(fields)} FIELDS")
-    counts = kv.get("COUNT", ["1"] * len(fields))
-    if any(c != "1" for c in counts) or len(counts) != len(fields):
-        raise InputFileError(source, f"bad PCD header: only COUNT 1 per field is supported, got {' '.join(counts)}")
-    try:
-        ints = {k: int(kv[k][0]) for k in ("WIDTH", "HEIGHT", "POINTS") if kv.get(k)}
-    except ValueError:
-        raise InputFileError(source, "bad PCD header: WIDTH/HEIGHT/POINTS must be integers") from None
-    if "POINTS" in ints:
-        points = ints["POINTS"]
-    elif "WIDTH" in ints:
-        points = ints["WIDTH"] * ints.get("HEIGHT", 1)
-    else:
-        raise InputFileError(source, "bad PCD header: neither POINTS nor WIDTH given")
-    if points < 0:
-        raise InputFileError(source, f"bad PCD header: negative POINTS {points}")
-    return PcdHeader(fields=fields, types=types, points=points, width=ints.get("WIDTH", points),
-                     height=ints.get("HEIGHT", 1), data=data, n_lines=n)
-
-
-def _decode_rgb(col: np.ndarray, pcd_type: str) -> np.ndarray:
-    """PCD ``rgb`` column ``(N,)`` float64 -> ``(N, 3)`` uint8.
-
-    ``TYPE U``/``I``: the value is the packed integer ``0xRRGGBB``. ``TYPE F`` (PCL's packed
-    float): the float32 bit pattern, read as uint32, is ``0x00RRGGBB``. Some writers print the
-    integer value as a float instead (``4.2108e+06``); a float ``>= 1`` with no fraction cannot
-    be a packed pattern without alpha (those are below 1.2e-38), so it is read as the integer.
-    NaN (a packed pattern with alpha 0xFF, lost in text) reads as black.
-    """
-    col = np.nan_to_num(col, nan=0.0, posinf=0.0, neginf=0.0)
-    as_int = np.mod(np.floor(np.abs(col)), 2.0**32).astype(np.uint32)
-    if pcd_type == "F":
-        bits = col.astype(np.float32).view(np.uint32)
-        integral = (np.abs(col) >= 1.0) & (col == np.floor(col))
-        packed = np.where(integral, as_int, bits)
-    else:
-        packed = as_int
-    return np.stack([(packed >> 16) & 0xFF, (packed >> 8) & 0xFF, packed & 0xFF], axis=1).astype(np.uint8)
-
-
-def _find_bad_row(body_lines: list[str], n_fields: int, first_lineno: int, source: str) -> InputFileError:
-    """The error for the first body line that is not ``n_fields`` numbers (slow path)."""
-    for k, raw in enumerate(body_lines):
-        toks = raw.split()
-        if not toks:
-            continue
-        if len(toks) != n_fields:
-            return InputFileError(source, f"expected {n_fields} values per point, got {len(toks)}",
-                                  line=first_lineno + k)
-        for t in toks:
-            if _float_or_none(t) is None:
-                return InputFileError(source, f"not a number: {t!r}", line=first_lineno + k)
-    return InputFileError(source, "point data could not be parsed")
+    header = pcd.parse_pcd_header(lines, source, required=_REQUIRED_FIELDS, data_kinds=("ascii",))
+    if any(c != 1 for c in header.counts):
+        raise InputFileError(source, "bad PCD header: only COUNT 1 per field is supported, got "
+                                     f"{' '.join(str(c) for c in header.counts)}")
+    return header
 
 
 def parse_pcd_ascii(text: str | bytes, source: str = "<text>") -> CornellCloud:
     """Parse a PCD v0.7 ASCII Cornell cloud (fields ``x y z rgb index``, any column order).
 
-    Rows with a NaN (or infinite) coordinate are dropped. Parsing is vectorised (one
-    ``np.fromstring`` over the body): about 0.2 s for 300k points on one core.
+    Rows with a NaN (or infinite) coordinate are dropped. Parsing is vectorised
+    (:func:`toolkit.pcd.parse_pcd_body`): about 0.2 s for 300k points on one core.
 
     Args:
-        text: the file's content (``bytes`` are decoded as Latin-1).
+        text: the file's content (``str`` is encoded as Latin-1).
         source: name used in errors.
 
     Returns:
@@ -428,42 +331,17 @@ def parse_pcd_ascii(text: str | bytes, source: str = "<text>") -> CornellCloud:
         InputFileError: a bad header (see :func:`parse_pcd_header`), a truncated file (fewer
             values than ``POINTS`` rows), extra rows, or a row that does not parse (with its line).
     """
-    if isinstance(text, (bytes, bytearray, memoryview)):
-        text = bytes(text).decode("latin-1")
-    # Split off the header without touching the (large) body.
-    pos = 0
-    header_lines: list[str] = []
-    while True:
-        nl = text.find("\n", pos)
-        line = text[pos:] if nl < 0 else text[pos:nl]
-        header_lines.append(line)
-        pos = len(text) if nl < 0 else nl + 1
-        if line.strip().upper().startswith("DATA") or nl < 0 or len(header_lines) > 64:
-            break
-    header = parse_pcd_header(header_lines, source)
-    body = text[pos:]
-    nf = len(header.fields)
-    try:
-        flat = np.fromstring(body, dtype=np.float64, sep=" ") if body.strip() else np.zeros(0)
-    except ValueError:
-        raise _find_bad_row(body.splitlines(), nf, header.n_lines + 1, source) from None
-    expected = header.points * nf
-    if flat.size != expected:
-        n_rows_body = sum(1 for ln in body.splitlines() if ln.strip())
-        if flat.size % nf:
-            raise _find_bad_row(body.splitlines(), nf, header.n_lines + 1, source)
-        if flat.size < expected:
-            raise InputFileError(source, f"truncated: POINTS {header.points} but {n_rows_body} point rows")
-        raise InputFileError(source, f"POINTS {header.points} but {n_rows_body} point rows (extra data)")
-    rows = flat.reshape(-1, nf)
-    col = {name: rows[:, k] for k, name in enumerate(header.fields)}
+    raw = text.encode("latin-1") if isinstance(text, str) else bytes(text)
+    lines, pos = pcd.split_header(raw)
+    header = parse_pcd_header(lines, source)
+    col = pcd.parse_pcd_body(raw[pos:], header, source)
     xyz = np.column_stack([col["x"], col["y"], col["z"]])
     keep = np.isfinite(xyz).all(axis=1)
     idx_f = col["index"][keep]
     if idx_f.size and (np.isnan(idx_f).any() or (idx_f != np.floor(idx_f)).any()):
         raise InputFileError(source, "index values must be integers")
     if "rgb" in col:
-        rgb = _decode_rgb(col["rgb"][keep], header.types[header.fields.index("rgb")])
+        rgb = pcd.decode_rgb(col["rgb"][keep], header.types[header.fields.index("rgb")])
     else:
         rgb = np.zeros((int(keep.sum()), 3), np.uint8)
     return CornellCloud(points_mm=xyz[keep].astype(np.float32), rgb=rgb, index=idx_f.astype(np.int64))
@@ -477,10 +355,10 @@ def read_pcd_header(path: str | os.PathLike, max_bytes: int = 4096) -> PcdHeader
     """
     try:
         with open(path, "rb") as fh:
-            head = fh.read(max_bytes).decode("latin-1")
+            head = fh.read(max_bytes)
     except OSError as exc:
         raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from None
-    return parse_pcd_header(head.splitlines(), str(path))
+    return parse_pcd_header(pcd.split_header(head)[0], str(path))
 
 
 def read_cornell_cloud(path: str | os.PathLike) -> CornellCloud:
