@@ -95,9 +95,9 @@ def test_a_cluster_filling_the_cloud_is_reported_not_planned():
 
 
 def test_no_plane_large_cloud_is_reported_and_a_segmented_object_plans():
-    big_ball, _ = _view([c3.primitive_mesh("sphere", (0.45,), center=(0.0, 0.0, -0.4))],
-                        distance_m=1.2)  # 0.9 m across, no plane
-    seg = pc.segment_scene(big_ball)
+    crate, _ = _view([c3.primitive_mesh("box", (0.7, 0.7, 0.5), yaw_deg=45)], elevation_deg=35,
+                     distance_m=1.6)  # a crate (no table): three faces, 1 m across
+    seg = pc.segment_scene(crate)
     assert seg.plane is None and seg.clusters == [] and "not one object" in seg.reason
     assert seg.warnings
     # a lone box, no table: one segmented object, planned by both planners
@@ -230,3 +230,19 @@ def test_bad_calibration_files(tmp_path):
             cc.load_calibration(bad)
     with pytest.raises(InputFileError):
         cc.load_calibration(tmp_path / "missing.json")
+
+
+def test_a_plane_seen_through_is_not_a_support():
+    """An opaque support hides what lies behind it: points far behind a plane on lines of sight
+    through its footprint mean it is a slice of something (here: a glass sheet), not a table."""
+    rng = np.random.default_rng(0)
+    sheet = np.column_stack([rng.uniform(-0.3, 0.3, (10000, 2)), np.full(10000, 1.0)])
+    above = np.column_stack([rng.uniform(-0.05, 0.05, (3000, 2)), rng.uniform(0.85, 0.95, 3000)])
+    behind = np.column_stack([rng.uniform(-0.3, 0.3, (1000, 2)) * 1.4, np.full(1000, 1.4)])
+    cfg = pc.SegmentConfig()
+    plane = np.array([0.0, 0.0, -1.0, 1.0])  # z = 1, normal towards the camera at the origin
+    inl = np.arange(10000)
+    clear = pc.judge_support(np.vstack([sheet, above]), plane, inl, cfg)
+    assert clear["ok"] and clear["n_seen_through"] == 0
+    seen = pc.judge_support(np.vstack([sheet, above, behind]), plane, inl, cfg)
+    assert not seen["ok"] and "seen through" in seen["reason"] and seen["n_seen_through"] > 900

@@ -62,6 +62,7 @@ __all__ = [
 # a cloud whose coordinates exceed this many "metres" is taken to be in mm
 MM_GUESS_ABS_M = 50.0
 MAX_PLANE_EVAL_POINTS = 6_000  # RANSAC plane hypotheses are scored on at most this many points
+MAX_PLANE_REFINE_POINTS = 50_000  # and refined by least squares on at most this many
 
 
 # --------------------------------------------------------------------------------------------
@@ -321,16 +322,19 @@ def fit_plane_ransac(points_m: np.ndarray, threshold_m: float, iterations: int =
         return None
     best = int(np.argmax(_count_inliers(ev, normals, offsets, threshold_m)))
     plane = np.r_[normals[best], offsets[best]]
-    inliers = np.flatnonzero(np.abs(plane_distances(p, plane)) <= threshold_m)
-    if len(inliers) < 3:
+    # least squares on the inliers (of a seeded subset of at most MAX_PLANE_REFINE_POINTS) in
+    # shrinking bands: a wide band's slab of a plane is tilted by whatever stands within it
+    # (objects' bottoms), a narrow one around a refined plane is not
+    ref = p if len(p) <= MAX_PLANE_REFINE_POINTS else \
+        p[np.sort(rng.choice(len(p), MAX_PLANE_REFINE_POINTS, replace=False))]
+    n_inl = int(np.count_nonzero(np.abs(plane_distances(ref, plane)) <= threshold_m))
+    if n_inl < 3:
         return None
-    # least squares on the inliers in shrinking bands: a wide band's slab of a plane is tilted
-    # by whatever stands within it (objects' bottoms), a narrow one around a refined plane is not
     for band in (threshold_m, threshold_m / 2.0, threshold_m / 4.0):
-        sel = np.flatnonzero(np.abs(plane_distances(p, plane)) <= band)
-        if len(sel) < max(3, len(inliers) // 4):
+        sel = np.flatnonzero(np.abs(plane_distances(ref, plane)) <= band)
+        if len(sel) < max(3, n_inl // 4):
             break
-        plane = refine_plane_lsq(p[sel])
+        plane = refine_plane_lsq(ref[sel])
     inliers = np.flatnonzero(np.abs(plane_distances(p, plane)) <= threshold_m)
     return plane, inliers
 
@@ -761,8 +765,19 @@ def support_candidates(points_m: np.ndarray, cfg: SegmentConfig, viewpoint_m
     return out
 
 
+def _through_plane(points_m: np.ndarray, plane: np.ndarray, viewpoint_m) -> np.ndarray:
+    """``(N, 3)`` where the lines of sight from ``viewpoint_m`` to the points cross ``plane``
+    (NaN for lines parallel to it)."""
+    v = np.asarray(viewpoint_m, dtype=np.float64)
+    dirs = points_m - v
+    den = dirs @ plane[:3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -(float(v @ plane[:3]) + plane[3]) / den
+    return v + np.where(np.abs(den) > 1e-12, t, np.nan)[:, None] * dirs
+
+
 def judge_support(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
-                  cfg: SegmentConfig) -> dict:
+                  cfg: SegmentConfig, viewpoint_m=(0.0, 0.0, 0.0)) -> dict:
     """Whether a plane supports the rest of the cloud, and how well.
 
     Tests (on the points that are not inliers, heights measured along the plane's normal):
@@ -771,6 +786,8 @@ def judge_support(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
     * the rest is not behind it: inside the plane's own footprint (filled occupied cells),
       fewer points lie below it than above it. A box face has the box behind it; a table has
       the floor and walls beyond its edge below it, but outside its footprint;
+    * it is opaque: at most 5 % as many points as it holds lie far (3 thresholds, at least
+      3 cm) below it on lines of sight crossing its footprint (a plane slicing a ball is not);
     * in ``auto`` mode, its footprint is ``table_area_ratio`` times that of the points above;
     * score: the points above it that form compact groups (:func:`_compact_support_points`).
 
@@ -792,6 +809,13 @@ def judge_support(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
     rep["n_below"] = n_below
     if n_below > len(above):
         return {**rep, "ok": False, "reason": "the rest lies behind it (a face of an object)", "score": 0}
+    # a support is opaque: nothing far behind it can be seen through its footprint
+    deep = r[d < -max(3.0 * cfg.plane_threshold_m, 0.03)]
+    n_through = int(np.count_nonzero(fp.contains(_through_plane(deep, plane, viewpoint_m)))) if len(deep) else 0
+    rep["n_seen_through"] = n_through
+    if n_through > 0.05 * len(inliers):
+        return {**rep, "ok": False, "reason": "points are seen through it (not opaque: a slice of an object)",
+                "score": 0}
     if cfg.table == "auto":
         ratio = fp.area_m2 / max(plane_footprint(above, plane, cfg.footprint_cell_m).area_m2, 1e-12)
         rep["footprint_ratio"] = round(ratio, 3)
@@ -936,14 +960,14 @@ def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
         best = None
         info["candidates"] = []
         cands = support_candidates(q, cfg, viewpoint_m)
-        reps = [judge_support(q, cand, inl, cfg) for cand, inl in cands]
+        reps = [judge_support(q, cand, inl, cfg, viewpoint_m) for cand, inl in cands]
         for (cand, inl), rep in zip(cands, reps):
             info["candidates"].append({"plane": [round(float(v), 5) for v in cand], **rep})
             if rep["ok"] and (best is None or (rep["score"], len(inl)) > (best[2]["score"], len(best[1]))):
                 best = (cand, inl, rep)
-        if best is None:  # an empty table: a wide plane with nothing on it (not a face)
+        if best is None:  # an empty table: a wide plane holding most of the scene, bare
             best = next(((c, i, r) for (c, i), r in zip(cands, reps)
-                         if r["reason"] == "nothing stands on it"
+                         if r["reason"] == "nothing stands on it" and len(i) >= 0.5 * len(q)
                          and extent_m(q[i]) > cfg.max_object_extent_m), None)
         if best is not None:
             plane = best[0]

@@ -10,6 +10,9 @@ Rows:
   primitive found (milk carton = box, spray can = cylinder, mug = cylinder with its handle as a
   protrusion), every grasp within the gripper's limits, and the largest distance of a contact to
   the cloud.
+* ``scene/<planner>/<file>``: a whole Kinect frame (floor, laptop, box, furniture behind): the
+  support plane found, the laptop and the box separate objects, their grasps or reasons, and
+  the time of one ``plan_cloud_file`` (read + segmentation + planning), target 10 s.
 
 Times are medians over ``--repeat`` runs (default 7; 2 with ``--quick``) after one warm-up run.
 """
@@ -120,6 +123,49 @@ def real_rows(repeat: int) -> list[dict]:
     return rows
 
 
+# real scenes with a support plane and a background beyond it: objects expected by centroid
+# (camera frame, m; +-5 cm), from PROVENANCE.md's description of the frame
+SCENES = {"pcl/floor_laptop_box.pcd": {"laptop": (-0.10, 0.82), "box": (0.19, 0.90)}}
+
+
+def scene_rows(repeat: int) -> list[dict]:
+    """``scene/<planner>/<file>``: plane found, each expected object its own cluster, its grasps
+    (count, contacts' largest distance to the cloud, or the planner's reason) and the run time
+    of ``plan_cloud_file`` (target 10 s)."""
+    root = _shared_pointclouds()
+    if root is None:
+        return [{"name": "scene", "ok": True, "note": "shared pointclouds not found; skipped"}]
+    rows = []
+    for rel, expected in SCENES.items():
+        path = root / rel
+        if not path.is_file():
+            continue
+        cloud = pc.read_cloud(path).points_m
+        for planner in (PrimitivesPlanner(), CuttingPlanePlanner()):
+            cfg = planner.Config()
+            res = planner.plan_cloud_file(path, cfg)
+            row = {"name": f"scene/{planner.name}/{rel}", "n_points": len(cloud),
+                   "plane": res["table_plane"] is not None, "n_objects": len(res["objects"]),
+                   "median_ms": _median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
+                                           max(1, repeat // 3)), "target": "<= 10000 ms"}
+            ok = row["plane"] and row["median_ms"] <= 10000
+            for name, (x, z) in expected.items():
+                hits = [o for o in res["objects"] if abs(o["centroid"][0] - x) < 0.05
+                        and abs(o["centroid"][2] - z) < 0.05]
+                ok = ok and len(hits) == 1
+                if not hits:
+                    row[name] = "not found"
+                    continue
+                g = hits[0]["grasps"]
+                dist = max((float(pc.nearest_distances(np.array(x["contacts"]), cloud).max())
+                            for x in g), default=float("nan"))
+                row[name] = (f"{len(g)} grasps, contacts <= {1000 * dist:.3f} mm from the cloud" if g
+                             else hits[0].get("reason", "no grasp"))
+            row["ok"] = bool(ok)
+            rows.append(row)
+    return rows
+
+
 def run(args) -> list[dict]:
     quick = bool(getattr(args, "quick", False))
     repeat = getattr(args, "repeat", None) or (2 if quick else 7)
@@ -149,4 +195,5 @@ def run(args) -> list[dict]:
                 row["primitive"] = res.info["primitive"]
             rows.append(row)
     rows += real_rows(repeat)
+    rows += scene_rows(repeat)
     return rows
