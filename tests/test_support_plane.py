@@ -246,3 +246,36 @@ def test_a_plane_seen_through_is_not_a_support():
     assert clear["ok"] and clear["n_seen_through"] == 0
     seen = pc.judge_support(np.vstack([sheet, above, behind]), plane, inl, cfg)
     assert not seen["ok"] and "seen through" in seen["reason"] and seen["n_seen_through"] > 900
+
+
+def test_cli_calibrate_info_and_planners_use_the_file(tmp_path, capsys):
+    """``grasptk calibrate ROOT`` writes ROOT/cornell_camera.json; ``info`` reports it; the
+    point-cloud planners back-project d.tiff with it."""
+    import cv2
+    import tifffile
+
+    from toolkit.cli import main
+    from toolkit.cornell import CornellDataset
+    from toolkit.cornell import camera as cc
+
+    folder = tmp_path / "root" / "01"
+    folder.mkdir(parents=True)
+    origin = (0.05, 0.30, 0.10)
+    rng = _rendered_range_scene(600.0, origin).astype(np.float32)
+    for num in (100, 101):
+        tifffile.imwrite(folder / f"pcd{num:04d}d.tiff", np.nan_to_num(rng, nan=0.0))
+        cv2.imwrite(str(folder / f"pcd{num:04d}r.png"), np.full((480, 640, 3), 200, np.uint8))
+        (folder / f"pcd{num:04d}cpos.txt").write_text("300 240\n340 240\n340 250\n300 250\n")
+    root = tmp_path / "root"
+    assert main(["calibrate", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "table RMS flatness" in out and (root / cc.CALIBRATION_FILE).is_file()
+    cam = cc.load_calibration(root / cc.CALIBRATION_FILE)
+    np.testing.assert_allclose(cam.range_origin_m, origin, atol=0.01)
+    assert main(["info", str(root), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["camera"]["source"] == str(root / cc.CALIBRATION_FILE)
+    assert info["camera"]["rms_after_m"] < 0.001
+    res = CuttingPlanePlanner().plan_scene(CornellDataset(root).scene("pcd0100"))
+    assert res.info["intrinsics"] == f"calibration:{root / cc.CALIBRATION_FILE}"
+    assert res.info["n_objects"] == 1  # the box on the flat table
