@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,6 @@ __all__ = ["CornellCamera", "NOMINAL", "CALIBRATION_FILE", "FORMAT", "range_to_c
            "ranges_from_points", "table_flatness", "estimate_calibration", "save_calibration",
            "load_calibration", "camera_for"]
 
-IMAGE_W, IMAGE_H = 640, 480
 CALIBRATION_FILE = "cornell_camera.json"
 FORMAT = "grasptk-cornell-camera/1"
 
@@ -231,8 +230,11 @@ def estimate_calibration(ranges: list[np.ndarray], start: CornellCamera = NOMINA
         for k in used:
             px = sel[k]
             p = _points_on_rays(rays[px], ranges[k].reshape(-1)[px], cam.range_origin_m)
-            res = _plane_residuals(np.nan_to_num(p, nan=0.0))
-            out.append(np.where(np.isfinite(p[:, 0]), res, 0.05))
+            ok = np.isfinite(p[:, 0])  # a range the origin cannot reach: a fixed 5 cm residual
+            res = np.full(len(p), 0.05)
+            if np.count_nonzero(ok) >= 3:
+                res[ok] = _plane_residuals(p[ok])
+            out.append(res)
         return np.concatenate(out)
 
     # the free parameters: the range origin, then the focal length, then k1
@@ -352,9 +354,3 @@ def camera_for(root: str | os.PathLike | None, choice: str = "auto") -> CornellC
         return load_calibration(Path(root) / CALIBRATION_FILE)
     return NOMINAL
 
-
-def as_dict(camera: CornellCamera) -> dict:
-    """A JSON-able summary (``grasptk info``)."""
-    d = asdict(camera)
-    d["range_origin_m"] = [round(float(v), 5) for v in camera.range_origin_m]
-    return d
