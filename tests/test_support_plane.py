@@ -279,3 +279,17 @@ def test_cli_calibrate_info_and_planners_use_the_file(tmp_path, capsys):
     res = CuttingPlanePlanner().plan_scene(CornellDataset(root).scene("pcd0100"))
     assert res.info["intrinsics"] == f"calibration:{root / cc.CALIBRATION_FILE}"
     assert res.info["n_objects"] == 1  # the box on the flat table
+
+
+def test_touching_objects_are_split_where_the_cloud_allows():
+    """Two boxes 1 cm apart (closer than the 15 mm clustering distance): two objects."""
+    meshes = [c3.primitive_mesh("table", (1.2, 1.2, 0.02)),
+              c3.primitive_mesh("box", (0.06, 0.08, 0.12), center=(-0.035, 0.0, 0.0)),
+              c3.primitive_mesh("box", (0.06, 0.08, 0.09), center=(0.035, 0.0, 0.0))]
+    points, _ = _view(meshes, distance_m=0.6)
+    seg = pc.segment_scene(points)
+    assert len(seg.clusters) == 2
+    heights = sorted(float(pc.plane_distances(points[c], seg.plane).max()) for c in seg.clusters)
+    assert heights == pytest.approx([0.09, 0.12], abs=0.01)
+    merged = pc.segment_scene(points, pc.SegmentConfig(split_tolerance_factor=0.0))
+    assert len(merged.clusters) == 1  # what the 15 mm clustering alone gives

@@ -534,6 +534,8 @@ class SegmentConfig:
         min_height_m, max_height_m: kept points lie this far above the plane.
         cluster_tolerance_m: Euclidean clustering distance.
         cluster_voxel_m: clustering runs on voxel centroids of this size.
+        split_tolerance_factor, split_min_share: objects touching each other are split where
+            the cloud allows (:func:`split_touching`; factor 0 = off).
         min_cluster_points, max_cluster_points: cluster size limits (tiny clusters dropped).
         outlier_radius_m, outlier_min_neighbors: radius outlier removal per cluster
             (``min_neighbors = 0`` disables it).
@@ -571,6 +573,8 @@ class SegmentConfig:
     max_height_m: float = 0.6
     cluster_tolerance_m: float = 0.015
     cluster_voxel_m: float = 0.004
+    split_tolerance_factor: float = 0.5
+    split_min_share: float = 0.25
     min_cluster_points: int = 50
     max_cluster_points: int = 2_000_000
     outlier_radius_m: float = 0.01
@@ -907,9 +911,41 @@ def _object_clusters(q: np.ndarray, keep: np.ndarray, cfg: SegmentConfig) -> lis
         idx = keep[c]
         inl = remove_radius_outliers(q[idx], cfg.outlier_radius_m, cfg.outlier_min_neighbors)
         if len(inl) >= cfg.min_cluster_points:
-            out.append(idx[inl])
+            out += [idx[inl][part] for part in split_touching(q[idx[inl]], cfg)]
     out.sort(key=len, reverse=True)
     return out
+
+
+def split_touching(points_m: np.ndarray, cfg: SegmentConfig) -> list[np.ndarray]:
+    """One cluster's objects: split when it falls apart at a finer clustering distance.
+
+    Objects standing closer than ``cluster_tolerance_m`` form one cluster; re-clustered at
+    ``split_tolerance_factor`` times that distance, the cluster is split when at least two
+    parts hold ``split_min_share`` of its points each (a small piece, a handle's shadowed end,
+    joins the nearest part; a cluster without such parts stays one object).
+
+    Returns:
+        Index arrays into ``points_m`` (one covering all of it when not split).
+    """
+    from scipy.spatial import cKDTree
+
+    whole = [np.arange(len(points_m))]
+    if cfg.split_tolerance_factor <= 0 or len(points_m) < 2 * cfg.min_cluster_points:
+        return whole
+    tol = cfg.cluster_tolerance_m * cfg.split_tolerance_factor
+    parts = cluster_points(points_m, tol, 1, min(cfg.cluster_voxel_m, tol / 3.0))
+    big = [p for p in parts if len(p) >= max(cfg.split_min_share * len(points_m), cfg.min_cluster_points)]
+    if len(big) < 2:
+        return whole
+    label = np.full(len(points_m), -1, np.int64)
+    for k, p in enumerate(big):
+        label[p] = k
+    rest = np.flatnonzero(label < 0)
+    if len(rest):
+        owners = np.concatenate([np.full(len(p), k) for k, p in enumerate(big)])
+        _, nn = cKDTree(points_m[np.concatenate(big)]).query(points_m[rest])
+        label[rest] = owners[nn]
+    return [np.flatnonzero(label == k) for k in range(len(big))]
 
 
 def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
