@@ -293,3 +293,23 @@ def test_touching_objects_are_split_where_the_cloud_allows():
     assert heights == pytest.approx([0.09, 0.12], abs=0.01)
     merged = pc.segment_scene(points, pc.SegmentConfig(split_tolerance_factor=0.0))
     assert len(merged.clusters) == 1  # what the 15 mm clustering alone gives
+
+
+def test_cli_warns_on_stderr_when_the_scene_is_one_blob(tmp_path, capsys):
+    import open3d as o3d
+
+    from toolkit.cli import main
+
+    meshes = [c3.primitive_mesh("table", (1.2, 1.2, 0.02)),
+              c3.primitive_mesh("box", (0.45, 0.35, 0.30), center=(0.0, 0.05, 0.0))]
+    points, _ = _view(meshes, elevation_deg=50.0, distance_m=0.75)
+    pcd = o3d.geometry.PointCloud()
+    pcd.points = o3d.utility.Vector3dVector(points[np.isfinite(points[:, 0])])
+    path = tmp_path / "blob.pcd"
+    assert o3d.io.write_point_cloud(str(path), pcd, compressed=True)
+    out = tmp_path / "g.json"
+    assert main(["plan", "--planner", "primitives", "--cloud", str(path), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "blob.pcd" in err and "not planned" in err
+    result = json.loads(out.read_text())
+    assert result["objects"] == [] and result["warnings"] and result["seeds"]["segment.seed"] == 0
