@@ -51,7 +51,7 @@ scene_segment:
   max_height_m: 0.6
   cluster_tolerance_m: 0.015
   cluster_voxel_m: 0.004
-  split_tolerance_factor: 0.5
+  split_tolerance_factor: 0.0
   split_min_share: 0.25
   min_cluster_points: 50
   max_cluster_points: 60000

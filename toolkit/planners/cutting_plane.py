@@ -68,9 +68,11 @@ def _default_scene_segment() -> pc.SegmentConfig:
     # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
     # most of it), hence the quadric table; walls behind the table are larger than an object and
     # dropped. min_height_m 5 mm (not 8): Cornell has many flat objects; chosen by object-wise
-    # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm)
+    # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm). A Cornell
+    # scene shows one object: no splitting of touching objects
     return pc.SegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
-                            min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000)
+                            min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000,
+                            split_tolerance_factor=0.0)
 
 
 @dataclass(frozen=True)
