@@ -77,7 +77,7 @@ def main() -> None:
             per_fold.append(acc(best, test))
         everything = [i for f in folds for i in f]
         overall = max(combos, key=lambda c: (acc(c, everything), -combos.index(c)))
-        print(f"{planner}: nested CV {100 * np.mean(per_fold):.1f} % +- {100 * np.std(per_fold):.1f} "
+        print(f"{planner}: nested CV {100 * np.mean(per_fold):.1f} % +- {100 * np.std(per_fold, ddof=1):.1f} "
               f"(folds {[round(100 * a, 1) for a in per_fold]}), choices {choices}")
         print(f"  chosen on all scenes: {overall}, accuracy there {100 * acc(overall, everything):.1f} %")
 

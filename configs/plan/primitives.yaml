@@ -67,7 +67,7 @@ scene_segment:
   ground_cell_m: 0.02
 scene_source: cloud
 scene_camera: auto
-scene_opening_scale: 1.6
+scene_opening_scale: 2.0
 scene_jaw: half_opening
 scene_pick: central
 scene_max_objects: 1

@@ -104,7 +104,8 @@ class CuttingPlaneConfig:
     scene_source: str = "cloud"
     scene_camera: str = "auto"
     # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
-    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws)
+    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
+    # checked on 40 synthetic scenes of seed 2027 (also the best drawing there)
     scene_opening_scale: float = 2.0
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"

@@ -178,8 +178,9 @@ class PrimitivesConfig:
     scene_source: str = "cloud"
     scene_camera: str = "auto"
     # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
-    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws)
-    scene_opening_scale: float = 1.6
+    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
+    # checked on 40 synthetic scenes of seed 2027 (where primitives is insensitive to it)
+    scene_opening_scale: float = 2.0
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
     scene_max_objects: int = 1
