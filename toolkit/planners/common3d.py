@@ -7,8 +7,11 @@
   ``plan_scene`` (Cornell-layout scenes -> ranked :class:`~toolkit.geometry.Grasp2D`), around one
   per-object method ``plan_object`` that each planner implements.
 * Scene clouds for Cornell scenes: the ``.txt`` cloud (mm, each point's pixel ``index``), else the
-  depth image back-projected with ``synth.json``'s intrinsics or the documented Cornell
-  approximation (``datasets/CAMERA.md``).
+  depth image back-projected with ``synth.json``'s intrinsics or the Cornell camera
+  (:mod:`toolkit.cornell.camera`: the root's ``cornell_camera.json`` calibration, else the
+  documented approximation of ``datasets/CAMERA.md``).
+* Per object: its size in the support frame and, when the gripper cannot hold it in any
+  direction, a reason instead of grasps (:func:`object_sizes_m`, :func:`size_reason`).
 * A small ray-cast renderer of primitives on a table (:func:`render_view`), used by the tests and
   ``grasptk bench planners3d`` for partial, camera-facing views with known answers.
 """
