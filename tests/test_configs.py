@@ -4,6 +4,7 @@ everywhere, and an installed wheel finds its configs from any folder."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -139,8 +140,7 @@ def test_missing_config_file_is_exit_2_on_every_command(synth_root, tmp_path, ca
 
 # --- plan and eval --planner: the same config, the same predictions -----------------------------
 
-@pytest.mark.parametrize("planner", ["features", "sbconvnet", pytest.param("primitives", marks=pytest.mark.xfail(
-    reason="primitives is not deterministic yet (issue 16)", strict=False)), "cutting_plane"])
+@pytest.mark.parametrize("planner", ["features", "sbconvnet", "primitives", "cutting_plane", "grconvnet"])
 def test_plan_and_eval_planner_give_identical_predictions(planner, synth_root, tmp_path):
     from toolkit.cornell import CornellDataset
     from toolkit.cornell.splits import make_object_split, save_split
@@ -149,7 +149,16 @@ def test_plan_and_eval_planner_give_identical_predictions(planner, synth_root, t
     split_file = tmp_path / "split.json"
     save_split(split, split_file)
     cfg = tmp_path / "cfg.yaml"
-    cfg.write_text(f"{planner}: {{}}\n")  # sections form: shipped defaults for the planner
+    section = "{}"  # sections form: shipped defaults for the planner
+    if planner == "grconvnet":  # needs a network: the published checkpoint, imported
+        from conftest import shared_data_dir
+
+        ckpt = shared_data_dir() / "weights" / "grconvnet3-cornell-rgbd-ch16" / "epoch_30_iou_0.97"
+        if not ckpt.is_file():
+            pytest.skip(f"published GR-ConvNet weights not found at {ckpt}")
+        assert main(["import", "grconvnet", str(ckpt), "--out", str(tmp_path / "gr")]) == 0
+        section = f"{{source: 'model:{tmp_path / 'gr'}'}}"
+    cfg.write_text(f"{planner}: {section}\n")
     plan_out = tmp_path / "plan.jsonl"
     assert main(["plan", "--planner", planner, "--cornell", str(synth_root), "--split", str(split_file),
                  "--fold", "0", "--config", str(cfg), "--out", str(plan_out)]) == 0
@@ -162,10 +171,13 @@ def test_plan_and_eval_planner_give_identical_predictions(planner, synth_root, t
                              for g in r["grasps"]]
                 for r in map(json.loads, Path(path).read_text().splitlines())}
 
-    assert grasps(plan_out) == grasps(evaluated)
+    planned = grasps(plan_out)
+    assert planned == grasps(evaluated)
+    assert any(planned.values()), "no planner output to compare"
     saved = json.loads((tmp_path / "plan.config.json").read_text())["config"]
     cls = __import__("toolkit.planners", fromlist=["get_planner"]).get_planner(planner).Config
-    assert saved == to_dict(cls())  # the shipped default equals the dataclass default
+    expected = cls() if planner != "grconvnet" else dataclasses.replace(cls(), source=f"model:{tmp_path / 'gr'}")
+    assert saved == to_dict(expected)  # the shipped default equals the dataclass default
 
 
 def test_eval_planner_honours_config_and_rejects_flat_files_for_several(synth_root, tmp_path, capsys):

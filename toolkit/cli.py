@@ -37,6 +37,7 @@ COMMANDS: dict[str, str] = {
     "demo": "demo",
     "compare": "compare",
     "import": "import_model",
+    "calibrate": "calibrate",
 }
 
 

@@ -33,18 +33,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def format_summary(info: dict) -> str:
     sizes = ", ".join(f"{k} ({v})" for k, v in info.get("image_sizes", {}).items()) or "-"
-    cam = info.get("camera")
     lines = [f"layout      {info.get('layout', 'cornell')}",
              f"scenes      {info['scenes']}",
              f"images      {sizes}",
-             "camera      " + (f"fx {cam['fx']:.1f}, fy {cam['fy']:.1f}, cx {cam['cx']:.1f}, cy {cam['cy']:.1f} px"
-                                if cam else "unknown (planners assume Cornell's, datasets/CAMERA.md)"),
              f"positive    {info['positive']} rectangles",
              f"negative    {info['negative']} rectangles",
              f"dropped_nan {info['dropped_nan']} rectangles with NaN (not counted above)",
              f"empty_files {info['empty_files']} label files with no rectangle"]
     missing = {k: v for k, v in info["missing"].items() if v}
     lines.append("missing     " + (", ".join(f"{k}: {v}" for k, v in missing.items()) if missing else "nothing"))
+    cam = info.get("camera")
+    if cam is not None and "range_origin_m" in cam:  # Cornell: the model behind d.tiff
+        lines.append(f"camera      {cam['source']}: fx {cam['fx']:.1f} px, range origin "
+                     f"{cam['range_origin_m']} m" + (f", table RMS {1000 * cam['rms_after_m']:.1f} mm "
+                     f"(nominal {1000 * cam['rms_before_m']:.1f} mm)" if "rms_after_m" in cam else ""))
+    elif cam is not None:  # the dataset's own intrinsics
+        lines.append(f"camera      fx {cam['fx']:.1f}, fy {cam['fy']:.1f}, cx {cam['cx']:.1f}, cy {cam['cy']:.1f} px")
+    else:
+        lines.append("camera      unknown (the planners assume Cornell's, datasets/CAMERA.md)")
     lines.append(f"problems    {len(info['problems'])}")
     lines += [f"  {p['file']}: {p['reason']}" for p in info["problems"]]
     seg = info.get("segmentation")
@@ -91,12 +97,33 @@ def segmentation_summary(ds) -> dict:
             "low_confidence": low, "per_scene": rows}
 
 
+def camera_summary(root, problems: list) -> dict:
+    """The Cornell camera the point-cloud planners will use for ``root`` (its calibration file,
+    else the nominal model); a broken calibration file is listed as a problem."""
+    from toolkit.cornell.camera import NOMINAL, camera_for
+    from toolkit.errors import InputFileError
+
+    try:
+        cam = camera_for(root)
+    except InputFileError as exc:
+        problems.append({"file": exc.path, "reason": exc.reason})
+        cam = NOMINAL
+    out = {"source": cam.source, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy,
+           "range_origin_m": [round(float(v), 4) for v in cam.range_origin_m]}
+    for key in ("rms_before_m", "rms_after_m", "n_scenes"):
+        if key in cam.report:
+            out[key] = cam.report[key]
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     from toolkit.cornell.validate import inspect_dataset
     from toolkit.data import open_dataset
 
     ds = open_dataset(args.root)
     info = inspect_dataset(ds, decode_images=args.decode)
+    if info["camera"] is None and info["layout"] == "cornell":
+        info["camera"] = camera_summary(args.root, info["problems"])  # what the 3D planners use
     if getattr(args, "segment", False):
         info["segmentation"] = segmentation_summary(ds)
     if args.json:

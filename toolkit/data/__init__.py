@@ -34,7 +34,7 @@ import numpy as np
 
 from toolkit.errors import UserError
 
-__all__ = ["ASSUMED_FOCAL_PX_AT_640", "DEPTH_KINDS", "LAYOUTS", "Camera", "Dataset", "Scene", "detect_layout",
+__all__ = ["DEPTH_KINDS", "LAYOUTS", "Camera", "Dataset", "Scene", "detect_layout",
            "id_sort_key", "open_dataset", "register_layout", "scene_camera"]
 
 #: what a depth image's values measure (metres): along the optical axis, from the range origin
@@ -69,16 +69,15 @@ class Camera:
         return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy}
 
 
-#: Cornell's camera as assumed where a dataset gives none (``datasets/CAMERA.md``): the Kinect v1
-#: depth camera's nominal focal length at 640 x 480 px, the principal point at the image centre
-ASSUMED_FOCAL_PX_AT_640 = 580.0
-
-
 def assumed_camera(size_wh: tuple[int, int]) -> Camera:
-    """The assumed camera for an image of ``size_wh``: Cornell's field of view at that size."""
+    """The camera assumed where a dataset gives none: Cornell's nominal camera
+    (:data:`toolkit.cornell.camera.NOMINAL`, 580 px at 640 x 480, ``datasets/CAMERA.md``) with
+    its field of view kept at ``size_wh``."""
+    from toolkit.cornell.camera import NOMINAL
+
     w, h = size_wh
-    f = ASSUMED_FOCAL_PX_AT_640 * w / 640.0
-    return Camera(f, f, w / 2.0, h / 2.0)
+    s = w / (2.0 * NOMINAL.cx)
+    return Camera(NOMINAL.fx * s, NOMINAL.fy * s, w / 2.0, h / 2.0)
 
 
 def scene_camera(scene, size_wh: tuple[int, int] | None = None) -> tuple[Camera, str]:

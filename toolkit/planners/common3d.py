@@ -7,8 +7,11 @@
   ``plan_scene`` (Cornell-layout scenes -> ranked :class:`~toolkit.geometry.Grasp2D`), around one
   per-object method ``plan_object`` that each planner implements.
 * Scene clouds for Cornell scenes: the ``.txt`` cloud (mm, each point's pixel ``index``), else the
-  depth image back-projected with ``synth.json``'s intrinsics or the documented Cornell
-  approximation (``datasets/CAMERA.md``).
+  depth image back-projected with ``synth.json``'s intrinsics or the Cornell camera
+  (:mod:`toolkit.cornell.camera`: the root's ``cornell_camera.json`` calibration, else the
+  documented approximation of ``datasets/CAMERA.md``).
+* Per object: its size in the support frame and, when the gripper cannot hold it in any
+  direction, a reason instead of grasps (:func:`object_sizes_m`, :func:`size_reason`).
 * A small ray-cast renderer of primitives on a table (:func:`render_view`), used by the tests and
   ``grasptk bench planners3d`` for partial, camera-facing views with known answers.
 """
@@ -19,7 +22,7 @@ import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,15 +33,15 @@ from toolkit.errors import InputFileError, UserError
 from toolkit.geometry import Grasp2D, Grasp3D
 from toolkit.planners.base import PlanResult
 
-IMAGE_W, IMAGE_H = 640, 480  # rendering defaults of render_view/render_primitive (test scenes)
+IMAGE_W, IMAGE_H = 640, 480  # Cornell's image size: rendering defaults, the .txt clouds' pixel index
 
 
 def cornell_K() -> np.ndarray:
-    """``(3, 3)`` intrinsics assumed for Cornell's derived depth at 640 x 480 (an approximation:
-    :func:`toolkit.data.assumed_camera`, ``datasets/CAMERA.md``)."""
-    from toolkit.data import assumed_camera
+    """``(3, 3)`` intrinsics of Cornell's nominal camera (:data:`toolkit.cornell.camera.NOMINAL`,
+    the documented approximation of datasets/CAMERA.md)."""
+    from toolkit.cornell.camera import NOMINAL
 
-    return assumed_camera((IMAGE_W, IMAGE_H)).K
+    return NOMINAL.K
 
 
 # --------------------------------------------------------------------------------------------
@@ -149,6 +152,12 @@ def view_score(center_m, approach, viewpoint_m) -> float:
 
 
 def _find_synth_json(scene) -> Path | None:
+    return find_root_file(scene, "synth.json")
+
+
+def find_root_file(scene, name: str) -> Path | None:
+    """A file ``name`` in the scene's root: the dataset root when the scene knows it, else the
+    folder of its files or the folder above (``ROOT/01/pcd0100d.tiff`` -> ``ROOT/name``)."""
     root = getattr(scene, "root", None)
     cands = [Path(root)] if root else []
     files = getattr(scene, "files", None)
@@ -158,8 +167,8 @@ def _find_synth_json(scene) -> Path | None:
             cands += [Path(p).parent, Path(p).parent.parent]
             break
     for c in cands:
-        if (c / "synth.json").is_file():
-            return c / "synth.json"
+        if (c / name).is_file():
+            return c / name
     return None
 
 
@@ -184,8 +193,9 @@ def _k_from_obj(obj) -> np.ndarray | None:
 def scene_intrinsics(scene) -> tuple[np.ndarray, str]:
     """``(K (3, 3), source)``: the scene's own camera (:attr:`toolkit.data.Scene.camera`: a
     synthetic set's or an own-data root's), else ``synth.json`` in the scene's root (per-scene
-    ``K`` if listed, else the root's), else the Cornell approximation of ``datasets/CAMERA.md``
-    scaled to the scene's image size (the same field of view)."""
+    ``K`` if listed, else the root's), else ``(K, "cornell-approximation")`` with Cornell's
+    nominal camera at the scene's image size (:func:`toolkit.data.assumed_camera`; the caller
+    then picks the Cornell camera: :func:`toolkit.cornell.camera.camera_for`)."""
     camera = getattr(scene, "camera", None)
     if camera is not None:
         return camera.K, f"{getattr(scene, 'id', 'scene')} camera"
@@ -237,8 +247,12 @@ class SceneCloud:
     k_source: str = ""
 
 
-def scene_cloud(scene, prefer: str = "cloud") -> SceneCloud | None:
+def scene_cloud(scene, prefer: str = "cloud", camera: str = "auto") -> SceneCloud | None:
     """The scene's cloud: the ``.txt`` cloud (``prefer="cloud"``, when present), else depth.
+
+    Depth is back-projected with ``synth.json``'s intrinsics when the root has them, else with
+    the Cornell camera ``camera`` names (:func:`toolkit.cornell.camera.camera_for`: ``auto`` =
+    the root's ``cornell_camera.json`` calibration when present, else the nominal model).
 
     Returns None when the scene has neither.
     """
@@ -252,8 +266,19 @@ def scene_cloud(scene, prefer: str = "cloud") -> SceneCloud | None:
     if depth is None:
         return None
     h, w = depth.shape
-    kind = getattr(scene, "depth_kind", "range")
-    org = pc.depth_to_cloud(depth, K, depth_is_range=kind != "z").reshape(-1, 3)
+    if synthetic:  # the scene's own camera: back-project by its depth kind
+        kind = getattr(scene, "depth_kind", "range")
+        org = pc.depth_to_cloud(depth, K, depth_is_range=kind != "z").reshape(-1, 3)
+    else:
+        from toolkit.cornell.camera import CALIBRATION_FILE, camera_for, range_to_cloud
+
+        calib = find_root_file(scene, CALIBRATION_FILE)
+        cam = camera_for(None if calib is None else calib.parent, camera)
+        if cam.source == "nominal" and (w, h) != (IMAGE_W, IMAGE_H):  # the same field of view
+            cam = replace(cam, fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]))
+        org = range_to_cloud(depth, cam).reshape(-1, 3)
+        K = cam.K
+        k_src = "cornell-approximation" if cam.source == "nominal" else f"calibration:{cam.source}"
     ok = np.flatnonzero(np.all(np.isfinite(org), axis=1))
     return SceneCloud(org[ok], ok.astype(np.int64), K, "depth", w, k_src)
 
@@ -265,8 +290,8 @@ def _pixel_scale(sc: SceneCloud, i0: int, i1: int, uv: np.ndarray) -> float:
     return d2 / d3 if d3 > 1e-9 else 0.0
 
 
-def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray,
-                  limits: GripperLimits) -> tuple[Grasp2D, list[list[float]]]:
+def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray, limits: GripperLimits,
+                  opening_scale: float = 1.0, jaw: str = "gripper") -> tuple[Grasp2D, list[list[float]]]:
     """Project an object grasp to a Grasp2D through its contacts' pixels.
 
     The contacts are cloud points, so their pixels are exact (``pixel_index``, pixel centres);
@@ -277,17 +302,27 @@ def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray,
         og: the grasp (contact indices refer to the object's points).
         rows: ``(M,)`` rows of ``sc.points_m`` that form the object's points.
         limits: for the jaw size.
+        opening_scale: the rectangle's opening is the contacts' separation times this plus the
+            clearance (the gripper opens wider than the object before closing; Cornell's
+            rectangles are drawn at that pre-grasp opening).
+        jaw: ``"gripper"`` (the jaw size ``limits.jaw_size_m``) or ``"half_opening"`` (half the
+            rectangle's opening, the reference metric's convention for predicted rectangles).
 
     Returns:
         ``(grasp2d, contacts_px [[x, y], [x, y]])``.
     """
+    if jaw not in ("gripper", "half_opening"):
+        raise UserError(f"scene_jaw must be 'gripper' or 'half_opening', got {jaw!r}")
     i0, i1 = int(rows[og.contact_idx[0]]), int(rows[og.contact_idx[1]])
     r, c = np.divmod(sc.pixel_index[[i0, i1]], sc.width)
     uv = np.column_stack([c + 0.5, r + 0.5]).astype(np.float64)
     scale = _pixel_scale(sc, i0, i1, uv)
     sep_m = float(np.linalg.norm(sc.points_m[i1] - sc.points_m[i0]))
-    margin_px = max(og.grasp.width - sep_m, 0.0) * scale
-    g2 = Grasp2D.from_contacts(uv[0], uv[1], height=max(limits.jaw_size_m * scale, 1.0),
+    sep_px = float(np.linalg.norm(uv[1] - uv[0]))
+    margin_px = max(og.grasp.width - sep_m, 0.0) * scale + (opening_scale - 1.0) * sep_px
+    opening_px = sep_px + margin_px
+    height = opening_px / 2.0 if jaw == "half_opening" else limits.jaw_size_m * scale
+    g2 = Grasp2D.from_contacts(uv[0], uv[1], height=max(height, 1.0),
                                margin_px=margin_px, score=og.grasp.score)
     return g2, uv.tolist()
 
@@ -307,6 +342,65 @@ def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[
         return float(np.hypot(c.mean() + 0.5 - centre[0], r.mean() + 0.5 - centre[1]))
 
     return sorted(clusters, key=dist)
+
+
+def planner_seeds(config) -> dict[str, int]:
+    """Every ``seed`` field of a planner config, by dotted path (``{"segment.seed": 0, ...}``):
+    the seeds of every random step, recorded with the output."""
+    out: dict[str, int] = {}
+
+    def walk(obj, prefix):
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                walk(v, f"{prefix}{f.name}.")
+            elif f.name == "seed":
+                out[f"{prefix}{f.name}"] = int(v)
+
+    if dataclasses.is_dataclass(config):
+        walk(config, "")
+    return out
+
+
+def object_sizes_m(points_m: np.ndarray, up) -> dict[str, float]:
+    """An object's size in the support frame: ``{"narrow", "wide", "height"}`` (m).
+
+    ``narrow`` and ``wide`` are the sides of the minimum-area rectangle of the points projected
+    along ``up``, measured as the 1-99 % range along its axes (a few flying pixels do not widen
+    it); ``height`` the 1-99 % range along ``up``.
+    """
+    import cv2
+
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) < 3:
+        return {"narrow": 0.0, "wide": 0.0, "height": 0.0}
+    a, b = pc.plane_basis(unit(up))
+    uv = np.column_stack([p @ a, p @ b])
+    (_, _), (_, _), ang = cv2.minAreaRect(uv.astype(np.float32))
+    t = math.radians(ang)
+    axes = np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+    lo, hi = np.percentile(uv @ axes.T, [1.0, 99.0], axis=0)
+    side = np.sort(hi - lo)
+    h = p @ unit(up)
+    return {"narrow": float(side[0]), "wide": float(side[1]),
+            "height": float(np.percentile(h, 99.0) - np.percentile(h, 1.0))}
+
+
+def size_reason(sizes: dict[str, float], limits: GripperLimits) -> str | None:
+    """Why the gripper cannot hold an object of these sizes in any direction, else None.
+
+    Narrower than the finger tip: every size below ``min_width_m``. Wider than the aperture:
+    the narrow side and the height both above ``max_width_m`` (a grasp closes across the
+    object horizontally or, from the side, vertically).
+    """
+    if max(sizes.values()) < limits.min_width_m:
+        return (f"narrower than the finger tip: {1000 * max(sizes.values()):.0f} mm across at most, "
+                f"tip width {1000 * limits.min_width_m:.0f} mm")
+    widest_needed = min(sizes["narrow"], sizes["height"])
+    if widest_needed > limits.max_width_m:
+        return (f"wider than the gripper's aperture: {1000 * sizes['narrow']:.0f} mm across and "
+                f"{1000 * sizes['height']:.0f} mm high, aperture {1000 * limits.max_width_m:.0f} mm")
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -335,15 +429,22 @@ class CloudPlannerBase:
 
     def _plan_objects(self, points_m, seg: pc.Segmentation, viewpoint_m, config, smooth=False):
         """Plan each cluster: ``[(k, rows, points, ObjectPlan, ms)]``; ``smooth`` applies the
-        optional MLS-like smoothing to each cluster first (contacts are then smoothed points)."""
+        optional MLS-like smoothing to each cluster first (contacts are then smoothed points).
+        An object the gripper cannot hold in any direction (:func:`size_reason`) is not planned
+        and gets the reason."""
         objects = []
         for k, rows in enumerate(seg.clusters):
             obj = pc.smooth_points(points_m[rows]) if smooth else points_m[rows]
             t0 = time.perf_counter()
+            sizes = object_sizes_m(obj, seg.up)
+            why = size_reason(sizes, config.gripper)
             try:
-                plan = self.plan_object(obj, seg.up, viewpoint_m, config, table_plane=seg.plane)
+                plan = ObjectPlan([], {"reason": why}) if why else \
+                    self.plan_object(obj, seg.up, viewpoint_m, config, table_plane=seg.plane)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 plan = ObjectPlan([], {"reason": f"planning failed: {exc}"})
+            plan = ObjectPlan(plan.grasps, {"size_m": {k2: round(v, 4) for k2, v in sizes.items()},
+                                            **plan.info}, plan.timing_ms)
             ranked = sorted(plan.grasps, key=lambda g: -g.grasp.score)[: config.max_grasps]
             objects.append((k, rows, obj, ObjectPlan(ranked, plan.info, plan.timing_ms), _ms(t0)))
         return objects
@@ -368,9 +469,12 @@ class CloudPlannerBase:
         timing["planning"] = _ms(t1)
         out: dict[str, Any] = {"planner": self.name, "objects": objects, "timing_ms": timing,
                                "table_plane": None if seg.plane is None else
-                               [round(float(v), 6) for v in seg.plane]}
+                               [round(float(v), 6) for v in seg.plane],
+                               "seeds": planner_seeds(config), "segmentation": seg.info}
         if seg.reason:
             out["reason"] = seg.reason
+        if seg.warnings:
+            out["warnings"] = list(seg.warnings)
         return out
 
     def plan_cloud_file(self, path, config=None) -> dict:
@@ -392,7 +496,7 @@ class CloudPlannerBase:
         config = config or self.Config()
         t0 = time.perf_counter()
         try:
-            sc = scene_cloud(scene, config.scene_source)
+            sc = scene_cloud(scene, config.scene_source, getattr(config, "scene_camera", "auto"))
         except UserError as exc:
             return PlanResult([], reason=str(exc))
         if sc is None or len(sc.points_m) == 0:
@@ -405,7 +509,9 @@ class CloudPlannerBase:
         seg = pc.segment_scene(sc.points_m, config.scene_segment, viewpoint)
         t_seg = _ms(t1)
         info = {"cloud_source": sc.source, "intrinsics": sc.k_source, "n_points": len(sc.points_m),
-                "n_objects": len(seg.clusters)}
+                "n_objects": len(seg.clusters), "seeds": planner_seeds(config)}
+        if seg.warnings:
+            info["warnings"] = list(seg.warnings)
         if not seg.clusters:
             return PlanResult([], reason=seg.reason, timing_ms={"cloud": t_cloud, "segmentation": t_seg},
                               info=info)
@@ -417,7 +523,8 @@ class CloudPlannerBase:
         objects = self._plan_objects(sc.points_m, seg, viewpoint, config, config.scene_segment.smooth)
         for k, rows, _obj, plan, _dt in objects:
             for og in plan.grasps:
-                g2, uv = project_grasp(sc, og, rows, config.gripper)
+                g2, uv = project_grasp(sc, og, rows, config.gripper, config.scene_opening_scale,
+                                       config.scene_jaw)
                 extra = {"object": k, "width_m": round(og.grasp.width, 5), "contacts_px": uv,
                          "contacts_m": np.round(og.contacts_m, 5).tolist(), **og.extra}
                 if og.grasp.kind:

@@ -133,10 +133,14 @@ class ProtrusionConfig:
 
 def _default_scene_segment() -> pc.SegmentConfig:
     # Cornell scenes: a table is required; its derived depth bends the table a little (the
-    # ranges are measured from the robot frame, not the camera), hence the quadric table; walls
-    # behind the table form huge clusters, dropped by size
+    # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
+    # most of it), hence the quadric table; walls behind the table are larger than an object and
+    # dropped. min_height_m 5 mm (not 8): Cornell has many flat objects; chosen by object-wise
+    # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm). A Cornell
+    # scene shows one object: no splitting of touching objects
     return pc.SegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
-                            min_height_m=0.008, ground_cell_m=0.02, max_cluster_points=60000)
+                            min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000,
+                            split_tolerance_factor=0.0)
 
 
 def _default_gripper() -> GripperLimits:
@@ -153,6 +157,14 @@ class PrimitivesConfig:
         segment: segmentation of ``--cloud`` files (table ``auto``: segmented object clouds work).
         scene_segment: segmentation of Cornell-layout scenes (a table is required).
         scene_source: ``cloud`` (the ``.txt`` cloud when present, else depth) or ``depth``.
+        scene_camera: the Cornell camera behind ``d.tiff`` (:mod:`toolkit.cornell.camera`):
+            ``auto`` (the root's ``cornell_camera.json`` from ``grasptk calibrate``, else the
+            nominal approximation), ``nominal``, or a calibration file.
+        scene_opening_scale, scene_jaw: how a grasp is drawn as a Cornell rectangle
+            (:func:`toolkit.planners.common3d.project_grasp`): the opening is the contacts'
+            separation times ``scene_opening_scale`` plus the clearance; the jaw is the
+            gripper's (``gripper``) or half the opening (``half_opening``, the reference
+            metric's convention).
         scene_max_objects: clusters planned per Cornell scene (largest first).
         gripper: opening limits; ``max_width_m`` is the paper's Omega.
         max_grasps: grasps kept per object.
@@ -164,6 +176,12 @@ class PrimitivesConfig:
     segment: pc.SegmentConfig = field(default_factory=pc.SegmentConfig)
     scene_segment: pc.SegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
+    scene_camera: str = "auto"
+    # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
+    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
+    # checked on 40 synthetic scenes of seed 2027 (where primitives is insensitive to it)
+    scene_opening_scale: float = 2.0
+    scene_jaw: str = "half_opening"
     scene_pick: str = "central"
     scene_max_objects: int = 1
     gripper: GripperLimits = field(default_factory=_default_gripper)
