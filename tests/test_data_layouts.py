@@ -136,6 +136,7 @@ def _labels(dataset: Path) -> dict[str, np.ndarray]:
     return out
 
 
+@pytest.mark.slow
 def test_convert_plan_and_eval_at_1280x960(big_root, synth_root, tmp_path):
     ds = open_dataset(big_root)
     # grasp labels: normalised by the scene's own size, so they map back onto the 2x rectangles
@@ -211,4 +212,5 @@ def test_info_reports_layout_size_camera_and_json_grasps(own_root, big_root, cap
     assert info["camera"]["fx"] > 0 and info["positive"] > 0 and not info["problems"]
     assert main(["info", str(big_root), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["layout"] == "cornell" and info["image_sizes"] == {"1280x960": N_SCENES} and info["camera"] is None
+    assert info["layout"] == "cornell" and info["image_sizes"] == {"1280x960": N_SCENES}
+    assert info["camera"]["source"] == "nominal"  # no intrinsics: Cornell's model is what the 3D planners use
