@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "synth": "synth",
     "convert": "convert",
     "train": "train",
+    "tune": "tune",
     "export": "export",
     "predict": "predict",
     "plan": "plan",

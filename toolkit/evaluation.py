@@ -156,9 +156,13 @@ def object_breakdown(verdicts: dict[str, Any], objects: dict[str, Any] | None) -
 def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: Sequence[int], out_dir: str | Path,
                       protocols: Sequence[str] = ("full",), iou_modes: Sequence[str] = ("exact",),
                       overrides: Sequence[str] = (), workers: int = 1, progress: bool = True,
-                      part: str = "test", top_k: int = 1, metric_overrides: dict | None = None) -> dict[str, Any]:
+                      part: str = "test", top_k: int = 1, metric_overrides: dict | None = None,
+                      executor=None) -> dict[str, Any]:
     """Plan and score ``specs`` on ``folds`` of ``split``; write predictions, metrics.json,
-    summary.md and report.html under ``out_dir``; return the metrics dict."""
+    summary.md and report.html under ``out_dir``; return the metrics dict.
+
+    ``executor`` (a :class:`toolkit.executor.ExecutorSpec`) runs the planning; the default is a
+    local pool of ``workers`` processes."""
     from toolkit.cornell import CornellDataset
     from toolkit.planners.run import plan_scenes, planner_config
 
@@ -195,7 +199,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
                 raise UserError(f"fold {k} part {part!r} of the split is empty")
             t0 = time.perf_counter()
             plans = plan_scenes(spec.planner, root, ids, cfg, workers=workers, progress=progress,
-                                desc=f"{spec.label} fold {k}")
+                                desc=f"{spec.label} fold {k}", executor=executor)
             wall = time.perf_counter() - t0
             lines = [record_line(r.to_record(i)) for i, r in plans.items()]
             pred_path = out / "predictions" / spec.label.replace("/", "__").replace(":", "-") / f"fold{k}.jsonl"

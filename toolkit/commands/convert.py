@@ -1,7 +1,8 @@
 """``grasptk convert edges|objects|grasps|export-cvat|import-cvat``: Cornell scenes -> label datasets.
 
     grasptk convert edges --cornell ROOT --out DIR [--split S --fold k] [--part all]
-        [--workers N] [--overwrite] [--strict] [--overlays] [--format yolo|dota]
+        [--workers N] [--executor local|ray [--address auto|HOST:PORT]]
+        [--overwrite] [--strict] [--overlays] [--format yolo|dota]
         [--config configs/convert/edges.yaml] [--set edges.min_edge_len_px=20]
     grasptk convert export-cvat --dataset DIR --out annotations.xml
     grasptk convert import-cvat --dataset DIR --xml annotations.xml
@@ -17,6 +18,7 @@ import sys
 from pathlib import Path
 
 from toolkit.config import add_config_args, resolve
+from toolkit.executor import add_executor_args, executor_from_args
 
 HELP = "convert Cornell scenes into label datasets (edges, objects, grasps) and review formats"
 
@@ -38,6 +40,7 @@ def _add_convert_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", dest="fmt", default="yolo", choices=["yolo", "dota"],
                    help="dota also writes DOTA labels into DIR/labelTxt/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_args(p)
     add_config_args(p)
 
 
@@ -79,15 +82,20 @@ def run(args: argparse.Namespace) -> int:
         res = import_cvat(args.dataset, args.xml)
         print(f"rewrote labels of {res['images']} images ({res['boxes']} boxes) in {args.dataset}")
         return 0
+    from toolkit.executor import ExecutorStats
     from toolkit.labels.dataset import run_conversion
 
+    stats = ExecutorStats()
     manifest = run_conversion(kind, args.cornell, args.out, _config(args), split=args.split,
                               fold=args.fold, part=args.part, workers=args.workers,
                               overwrite=args.overwrite, strict=args.strict, overlays=args.overlays,
-                              fmt=args.fmt, progress=not args.no_progress and sys.stderr.isatty())
+                              fmt=args.fmt, progress=not args.no_progress and sys.stderr.isatty(),
+                              executor=executor_from_args(args), stats=stats)
     counts = ", ".join(f"{k} {v}" for k, v in manifest["counts"].items() if v)
     print(f"{kind}: {manifest['n_scenes']} scenes ({manifest['n_resumed']} already done) -> {args.out}"
           f"{'; ' + counts if counts else ''}")
+    if args.executor != "local" or stats.n_worker_deaths:
+        print(f"executor: {stats.summary()}")
     n_warn = len(manifest["skipped"]) + len(manifest["warnings"])
     for w in manifest["warnings"]:
         print(f"warning: {w}", file=sys.stderr)

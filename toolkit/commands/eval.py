@@ -31,6 +31,7 @@ from pathlib import Path
 from toolkit import __version__
 from toolkit.config import add_config_args, resolve, to_dict
 from toolkit.errors import UserError
+from toolkit.executor import add_executor_args, executor_from_args
 from toolkit.io import atomic_write_json
 
 HELP = "score predictions (JSON Lines) against Cornell ground truth; writes metrics.json and report.html"
@@ -70,6 +71,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--folds", default="all", help="'all' or one fold index (default all)")
     g.add_argument("--workers", type=int, default=1, help="processes for planning (default 1)")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    add_executor_args(parser)
     add_config_args(parser)
 
 
@@ -117,7 +119,8 @@ def run_planners(args: argparse.Namespace) -> int:
     ious = _modes(args.iou, ("exact", "raster"), "exact")
     metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
                                 overrides=args.overrides, workers=args.workers, progress=args.progress,
-                                part=args.part or "test", top_k=args.top_k or 1)
+                                part=args.part or "test", top_k=args.top_k or 1,
+                                executor=executor_from_args(args))
     from toolkit.commands.bench import format_table
 
     print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")

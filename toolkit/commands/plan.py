@@ -8,6 +8,7 @@ extras beside each grasp; a scene the planner cannot handle gets ``"grasps": []`
                  [--split FILE|image|object|legacy --fold K --part test|val|train|all]
                  [--config F] [--set key=value ...] --out predictions.jsonl
                  [--overlays DIR] [--top-k K] [--workers N]
+                 [--executor local|ray [--address auto|HOST:PORT]]
 
 Without ``--split`` every scene under ROOT is planned. ``--split`` takes a split file written by
 ``grasptk split`` or a split kind (made on the fly with 5 folds, seed 0). ``--source`` and
@@ -33,6 +34,7 @@ import numpy as np
 
 from toolkit.config import add_config_args, resolve, to_dict
 from toolkit.errors import UserError
+from toolkit.executor import add_executor_args, executor_from_args
 from toolkit.io import atomic_write_image, atomic_write_json
 from toolkit.predictions import jsonable, write_predictions
 
@@ -63,6 +65,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="grasps written per scene (default: all the planner ranks)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--limit", type=int, default=None, help="plan only the first N scenes")
+    add_executor_args(parser)
     add_config_args(parser)
 
 
@@ -86,7 +89,7 @@ def resolve_planner_config(cls: type, args: argparse.Namespace):
 
 
 def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: int | None = None,
-                 workers: int = 1) -> list[dict]:
+                 workers: int = 1, executor=None) -> list[dict]:
     """Predictions records (JSON-ready) for ``ids``, in order.
 
     The scene loop is :func:`toolkit.planners.run.plan_scenes` (shared with ``eval`` and the demo):
@@ -95,7 +98,7 @@ def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: in
     from toolkit.planners.run import plan_scenes
 
     results = plan_scenes(planner_name, root, ids, config, workers=workers,
-                          progress=sys.stderr.isatty())
+                          progress=sys.stderr.isatty(), executor=executor)
     return [jsonable(results[i].to_record(i, top_k)) for i in ids]
 
 
@@ -195,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
         ids = ids[: max(0, args.limit)]
     if not ids:
         raise UserError(f"{args.cornell}: no scenes selected")
-    records = plan_records(cls.name, str(args.cornell), ids, cfg, args.top_k, args.workers)
+    records = plan_records(cls.name, str(args.cornell), ids, cfg, args.top_k, args.workers,
+                           executor_from_args(args))
     out = Path(args.out)
     write_predictions(out, [json.dumps(r, allow_nan=False) for r in records])
     atomic_write_json(_config_path(out), {

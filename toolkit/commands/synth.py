@@ -1,4 +1,5 @@
-"""``grasptk synth --out DIR [--scenes N] [--seed S] [--config configs/synth.yaml] [--workers N] [--preview]``."""
+"""``grasptk synth --out DIR [--scenes N] [--seed S] [--config configs/synth.yaml] [--workers N] [--preview]
+[--executor local|ray [--address auto|HOST:PORT]]``."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from dataclasses import dataclass
 
 from toolkit.config import add_config_args, resolve
 from toolkit.errors import UserError
+from toolkit.executor import add_executor_args, executor_from_args
 from toolkit.synth.config import SynthConfig
 
 HELP = "generate a synthetic Cornell-layout dataset with exact truth (masks, edges, corners, grasps)"
@@ -33,6 +35,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="worker processes (default 1; the output does not depend on it)")
     parser.add_argument("--preview", action="store_true", default=None,
                         help="also write OUT/preview.png, a contact sheet with the rectangles drawn")
+    add_executor_args(parser)
     add_config_args(parser)
 
 
@@ -53,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--scenes must be >= 1, got {cfg.scenes}")
     t0 = time.perf_counter()
     root = generate_dataset(cfg.out, n_scenes=cfg.scenes, seed=cfg.seed, config=synth_config(cfg),
-                            workers=cfg.workers, progress=True)
+                            workers=cfg.workers, progress=True,
+                            executor=executor_from_args(args, workers=cfg.workers))
     dt = time.perf_counter() - t0
     print(f"wrote {cfg.scenes} scenes to {root} in {dt:.1f} s (seed {cfg.seed}, {cfg.workers} worker(s))")
     if cfg.preview:

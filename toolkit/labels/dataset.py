@@ -10,13 +10,16 @@ Output layout (``DIR``)::
     manifest.json                         scenes, skipped inputs with reasons, config, version
     .records/pcdXXXX.json                 per-scene results (resume bookkeeping)
 
-Per-scene work is one pure, picklable function, :func:`convert_scene` of a :class:`SceneTask`, so a
-multiprocessing pool runs it here and a Ray/Dask task could run it unchanged elsewhere. Each scene
+Per-scene work is one pure, picklable function, :func:`convert_scene` of a :class:`SceneTask`, run
+by :mod:`toolkit.executor` (a local process pool, or Ray tasks with ``--executor ray``; the same
+files either way). Each scene
 writes its image, label, optional DOTA/overlay files and finally its record, every file
 atomically; a scene counts as finished when its record exists, was made with the same kind and
 configuration, and its label and image files are present. Re-running therefore skips finished
-scenes (``--overwrite`` redoes them). A scene that fails (unreadable image, malformed cpos, no
-object mask) is listed in ``manifest["skipped"]`` with the reason; ``--strict`` stops at the first.
+scenes (``--overwrite`` redoes them), whichever executor wrote them. A scene that fails (unreadable
+image, malformed cpos, no object mask, a task that raised, a worker that died more often than the
+executor retries) is listed in ``manifest["skipped"]`` with the reason; ``--strict`` stops at the
+first. Ctrl-C writes a manifest of what is finished, marked ``"interrupted": true``.
 
 Parts: from a split file (``--split S --fold k``: :func:`toolkit.cornell.splits.load_split`), or a
 seeded image-wise default (``split.val_fraction``/``split.test_fraction``/``split.seed``, 80/10/10);
@@ -365,26 +368,30 @@ def _write_data_yaml(out: Path, names: list[str], parts_used: set[str]) -> None:
     atomic_write_text(out / "data.yaml", yaml.safe_dump(data, sort_keys=False))
 
 
-def _iterate(tasks: list[SceneTask], workers: int, progress: bool, desc: str):
-    """Yield :func:`convert_scene` results in task order, in a pool when ``workers > 1``."""
-    from tqdm import tqdm
+def _convert_item(shared: dict, item: tuple) -> dict:
+    """Executor task: ``item = (scene, part)``, ``shared`` the :class:`SceneTask` fields common to all."""
+    scene, part = item
+    return convert_scene(SceneTask(scene=scene, part=part, **shared))
 
-    if workers <= 1 or len(tasks) <= 1:
-        for t in tqdm(tasks, desc=desc, disable=not progress, unit="scene"):
-            yield convert_scene(t)
-        return
-    import multiprocessing as mp
 
-    ctx = mp.get_context("fork") if hasattr(os, "fork") else mp.get_context()
-    with ctx.Pool(workers) as pool:
-        results = pool.imap(convert_scene, tasks, chunksize=max(1, min(8, len(tasks) // (4 * workers))))
-        yield from tqdm(results, total=len(tasks), desc=desc, disable=not progress, unit="scene")
+def _skipped(item: tuple, reason: str) -> dict:
+    """The result of a scene whose task raised or whose worker died too often."""
+    return {"scene": item[0].id, "status": "skipped", "reason": reason}
+
+
+def _iterate(shared: dict, items: list[tuple], executor, progress: bool, desc: str, stats=None):
+    """Yield :func:`convert_scene` results in scene order on ``executor`` (:mod:`toolkit.executor`)."""
+    from toolkit.executor import map_ordered
+
+    return map_ordered(_convert_item, items, shared=shared, spec=executor, on_error=_skipped,
+                       progress=progress, desc=desc, unit="scene", stats=stats,
+                       start_method="fork" if hasattr(os, "fork") else None)
 
 
 def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config: ConvertConfig | None = None,
                    split: str | None = None, fold: int = 0, part: str = "split", workers: int = 1,
                    overwrite: bool = False, strict: bool = False, overlays: bool = False,
-                   fmt: str = "yolo", progress: bool = False) -> dict:
+                   fmt: str = "yolo", progress: bool = False, executor=None, stats=None) -> dict:
     """Convert a Cornell-layout root into a label dataset (module docstring).
 
     Args:
@@ -393,20 +400,27 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
         out: output folder.
         config: resolved config.
         split, fold, part: see :func:`assign_parts`.
-        workers: worker processes (1 = in this process).
+        workers: worker processes (1 = in this process); ignored when ``executor`` is given.
         overwrite: redo finished scenes.
         strict: raise :class:`UserError` on the first bad scene.
         overlays: draw overlays and a contact sheet.
         fmt: ``yolo`` or ``dota`` (DOTA is written in addition to the YOLO labels).
         progress: show a tqdm bar.
+        executor: a :class:`toolkit.executor.ExecutorSpec` (local pool or Ray); the outputs do
+            not depend on it. A task that raises, or whose worker died more often than the
+            executor retries, is a skipped scene with the reason.
+        stats: a :class:`toolkit.executor.ExecutorStats` to fill (what ran where).
 
     Returns:
         The manifest (also written to ``out/manifest.json``).
 
     Raises:
         UserError: bad arguments, unreadable root, and with ``strict`` any bad scene.
+        KeyboardInterrupt: after writing a manifest of the scenes finished so far, marked
+            ``"interrupted": true``; running the command again resumes.
     """
     from toolkit.cornell import CornellDataset
+    from toolkit.executor import ExecutorSpec
 
     if kind not in KINDS:
         raise UserError(f"unknown conversion {kind!r}; valid: {', '.join(KINDS)}")
@@ -426,15 +440,17 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
     parts, split_warnings = assign_parts(list(ds.ids), split, fold, part, cfg.split)
     warnings += split_warnings
     digest = config_hash(kind, cfg, {"class_map": to_dict(class_map) if class_map else None})
-    tasks = [SceneTask(kind, ds.scene(i), p, str(out), cfg, digest, class_map, overlays, fmt == "dota",
-                       overwrite) for i, p in parts.items()]
+    shared = {"kind": kind, "out": str(out), "config": cfg, "config_hash": digest, "class_map": class_map,
+              "overlays": overlays, "dota": fmt == "dota", "overwrite": overwrite}
+    items = [(ds.scene(i), p) for i, p in parts.items()]
+    executor = executor or ExecutorSpec("local", max(1, int(workers)))
     out.mkdir(parents=True, exist_ok=True)
     previous = read_manifest(out) or {}
     scenes: dict[str, dict] = {}
     skipped: list[dict] = []
     rois: dict[str, list[float] | None] = {}
     resumed = 0
-    results = _iterate(tasks, workers, progress, f"convert {kind}")
+    results = _iterate(shared, items, executor, progress, f"convert {kind}", stats)
     try:
         for res in results:
             if res["status"] == "skipped":
@@ -446,37 +462,17 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
             rec = {k: v for k, v in res["record"].items() if k not in ("config_hash", "roi_xyxy")}
             scenes[res["scene"]] = rec
             rois[res["scene"]] = res["record"].get("roi_xyxy")
+    except KeyboardInterrupt:
+        results.close()  # stops the executor's work first
+        manifest = _manifest(out, kind, cornell_root, split, fold, part, fmt, cfg, class_map, scenes, skipped,
+                             warnings, resumed, previous, overwrite)
+        manifest.update(interrupted=True, n_pending=len(items) - len(scenes) - len(skipped))
+        atomic_write_json(out / "manifest.json", manifest)
+        raise
     finally:
-        close = getattr(results, "close", None)
-        if close:
-            close()
-    names = class_names(kind, class_map)
-    unmapped = sorted({r.get("category") for r in scenes.values() if r.get("unmapped_category")})
-    if unmapped:
-        warnings.append(f"{len(unmapped)} categor(ies) not in the class map, labelled "
-                        f"{class_map.fallback!r}: {', '.join(map(str, unmapped))}")
-    totals = {n: 0 for n in names}
-    for r in scenes.values():
-        for n, c in r["counts"].items():
-            totals[n] = totals.get(n, 0) + c
-    _write_data_yaml(out, names, {r["part"] for r in scenes.values()})
-    manifest = {
-        "source": {"cornell": str(Path(cornell_root).resolve()), "kind": kind,
-                   "split": str(split) if split else
-                   f"default image-wise (val {cfg.split.val_fraction}, test {cfg.split.test_fraction}, "
-                   f"seed {cfg.split.seed})",
-                   "fold": fold, "part": part, "format": fmt},
-        "names": names,
-        "scenes": scenes,
-        "skipped": skipped,
-        "warnings": warnings,
-        "counts": totals,
-        "n_scenes": len(scenes),
-        "n_resumed": resumed,
-        "config": to_dict(cfg),
-        "toolkit_version": __version__,
-        "corrections": previous.get("corrections", []) if not overwrite else [],
-    }
+        results.close()
+    manifest = _manifest(out, kind, cornell_root, split, fold, part, fmt, cfg, class_map, scenes, skipped,
+                         warnings, resumed, previous, overwrite)
     atomic_write_json(out / "manifest.json", manifest)
     if overlays:
         from toolkit.labels.review import contact_sheet
@@ -485,3 +481,37 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
         contact_sheet([out / "overlays" / f"{i}.png" for i in shown], out / "overlays" / "contact_sheet.png",
                       cfg.thumb_px, rois=[rois.get(i) for i in shown])
     return manifest
+
+
+def _manifest(out: Path, kind: str, cornell_root, split, fold: int, part: str, fmt: str, cfg: ConvertConfig,
+              class_map, scenes: dict, skipped: list, warnings: list, resumed: int, previous: dict,
+              overwrite: bool) -> dict:
+    """The manifest of the scenes converted so far (writes data.yaml for their parts)."""
+    out_warnings = list(warnings)
+    names = class_names(kind, class_map)
+    unmapped = sorted({r.get("category") for r in scenes.values() if r.get("unmapped_category")})
+    if unmapped:
+        out_warnings.append(f"{len(unmapped)} categor(ies) not in the class map, labelled "
+                            f"{class_map.fallback!r}: {', '.join(map(str, unmapped))}")
+    totals = {n: 0 for n in names}
+    for r in scenes.values():
+        for n, c in r["counts"].items():
+            totals[n] = totals.get(n, 0) + c
+    _write_data_yaml(out, names, {r["part"] for r in scenes.values()})
+    return {
+        "source": {"cornell": str(Path(cornell_root).resolve()), "kind": kind,
+                   "split": str(split) if split else
+                   f"default image-wise (val {cfg.split.val_fraction}, test {cfg.split.test_fraction}, "
+                   f"seed {cfg.split.seed})",
+                   "fold": fold, "part": part, "format": fmt},
+        "names": names,
+        "scenes": scenes,
+        "skipped": skipped,
+        "warnings": out_warnings,
+        "counts": totals,
+        "n_scenes": len(scenes),
+        "n_resumed": resumed,
+        "config": to_dict(cfg),
+        "toolkit_version": __version__,
+        "corrections": previous.get("corrections", []) if not overwrite else [],
+    }

@@ -11,7 +11,6 @@ import colorsys
 import io
 import json
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -360,9 +359,9 @@ def _init_worker() -> None:
     R.CAST_THREADS = 1
 
 
-def _task(args) -> dict | None:
-    """Worker entry: ``("scene", i)`` writes a scene and returns its record; ``("bg", j)`` a background."""
-    plan, kind, k = args
+def _task(plan: _Plan, args: tuple) -> dict | None:
+    """Executor task: ``("scene", i)`` writes a scene and returns its record; ``("bg", j)`` a background."""
+    kind, k = args
     cfg = plan.cfg
     out = Path(plan.out)
     obj_of, ses_of, _, _ = plan.objects_sessions()
@@ -379,7 +378,7 @@ def _task(args) -> dict | None:
 
 
 def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthConfig | None = None,
-                     workers: int = 1, progress: bool = False) -> Path:
+                     workers: int = 1, progress: bool = False, executor=None) -> Path:
     """Write a synthetic Cornell-layout dataset (see :mod:`toolkit.synth` for the layout).
 
     Args:
@@ -389,8 +388,14 @@ def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthC
         config: settings (defaults when None).
         workers: processes (1 = in this process); the output does not depend on it. Workers are
             spawned (not forked), so a script calling this with ``workers > 1`` needs the usual
-            ``if __name__ == "__main__":`` guard.
+            ``if __name__ == "__main__":`` guard. Ignored when ``executor`` is given.
         progress: show a progress bar (tqdm, on stderr).
+        executor: a :class:`toolkit.executor.ExecutorSpec` (local pool or Ray); the output does
+            not depend on it.
+
+    Raises:
+        UserError: bad sizes, a folder that is not an earlier synth output, or a scene whose
+            task failed (raised, or its worker died more often than the executor retries).
 
     Returns:
         ``out_dir`` as a Path.
@@ -410,19 +415,20 @@ def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthC
     out.mkdir(parents=True, exist_ok=True)
     plan = _Plan(int(seed), int(n_scenes), cfg, str(out))
     obj_of, ses_of, n_obj, n_ses = plan.objects_sessions()
-    tasks = [(plan, "scene", i) for i in range(n_scenes)] + [(plan, "bg", j) for j in range(n_ses)]
-    from tqdm import tqdm
+    tasks = [("scene", i) for i in range(n_scenes)] + [("bg", j) for j in range(n_ses)]
+    from toolkit.executor import ExecutorSpec, map_ordered
 
-    bar = {"total": len(tasks), "disable": not progress, "unit": "task", "desc": "synth"}
-    if workers <= 1:
-        results = [_task(t) for t in tqdm(tasks, **bar)]
-    else:
-        import multiprocessing as mp
+    spec = executor or ExecutorSpec("local", max(1, int(workers)))
+    failed: list[str] = []
 
-        ctx = mp.get_context("spawn")  # no fork of a parent that may hold threads (Open3D, torch)
-        with ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx, initializer=_init_worker) as ex:
-            chunk = max(1, len(tasks) // (4 * int(workers)))
-            results = list(tqdm(ex.map(_task, tasks, chunksize=chunk), **bar))
+    def on_error(task: tuple, reason: str) -> None:
+        failed.append(f"{'scene' if task[0] == 'scene' else 'background'} {task[1]}: {reason}")
+
+    # spawn, not fork: the parent may hold threads (Open3D, torch); workers cast rays single-threaded
+    results = list(map_ordered(_task, tasks, shared=plan, spec=spec, on_error=on_error, progress=progress,
+                               desc="synth", unit="task", start_method="spawn", initializer=_init_worker))
+    if failed:
+        raise UserError(f"synth: {len(failed)} task(s) failed, first {failed[0]}")
     records = [r for r in results if r is not None]
     specs = [sample_object(seed, k, cfg) for k in range(n_obj)]
 
