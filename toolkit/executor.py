@@ -33,7 +33,10 @@ Faults, the same for both executors:
   reason names the exception and where it was raised); the batch goes on.
 * a task whose worker process dies (killed, out of memory, node lost) is run again, up to
   ``max_retries`` times (default :data:`DEFAULT_MAX_RETRIES` = 2, so 3 attempts in all); after that
-  it is reported through ``on_error`` with a reason starting ``worker died``.
+  it is reported through ``on_error`` with a reason starting ``worker died``. Ray names the task
+  whose worker died; a local pool only says that it broke, so the tasks lost with it are run again
+  one at a time: the task that kills its worker keeps dying and spends its retries, a task that
+  was merely in flight with it finishes on its rerun.
 * Ctrl-C (KeyboardInterrupt) cancels what has not started, lets running local tasks finish their
   (atomically written) item, cancels running Ray tasks (they stop at a Python boundary; atomic
   writes leave no partial file), stops a Ray started here, and re-raises so the caller can write
@@ -306,31 +309,39 @@ def _run_local(fn, items, shared, spec: ExecutorSpec, start_method, initializer,
 
     pool = new_pool()
     running: dict = {}
+    suspects: list[int] = []  # lost with a dead pool: run again one at a time, so a death is theirs
     try:
-        while queue or running:
-            while queue and len(running) < window:
-                index = queue.pop()
-                attempts[index] += 1
-                running[pool.submit(_local_task, items[index])] = index
+        while queue or running or suspects:
+            if suspects:
+                if not running:
+                    index = suspects.pop(0)
+                    attempts[index] += 1
+                    running[pool.submit(_local_task, items[index])] = index
+            else:
+                while queue and len(running) < window:
+                    index = queue.pop()
+                    attempts[index] += 1
+                    running[pool.submit(_local_task, items[index])] = index
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            broken = False
+            lost: list[int] = []
             for fut in finished:
                 index = running.pop(fut)
                 try:
                     collect.outcome(index, fut.result())
                 except BrokenProcessPool:
-                    broken = True
-                    _lost(index, attempts, spec, queue, collect, "a worker process ended abruptly")
+                    lost.append(index)
                 except Exception as exc:  # the item or its result could not be sent between processes
                     collect.failed(index, describe_exception(exc))
-            if broken:  # every task still in the dead pool ends: with its result, or lost with it
+            if lost:  # every task still in the dead pool ends: with its result, or lost with it
                 wait(running)
-                for fut, index in sorted(running.items(), key=lambda kv: -kv[1]):
+                for fut, index in running.items():
                     if fut.exception() is None:
                         collect.outcome(index, fut.result())
                     else:
-                        _lost(index, attempts, spec, queue, collect, "a worker process ended abruptly")
+                        lost.append(index)
                 running.clear()
+                for index in sorted(lost):
+                    _lost(index, attempts, spec, suspects, collect, "a worker process ended abruptly")
                 pool.shutdown(wait=True, cancel_futures=True)
                 pool = new_pool()
             yield from collect.ready()
@@ -340,12 +351,12 @@ def _run_local(fn, items, shared, spec: ExecutorSpec, start_method, initializer,
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _lost(index: int, attempts: list[int], spec: ExecutorSpec, queue: list[int], collect: _Collector,
+def _lost(index: int, attempts: list[int], spec: ExecutorSpec, again: list[int], collect: _Collector,
           why: str) -> None:
-    """A task's worker died: queue it again, or report it once its retries are spent."""
+    """A task's worker died: put it on ``again`` (run next), or report it once its retries are spent."""
     collect.stats.n_worker_deaths += 1
     if attempts[index] <= spec.max_retries:
-        queue.append(index)  # popped next: retried before later items
+        again.append(index)
     else:
         collect.failed(index, f"worker died ({why}); tried {attempts[index]} time(s)")
 
