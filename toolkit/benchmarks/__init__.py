@@ -13,4 +13,5 @@ BENCHMARKS: dict[str, str] = {
     "predict": "predict",
     "planners": "planners",
     "planners3d": "planners3d",
+    "executor": "executor",
 }

@@ -12,7 +12,7 @@ from toolkit.benchmarks import BENCHMARKS
 from toolkit.errors import UserError
 from toolkit.io import atomic_write_json
 
-HELP = "time the toolkit's hot paths (metric, synth, labels, predict, planners, planners3d)"
+HELP = "time the toolkit's hot paths (metric, synth, labels, predict, planners, planners3d, executor)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
