@@ -166,3 +166,25 @@ def test_without_ray_the_ray_executor_says_how_to_install(tmp_path):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and 'pip install "grasptk[ray]"' in lines[0], res.stderr
+
+
+def test_tune_space_files_are_checked(tmp_path):
+    from toolkit.tune import best_config, load_space
+
+    shipped = load_space(REPO / "configs" / "tune" / "obb-space.yaml")
+    assert shipped["lr0"] == {"loguniform": [1.0e-4, 2.0e-2]}
+    bad = tmp_path / "space.yaml"
+    for text, match in (("lr: {uniform: [0.1, 0.2]}\n", r"space.yaml: unknown key 'lr'; did you mean .*lr0"),
+                        ("lr0: {gauss: [0.1, 0.2]}\n", "expected one of uniform"),
+                        ("lr0: {uniform: [0.3, 0.2]}\n", "lo < hi"),
+                        ("lr0: {loguniform: [0.0, 0.2]}\n", "0 < lo"),
+                        ("lr0: {uniform: [0.1]}\n", "takes a list of 2")):
+        bad.write_text(text)
+        with pytest.raises(UserError, match=match):
+            load_space(bad)
+    # tuned augmentation keys go under augment: unless the base has them at the top level
+    base = {"task": "obb", "data": "d.yaml", "degrees": 5.0, "augment": {"mosaic": 0.0}}
+    out = best_config(base, {"degrees": 90.0, "scale": 0.3, "lr0": 0.01}, "run-tuned")
+    assert out == {"task": "obb", "data": "d.yaml", "degrees": 90.0, "augment": {"mosaic": 0.0, "scale": 0.3},
+                   "lr0": 0.01, "name": "run-tuned"}
+    assert base["augment"] == {"mosaic": 0.0}  # not mutated

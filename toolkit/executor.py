@@ -46,6 +46,7 @@ Faults, the same for both executors:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import time
@@ -59,7 +60,7 @@ from toolkit.errors import UserError
 
 __all__ = ["EXECUTORS", "DEFAULT_MAX_RETRIES", "RAY_INSTALL_HINT", "ExecutorSpec", "ExecutorStats",
            "map_ordered", "worker_cache", "describe_exception", "add_executor_args",
-           "executor_from_args", "require_ray", "connect_ray", "loopback_ray_env"]
+           "executor_from_args", "require_ray", "connect_ray", "session", "loopback_ray_env"]
 
 EXECUTORS = ("local", "ray")
 #: times a task whose worker died is run again before it is reported
@@ -403,6 +404,22 @@ def connect_ray(spec: ExecutorSpec, runtime_env: dict | None = None) -> bool:
         raise UserError(f"--address {spec.address}: cannot reach a Ray cluster "
                         f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
     return True
+
+
+@contextlib.contextmanager
+def session(spec: ExecutorSpec | None):
+    """Keep one Ray connection over several :func:`map_ordered` calls (a no-op for ``local``).
+
+    ``with session(spec): ...`` starts or joins Ray once, so a command that runs many batches
+    (``eval``: planners x folds) does not start a private Ray per batch; stopped at the end if
+    started here.
+    """
+    started = spec is not None and spec.kind == "ray" and connect_ray(spec)
+    try:
+        yield
+    finally:
+        if started:
+            require_ray().shutdown()
 
 
 def _run_ray(fn, items, shared, spec: ExecutorSpec, initializer, collect: _Collector):

@@ -31,7 +31,7 @@ from pathlib import Path
 from toolkit import __version__
 from toolkit.config import add_config_args, resolve, to_dict
 from toolkit.errors import UserError
-from toolkit.executor import add_executor_args, executor_from_args
+from toolkit.executor import add_executor_args, executor_from_args, session
 from toolkit.io import atomic_write_json
 
 HELP = "score predictions (JSON Lines) against Cornell ground truth; writes metrics.json and report.html"
@@ -117,10 +117,11 @@ def run_planners(args: argparse.Namespace) -> int:
             raise UserError(f"--folds {folds[0]}: the split has folds 0..{n_folds - 1}")
     protocols = _modes(args.protocol, ("full", "crop"), "full")
     ious = _modes(args.iou, ("exact", "raster"), "exact")
-    metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
-                                overrides=args.overrides, workers=args.workers, progress=args.progress,
-                                part=args.part or "test", top_k=args.top_k or 1,
-                                executor=executor_from_args(args))
+    executor = executor_from_args(args)
+    with session(executor):  # one Ray start for every planner and fold
+        metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
+                                    overrides=args.overrides, workers=args.workers, progress=args.progress,
+                                    part=args.part or "test", top_k=args.top_k or 1, executor=executor)
     from toolkit.commands.bench import format_table
 
     print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")

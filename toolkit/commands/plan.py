@@ -89,7 +89,7 @@ def resolve_planner_config(cls: type, args: argparse.Namespace):
 
 
 def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: int | None = None,
-                 workers: int = 1, executor=None) -> list[dict]:
+                 workers: int = 1, executor=None, stats=None) -> list[dict]:
     """Predictions records (JSON-ready) for ``ids``, in order.
 
     The scene loop is :func:`toolkit.planners.run.plan_scenes` (shared with ``eval`` and the demo):
@@ -98,7 +98,7 @@ def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: in
     from toolkit.planners.run import plan_scenes
 
     results = plan_scenes(planner_name, root, ids, config, workers=workers,
-                          progress=sys.stderr.isatty(), executor=executor)
+                          progress=sys.stderr.isatty(), executor=executor, stats=stats)
     return [jsonable(results[i].to_record(i, top_k)) for i in ids]
 
 
@@ -198,8 +198,11 @@ def run(args: argparse.Namespace) -> int:
         ids = ids[: max(0, args.limit)]
     if not ids:
         raise UserError(f"{args.cornell}: no scenes selected")
+    from toolkit.executor import ExecutorStats
+
+    stats = ExecutorStats()
     records = plan_records(cls.name, str(args.cornell), ids, cfg, args.top_k, args.workers,
-                           executor_from_args(args))
+                           executor_from_args(args), stats)
     out = Path(args.out)
     write_predictions(out, [json.dumps(r, allow_nan=False) for r in records])
     atomic_write_json(_config_path(out), {
@@ -218,5 +221,7 @@ def run(args: argparse.Namespace) -> int:
             atomic_write_image(odir / f"{image_id}.png", draw_overlay(rgb, rec, args.top_k or 3))
     for line in _summary(records):
         print(line)
+    if args.executor != "local" or stats.n_worker_deaths:
+        print(f"executor: {stats.summary()}")
     print(f"wrote {out}")
     return 0
