@@ -115,11 +115,15 @@ def test_spec_errors_are_one_line():
         ExecutorSpec("local", 0)
 
 
-def test_ctrl_c_leaves_a_resumable_manifest(synth_root, tmp_path):
+@pytest.mark.parametrize("executor", ["local", "ray"])
+def test_ctrl_c_leaves_a_resumable_manifest(executor, synth_root, tmp_path, request):
     out = tmp_path / "edges"
     cmd = [sys.executable, "-m", "toolkit", "convert", "edges", "--cornell", str(synth_root), "--out", str(out),
-           "--part", "all", "--workers", "2", "--overlays"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+           "--part", "all", "--overlays"]
+    if executor == "ray":  # the session's two-node cluster on 127.0.0.1
+        cmd += ["--executor", "ray", "--address", request.getfixturevalue("ray_cluster")]
+    proc = subprocess.Popen(cmd + ["--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and len(list((out / ".records").glob("*.json"))) < 2:
@@ -133,14 +137,17 @@ def test_ctrl_c_leaves_a_resumable_manifest(synth_root, tmp_path):
     assert proc.returncode == 130, err
     manifest = json.loads((out / "manifest.json").read_text())
     n_total = len(list(Path(synth_root).rglob("pcd*r.png")))
-    assert manifest["interrupted"] is True and 2 <= manifest["n_scenes"] < n_total
-    assert manifest["n_scenes"] + manifest["n_pending"] == n_total
+    assert manifest["interrupted"] is True and manifest["n_scenes"] < n_total
+    assert manifest["n_scenes"] + manifest["n_pending"] == n_total  # lists the scenes finished in order
+    finished = len(list((out / ".records").glob("*.json")))  # and some out of order, on record
+    assert finished >= max(2, manifest["n_scenes"])
     assert not list(out.rglob("*.tmp")), "a half-written file was left"
-    again = subprocess.run(cmd[:-3] + ["--workers", "1"], capture_output=True, text=True, timeout=300)
+    again = subprocess.run(cmd[:cmd.index("--overlays")] + ["--overlays"], capture_output=True, text=True,
+                           timeout=300)  # the local executor, in process, resumes whatever wrote it
     assert again.returncode == 0, again.stderr
     done = json.loads((out / "manifest.json").read_text())
     assert "interrupted" not in done and done["n_scenes"] == n_total
-    assert done["n_resumed"] >= manifest["n_scenes"]
+    assert done["n_resumed"] == finished  # nothing finished before Ctrl-C is done again
 
 
 _NO_RAY = textwrap.dedent("""
