@@ -280,6 +280,8 @@ def map_ordered(fn: Callable[[Any, Any], Any], items: Iterable, shared: Any = No
     bar = tqdm(total=len(items), desc=desc or None, unit=unit, disable=not progress, leave=leave)
     collect = _Collector(items, on_error, stats, bar)
     try:
+        if not items:
+            return
         if spec.kind == "ray":
             yield from _run_ray(fn, items, shared, spec, initializer, collect)
         elif spec.workers <= 1 or len(items) <= 1:
