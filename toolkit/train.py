@@ -588,6 +588,16 @@ def _check_resumable(last: Path) -> None:
         raise UserError(f"{last}: this run finished; nothing to resume (start a new run instead)")
 
 
+def _skip_ray_tune_callback() -> None:
+    """A plain training is no Ray Tune trial: leave out Ultralytics' Ray Tune callback here, so
+    that Ray (when installed) is not imported for nothing (its import alone opens sockets:
+    urllib3's IPv6 probe). Set in memory only; the user's Ultralytics settings file is untouched.
+    ``grasptk tune`` trials run in Ray's worker processes, where the callback stays on."""
+    from ultralytics.utils import SETTINGS
+
+    dict.__setitem__(SETTINGS, "raytune", False)  # JSONDict.__setitem__ would write the file
+
+
 def train(config: dict, where: str = "config", default_name: str = "run", resume: bool = False,
           callbacks: dict | None = None) -> TrainResult:
     """Run (or resume) one training from a config mapping.
@@ -627,6 +637,7 @@ def train(config: dict, where: str = "config", default_name: str = "run", resume
     from toolkit.models.ultralytics_adapter import import_ultralytics
 
     import_ultralytics()
+    _skip_ray_tune_callback()
     from ultralytics import YOLO
 
     if resume:
