@@ -419,7 +419,7 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
         KeyboardInterrupt: after writing a manifest of the scenes finished so far, marked
             ``"interrupted": true``; running the command again resumes.
     """
-    from toolkit.cornell import CornellDataset
+    from toolkit.data import open_dataset
     from toolkit.executor import ExecutorSpec
 
     if kind not in KINDS:
@@ -428,7 +428,7 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
         raise UserError(f"unknown format {fmt!r}; valid: yolo, dota")
     cfg = config or ConvertConfig()
     out = Path(out)
-    ds = CornellDataset(cornell_root)
+    ds = open_dataset(cornell_root)
     warnings: list[str] = list(getattr(ds, "warnings", []) or [])
     class_map = None
     if kind == "objects":
