@@ -195,3 +195,20 @@ def test_tune_space_files_are_checked(tmp_path):
     assert out == {"task": "obb", "data": "d.yaml", "degrees": 90.0, "augment": {"mosaic": 0.0, "scale": 0.3},
                    "lr0": 0.01, "name": "run-tuned"}
     assert base["augment"] == {"mosaic": 0.0}  # not mutated
+
+
+@pytest.mark.slow
+def test_bench_executor_quick_run(tmp_path):
+    pytest.importorskip("ray", reason='Ray not installed (pip install "grasptk[ray]")')
+    from toolkit.executor import loopback_ray_env
+
+    out = tmp_path / "executor.json"
+    res = subprocess.run([sys.executable, "-m", "toolkit", "bench", "executor", "--quick", "--out", str(out)],
+                         capture_output=True, text=True, timeout=600, env=dict(os.environ, **loopback_ray_env()))
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = json.loads(out.read_text())["rows"]
+    runs = {(r["executor"], r["workers"], r["run"]) for r in rows if r["name"] == "convert_edges_10"}
+    assert runs == {("local", 1, "-"), ("local", 2, "-"), ("ray", 1, "cold"), ("ray", 1, "warm"),
+                    ("ray", 2, "cold"), ("ray", 2, "warm")}
+    assert all(r["scenes_per_s"] > 0 for r in rows if r["name"] == "convert_edges_10")
+    assert {r["executor"] for r in rows if r["name"] == "per_task_overhead"} == {"local", "ray"}

@@ -1,6 +1,7 @@
 """``grasptk bench executor``: ``convert edges`` on 100 synthetic scenes, local pool vs Ray.
 
-Protocol: 100 synthetic scenes (``grasptk synth``, seed 5, default settings; 20 with ``--quick``)
+Protocol: 100 synthetic scenes (``grasptk synth``, seed 5, default settings; 10 with ``--quick``, a
+smoke test whose figures mean nothing)
 are converted with ``convert edges --part all`` (every scene, fresh output folder each run) on:
 
 * ``local`` with 1 and 2 workers (the process pool, started inside the timed run);
@@ -35,17 +36,17 @@ def _noop(shared, item):
     return item
 
 
-def _per_task_ms(spec) -> float:
-    """Marginal wall time (ms) of one no-op task on ``spec``'s executor (500 vs 100 tasks)."""
+def _per_task_ms(spec, sizes: tuple[int, int] = (100, 500)) -> float:
+    """Marginal wall time (ms) of one no-op task on ``spec``'s executor (``sizes[1]`` vs ``sizes[0]`` tasks)."""
     from toolkit.executor import map_ordered
 
     walls = {}
-    for n in (100, 500):
+    for n in sizes:
         t0 = time.perf_counter()
         for _ in map_ordered(_noop, range(n), spec=spec):
             pass
         walls[n] = time.perf_counter() - t0
-    return 1000.0 * (walls[500] - walls[100]) / 400
+    return 1000.0 * (walls[sizes[1]] - walls[sizes[0]]) / (sizes[1] - sizes[0])
 
 
 def _convert(root: Path, out: Path, spec) -> tuple[float, int]:
@@ -70,7 +71,9 @@ def run(args) -> list[dict]:
     from toolkit.executor import ExecutorSpec, loopback_ray_env, require_ray
     from toolkit.synth import generate_dataset
 
-    n = 20 if getattr(args, "quick", False) else 100
+    quick = bool(getattr(args, "quick", False))
+    n = 10 if quick else 100
+    sizes = (20, 60) if quick else (100, 500)
     repeat = max(1, int(getattr(args, "repeat", None) or (1 if n < 100 else 3)))
     ray = require_ray()
     for key, value in loopback_ray_env().items():
@@ -105,7 +108,7 @@ def run(args) -> list[dict]:
                     row.update(target=f"<= {TARGET_RATIO:g}x local", ok=ratio <= TARGET_RATIO)
                 rows.append(row)
                 if workers == 2:
-                    overhead = {"local": _per_task_ms(local), "ray": _per_task_ms(remote)}
+                    overhead = {"local": _per_task_ms(local, sizes), "ray": _per_task_ms(remote, sizes)}
             finally:
                 ray.shutdown()
         for name, ms in overhead.items():
