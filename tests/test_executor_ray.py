@@ -91,6 +91,23 @@ def test_plan_on_ray_gives_the_same_predictions_and_loads_the_planner_once_per_w
     assert 1 <= built <= len(stats.pids) < len(ids)  # once per worker process, not once per scene
 
 
+def test_eval_planner_on_ray_writes_the_same_predictions_and_scores(ray_driver, synth_root, tmp_path):
+    from toolkit.cli import main
+
+    def run(out, *extra):
+        assert main(["eval", "--planner", "features,sbconvnet", "--cornell", str(synth_root), "--folds", "0",
+                     "--no-progress", "--out", str(out), *extra]) == 0
+        preds = {p.relative_to(out): [json.dumps({k: v for k, v in json.loads(ln).items() if k != "timing_ms"})
+                                      for ln in p.read_text().splitlines()]
+                 for p in sorted((out / "predictions").rglob("*.jsonl"))}
+        summary = [{k: v for k, v in r.items() if "ms" not in k} for r in json.loads((out / "metrics.json").read_text())["summary"]]
+        return preds, summary
+
+    local = run(tmp_path / "local")
+    remote = run(tmp_path / "ray", "--executor", "ray", "--address", ray_driver)
+    assert len(local[0]) == 2 and remote == local
+
+
 def test_a_raising_ray_task_is_that_items_error(ray_driver):
     got = list(map_ordered(operator.truediv, [2, 0, 4], shared=8, spec=ExecutorSpec("ray", address=ray_driver),
                            on_error=lambda item, reason: reason))
