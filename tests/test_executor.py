@@ -166,8 +166,10 @@ _NO_RAY = textwrap.dedent("""
 """)
 
 
-def test_without_ray_the_ray_executor_says_how_to_install(tmp_path):
-    argv = ["convert", "grasps", "--cornell", str(tmp_path), "--out", str(tmp_path / "o"), "--executor", "ray"]
+@pytest.mark.parametrize("command", ["convert", "tune"])
+def test_without_ray_the_ray_executor_says_how_to_install(command, tmp_path):
+    argv = (["convert", "grasps", "--cornell", str(tmp_path), "--out", str(tmp_path / "o"), "--executor", "ray"]
+            if command == "convert" else ["tune", str(tmp_path / "c.yaml"), "--space", str(tmp_path / "s.yaml")])
     res = subprocess.run([sys.executable, "-c", _NO_RAY, *argv], capture_output=True, text=True, timeout=120,
                          env=dict(os.environ, PYTHONPATH=str(REPO)))
     assert res.returncode == 2

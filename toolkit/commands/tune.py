@@ -37,8 +37,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from toolkit.commands.train import load_config
+    from toolkit.executor import require_ray
     from toolkit.tune import run_tune
 
+    require_ray()  # before any work: the one line that says how to install it
     config, where, default_name, from_run = load_config(args.config_file, args.overrides)
     if from_run:
         raise UserError(f"{args.config_file}: a run folder; give the training config YAML")
