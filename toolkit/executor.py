@@ -401,7 +401,8 @@ def connect_ray(spec: ExecutorSpec, runtime_env: dict | None = None) -> bool:
         else:
             for key, value in loopback_ray_env().items():
                 os.environ.setdefault(key, value)
-            ray.init(num_cpus=int(spec.workers), include_dashboard=False, **quiet)
+            # address="local": a new private instance, never a cluster that happens to run here
+            ray.init(address="local", num_cpus=int(spec.workers), include_dashboard=False, **quiet)
     except ConnectionError as exc:
         raise UserError(f"--address {spec.address}: cannot reach a Ray cluster "
                         f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None

@@ -87,7 +87,8 @@ def run(args) -> list[dict]:
         for workers in (1, 2):
             load = os.getloadavg()[0]
             t0 = time.perf_counter()
-            ray.init(num_cpus=workers, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, logging_level="WARNING",
+                     log_to_driver=False)
             start = time.perf_counter() - t0
             try:
                 local, remote = ExecutorSpec("local", workers), ExecutorSpec("ray", workers)
