@@ -38,8 +38,8 @@ Faults, the same for both executors:
   one at a time: the task that kills its worker keeps dying and spends its retries, a task that
   was merely in flight with it finishes on its rerun.
 * Ctrl-C (KeyboardInterrupt) cancels what has not started, lets running local tasks finish their
-  (atomically written) item, cancels running Ray tasks (they stop at a Python boundary; atomic
-  writes leave no partial file), stops a Ray started here, and re-raises so the caller can write
+  (atomically written) item, cancels running Ray tasks and waits until they have stopped (at a
+  Python boundary; atomic writes leave no partial file), stops a Ray started here, and re-raises so the caller can write
   what it has (``convert`` writes a manifest marked interrupted; re-running resumes).
 """
 
@@ -49,7 +49,6 @@ import argparse
 import contextlib
 import os
 import signal
-import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -453,10 +452,10 @@ def _run_ray(fn, items, shared, spec: ExecutorSpec, initializer, collect: _Colle
                     _lost(index, attempts, spec, queue, collect, f"{type(exc).__name__}: {first[:200]}")
             yield from collect.ready()
     finally:
-        for ref in refs:  # Ctrl-C or an error on this side: stop the cluster work
-            ray.cancel(ref, force=False)
-        if refs:
-            time.sleep(0.2)  # let cancelled tasks unwind before a shutdown
+        if refs:  # Ctrl-C or an error on this side: stop the cluster work, and wait until it has
+            for ref in refs:  # stopped (a worker killed at the driver's exit could leave a temp file)
+                ray.cancel(ref, force=False)
+            ray.wait(list(refs), num_returns=len(refs), timeout=30.0)
         if started:
             ray.shutdown()
 
