@@ -13,5 +13,6 @@ BENCHMARKS: dict[str, str] = {
     "predict": "predict",
     "planners": "planners",
     "planners3d": "planners3d",
+    "grconvnet": "grconvnet",
     "executor": "executor",
 }

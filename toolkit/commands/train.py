@@ -21,7 +21,7 @@ from toolkit.errors import UserError
 HELP = "train an OBB/detection model or the grasp network from a YAML config (runs land in training/<run>/)"
 
 #: keys a saved run config carries beyond the training config itself
-_RUN_KEYS = ("run_dir", "dataset", "toolkit_version")
+_RUN_KEYS = ("run_dir", "dataset", "toolkit_version", "init_sha256")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -76,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _train_grasp_network(config: dict, resume: bool) -> int:
-    """``task: grasp-network`` configs: the toolkit's own GR-ConvNet-style run (toolkit.grasp_network)."""
-    from toolkit.grasp_network import default_run_dir, train_run
+    """``task: grasp-network`` configs: the toolkit's own GR-ConvNet-style run (toolkit.models.grasp_network)."""
+    from toolkit.models.grasp_network import default_run_dir, train_run
 
     run_dir = default_run_dir(config)
     m = train_run(config, run_dir, resume=resume)
