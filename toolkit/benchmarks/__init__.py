@@ -14,4 +14,5 @@ BENCHMARKS: dict[str, str] = {
     "planners": "planners",
     "planners3d": "planners3d",
     "grconvnet": "grconvnet",
+    "executor": "executor",
 }
