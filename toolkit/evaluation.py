@@ -155,7 +155,8 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
                       protocols: Sequence[str] = ("full",), iou_modes: Sequence[str] = ("exact",),
                       overrides: Sequence[str] = (), workers: int = 1, progress: bool = True,
                       part: str = "test", top_k: int = 1, metric_overrides: dict | None = None,
-                      config_file: str | None = None, configs: dict | None = None) -> dict[str, Any]:
+                      config_file: str | None = None, configs: dict | None = None,
+                      executor=None) -> dict[str, Any]:
     """Plan and score ``specs`` on ``folds`` of ``split``; write predictions, metrics.json,
     summary.md and report.html under ``out_dir``; return the metrics dict.
 
@@ -166,7 +167,11 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
     the run's source, then ``overrides`` (``--set``; ``<planner>.key=v`` for one planner only) and
     the run's own extras (:func:`resolve_run_configs`; ``configs`` passes them pre-resolved).
     A config error is a UserError (exit 2) raised before anything is planned; a run whose model
-    file is missing is skipped with the reason."""
+    file is missing is skipped with the reason.
+
+    ``executor`` (a :class:`toolkit.executor.ExecutorSpec`) runs the planning; the default is a
+    local pool of ``workers`` processes (``with toolkit.executor.session(executor):`` around this
+    call keeps one Ray connection for every planner and fold)."""
     from toolkit.data import open_dataset
     from toolkit.planners.run import plan_scenes
 
@@ -193,7 +198,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
                 raise UserError(f"fold {k} part {part!r} of the split is empty")
             t0 = time.perf_counter()
             plans = plan_scenes(spec.planner, root, ids, cfg, workers=workers, progress=progress,
-                                desc=f"{spec.label} fold {k}")
+                                desc=f"{spec.label} fold {k}", executor=executor)
             wall = time.perf_counter() - t0
             lines = [record_line(r.to_record(i)) for i, r in plans.items()]
             pred_path = out / "predictions" / spec.label.replace("/", "__").replace(":", "-") / f"fold{k}.jsonl"

@@ -31,6 +31,7 @@ from pathlib import Path
 from toolkit.config import add_config_args, resolve, to_dict
 from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
+from toolkit.executor import add_executor_args, executor_from_args, session
 
 HELP = "score predictions (JSON Lines) against Cornell ground truth; writes metrics.json and report.html"
 
@@ -70,6 +71,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--folds", default="all", help="'all' or one fold index (default all)")
     g.add_argument("--workers", type=int, default=1, help="processes for planning (default 1)")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    add_executor_args(parser)
     add_config_args(parser)
 
 
@@ -116,10 +118,12 @@ def run_planners(args: argparse.Namespace) -> int:
             raise UserError(f"--folds {folds[0]}: the split has folds 0..{n_folds - 1}")
     protocols = _modes(args.protocol, ("full", "crop"), "full")
     ious = _modes(args.iou, ("exact", "raster"), "exact")
-    metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
-                                overrides=args.overrides, workers=args.workers, progress=args.progress,
-                                part=args.part or "test", top_k=args.top_k or 1,
-                                configs=configs)
+    executor = executor_from_args(args)
+    with session(executor):  # one Ray start for every planner and fold
+        metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
+                                    overrides=args.overrides, workers=args.workers, progress=args.progress,
+                                    part=args.part or "test", top_k=args.top_k or 1,
+                                    configs=configs, executor=executor)
     from toolkit.commands.bench import format_table
 
     print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")
