@@ -22,7 +22,7 @@ def render(kind, size, seed=0, **view):
     view.setdefault("distance_m", 0.5)
     org = c3.render_object(kind, size, K=K_SMALL, width=320, height=240, noise_m=0.001,
                            seed=seed, **view)
-    seg = pc.segment_scene(org.reshape(-1, 3))
+    seg = pc.segment_cloud(org.reshape(-1, 3))
     return org.reshape(-1, 3)[seg.clusters[0]], seg.up, seg.plane
 
 

@@ -146,7 +146,7 @@ def test_cornell_cloud_to_m():
 
 
 def test_segment_box_on_table(box_scene):
-    seg = pc.segment_scene(box_scene.reshape(-1, 3))
+    seg = pc.segment_cloud(box_scene.reshape(-1, 3))
     assert seg.plane is not None and seg.reason is None
     # the table normal points up, towards the camera (camera pitched 45 degrees down)
     np.testing.assert_allclose(seg.plane[:3], [0, -math.sqrt(0.5), -math.sqrt(0.5)], atol=0.02)
@@ -157,37 +157,37 @@ def test_segment_box_on_table(box_scene):
 
 
 def test_segment_bad_inputs(box_scene):
-    empty = pc.segment_scene(np.zeros((0, 3)))
+    empty = pc.segment_cloud(np.zeros((0, 3)))
     assert empty.clusters == [] and "no finite" in empty.reason
-    nan = pc.segment_scene(np.full((100, 3), np.nan))
+    nan = pc.segment_cloud(np.full((100, 3), np.nan))
     assert nan.clusters == [] and nan.reason
     # no plane holds 10 % of a sparse cloud: "require" refuses it
     rng = np.random.default_rng(0)
     sparse = rng.uniform(-0.5, 0.5, (800, 3)) + [0, 0, 1.0]
-    req = pc.segment_scene(sparse, pc.SegmentConfig(table="require"))
+    req = pc.segment_cloud(sparse, pc.CloudSegmentConfig(table="require"))
     assert req.clusters == [] and "plane" in req.reason
     # a lone ball, no table: "auto" keeps it as one object
     ball = rng.normal(size=(800, 3))
     ball = 0.03 * ball / np.linalg.norm(ball, axis=1, keepdims=True) + [0, 0, 0.7]
-    auto = pc.segment_scene(ball)
+    auto = pc.segment_cloud(ball)
     assert auto.plane is None and len(auto.clusters) == 1
     # table with a tiny cluster on it: dropped, empty result with a reason
     table = box_scene.reshape(-1, 3)
-    seg = pc.segment_scene(table)
+    seg = pc.segment_cloud(table)
     keep = np.ones(len(table), bool)
     keep[seg.clusters[0][20:]] = False
-    tiny = pc.segment_scene(table[keep])
+    tiny = pc.segment_cloud(table[keep])
     assert tiny.clusters == [] and "points" in tiny.reason
     with pytest.raises(UserError):
-        pc.segment_scene(table, pc.SegmentConfig(table="maybe"))
+        pc.segment_cloud(table, pc.CloudSegmentConfig(table="maybe"))
 
 
 def test_box_face_is_not_a_table(pointclouds_dir):
     milk = pc.read_cloud(pointclouds_dir / "pcl" / "milk.pcd")
-    seg = pc.segment_scene(milk.points_m)
+    seg = pc.segment_cloud(milk.points_m)
     assert seg.plane is None and len(seg.clusters) == 1 and len(seg.clusters[0]) > 13000
     mug = pc.read_cloud(pointclouds_dir / "gpd" / "table_mug.pcd")
-    seg = pc.segment_scene(mug.points_m)
+    seg = pc.segment_cloud(mug.points_m)
     assert seg.plane is not None and len(seg.clusters) == 1
 
 

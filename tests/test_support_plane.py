@@ -1,4 +1,4 @@
-"""Support-plane detection on scenes with more beyond the table (toolkit.pointcloud.segment_scene),
+"""Support-plane detection on scenes with more beyond the table (toolkit.pointcloud.segment_cloud),
 per-object reasons and determinism of the point-cloud planners (issue 16)."""
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def _check_table_and_objects(seg, T, points):
 
 def test_table_found_with_floor_and_wall_beyond_its_edges(far_scene):
     points, T = far_scene
-    seg = pc.segment_scene(points)
+    seg = pc.segment_cloud(points)
     _check_table_and_objects(seg, T, points)
     assert seg.info["support"] == "plane" and not seg.warnings
     # the crop follows the paper (1 m) and adapts: the nearest table edge is at ~0.7 m
@@ -67,7 +67,7 @@ def test_sparse_far_noise_does_not_move_the_table(far_scene):
     rng = np.random.default_rng(0)
     noise = rng.uniform([-1.5, -1.0, 1.0], [1.5, 1.0, 2.5], (800, 3))
     noise = np.vstack([noise, rng.uniform([-0.4, -0.4, 0.72], [0.4, 0.4, 1.2], (60, 3))])
-    seg = pc.segment_scene(np.vstack([points, noise]))
+    seg = pc.segment_cloud(np.vstack([points, noise]))
     _check_table_and_objects(seg, T, np.vstack([points, noise]))
 
 
@@ -86,7 +86,7 @@ def test_a_cluster_filling_the_cloud_is_reported_not_planned():
     meshes = [c3.primitive_mesh("table", (1.2, 1.2, 0.02)),
               c3.primitive_mesh("box", (0.45, 0.35, 0.30), center=(0.0, 0.05, 0.0))]
     points, _ = _view(meshes, elevation_deg=50.0, distance_m=0.75)
-    seg = pc.segment_scene(points)
+    seg = pc.segment_cloud(points)
     assert seg.plane is not None
     assert seg.clusters == [] and seg.warnings
     assert "holds" in seg.warnings[0] and "not planned" in seg.warnings[0]
@@ -97,7 +97,7 @@ def test_a_cluster_filling_the_cloud_is_reported_not_planned():
 def test_no_plane_large_cloud_is_reported_and_a_segmented_object_plans():
     crate, _ = _view([c3.primitive_mesh("box", (0.7, 0.7, 0.5), yaw_deg=45)], elevation_deg=35,
                      distance_m=1.6)  # a crate (no table): three faces, 1 m across
-    seg = pc.segment_scene(crate)
+    seg = pc.segment_cloud(crate)
     assert seg.plane is None and seg.clusters == [] and "not one object" in seg.reason
     assert seg.warnings
     # a lone box, no table: one segmented object, planned by both planners
@@ -140,7 +140,7 @@ def test_two_runs_are_identical_and_record_their_seeds(far_scene, planner):
     a = planner.plan_cloud(points)
     b = planner.plan_cloud(points)
     assert json.dumps(_strip_timing(a), sort_keys=True) == json.dumps(_strip_timing(b), sort_keys=True)
-    assert a["seeds"]["segment.seed"] == 0 and a["segmentation"]["seed"] == 0
+    assert a["seeds"]["cloud_segment.seed"] == 0 and a["segmentation"]["seed"] == 0
     assert all(o["grasps"] for o in a["objects"])
 
 
@@ -162,7 +162,7 @@ def test_floor_laptop_box(pointclouds_dir):
     """A Kinect frame of a floor with a laptop and a box, a cabinet and furniture behind."""
     path = pointclouds_dir / "pcl" / "floor_laptop_box.pcd"
     cloud = pc.read_cloud(path).points_m
-    seg = pc.segment_scene(cloud)
+    seg = pc.segment_cloud(cloud)
     assert seg.plane is not None and seg.plane[1] < -0.5  # the floor, normal up (camera -y)
     centroids = {k: cloud[c].mean(axis=0) for k, c in enumerate(seg.clusters)}
     # the laptop (left, ~0.82 m) and the box (right of it, ~0.9 m) are separate objects
@@ -239,7 +239,7 @@ def test_a_plane_seen_through_is_not_a_support():
     sheet = np.column_stack([rng.uniform(-0.3, 0.3, (10000, 2)), np.full(10000, 1.0)])
     above = np.column_stack([rng.uniform(-0.05, 0.05, (3000, 2)), rng.uniform(0.85, 0.95, 3000)])
     behind = np.column_stack([rng.uniform(-0.3, 0.3, (1000, 2)) * 1.4, np.full(1000, 1.4)])
-    cfg = pc.SegmentConfig()
+    cfg = pc.CloudSegmentConfig()
     plane = np.array([0.0, 0.0, -1.0, 1.0])  # z = 1, normal towards the camera at the origin
     inl = np.arange(10000)
     clear = pc.judge_support(np.vstack([sheet, above]), plane, inl, cfg)
@@ -287,11 +287,11 @@ def test_touching_objects_are_split_where_the_cloud_allows():
               c3.primitive_mesh("box", (0.06, 0.08, 0.12), center=(-0.035, 0.0, 0.0)),
               c3.primitive_mesh("box", (0.06, 0.08, 0.09), center=(0.035, 0.0, 0.0))]
     points, _ = _view(meshes, distance_m=0.6)
-    seg = pc.segment_scene(points)
+    seg = pc.segment_cloud(points)
     assert len(seg.clusters) == 2
     heights = sorted(float(pc.plane_distances(points[c], seg.plane).max()) for c in seg.clusters)
     assert heights == pytest.approx([0.09, 0.12], abs=0.01)
-    merged = pc.segment_scene(points, pc.SegmentConfig(split_tolerance_factor=0.0))
+    merged = pc.segment_cloud(points, pc.CloudSegmentConfig(split_tolerance_factor=0.0))
     assert len(merged.clusters) == 1  # what the 15 mm clustering alone gives
 
 
@@ -312,4 +312,4 @@ def test_cli_warns_on_stderr_when_the_scene_is_one_blob(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "warning:" in err and "blob.pcd" in err and "not planned" in err
     result = json.loads(out.read_text())
-    assert result["objects"] == [] and result["warnings"] and result["seeds"]["segment.seed"] == 0
+    assert result["objects"] == [] and result["warnings"] and result["seeds"]["cloud_segment.seed"] == 0

@@ -12,7 +12,7 @@ y down, z forward, unless a file says otherwise); Open3D objects never leave thi
   ``(col, row)`` is sampled at its centre ``(col + 0.5, row + 0.5)``, the convention of
   :mod:`toolkit.geometry` (origin at the top-left pixel corner), so
   :func:`toolkit.geometry.project_points` inverts it exactly.
-* :func:`segment_scene` is the segmentation both 3D planners' papers use: range crop, RANSAC
+* :func:`segment_cloud` is the segmentation both 3D planners' papers use: range crop, RANSAC
   table plane, points above it, Euclidean clustering (DBSCAN on voxel centroids), radius outlier
   removal, optional smoothing.
 * :func:`normals_and_curvature` gives per-point normals and the surface variation
@@ -42,9 +42,9 @@ __all__ = [
     "crop_range",
     "fit_plane_ransac",
     "plane_distances",
-    "SegmentConfig",
+    "CloudSegmentConfig",
     "Segmentation",
-    "segment_scene",
+    "segment_cloud",
     "cluster_points",
     "remove_radius_outliers",
     "smooth_points",
@@ -501,7 +501,7 @@ def normals_and_curvature(points_m: np.ndarray, k: int = 30, radius_m: float = 0
 
 
 @dataclass(frozen=True)
-class SegmentConfig:
+class CloudSegmentConfig:
     """Scene segmentation settings (metres).
 
     Attributes:
@@ -588,7 +588,7 @@ class SegmentConfig:
 
 @dataclass(frozen=True)
 class Segmentation:
-    """Result of :func:`segment_scene`.
+    """Result of :func:`segment_cloud`.
 
     Attributes:
         clusters: index arrays into the input points, one per object, largest first.
@@ -625,8 +625,8 @@ def plane_basis(normal) -> tuple[np.ndarray, np.ndarray]:
     return a, np.cross(n, a)
 
 
-def crop_limit_m(points_m: np.ndarray, cfg: SegmentConfig) -> float:
-    """The range crop's far limit: ``max(max_z_m, z_near + crop_depth_m)`` (see SegmentConfig).
+def crop_limit_m(points_m: np.ndarray, cfg: CloudSegmentConfig) -> float:
+    """The range crop's far limit: ``max(max_z_m, z_near + crop_depth_m)`` (see CloudSegmentConfig).
 
     ``z_near`` is the ``crop_near_percentile`` of the z of the finite points beyond ``min_z_m``.
     """
@@ -714,7 +714,7 @@ def plane_footprint(points_m: np.ndarray, plane, cell_m: float, min_points: int 
     return Footprint(basis, origin, cell_m, occ, filled)
 
 
-def _compact_support_points(above_m: np.ndarray, plane, cfg: SegmentConfig) -> int:
+def _compact_support_points(above_m: np.ndarray, plane, cfg: CloudSegmentConfig) -> int:
     """How many of the points above a plane form compact (object-sized) groups on it.
 
     The points are projected on the plane's footprint grid; 8-connected groups of occupied
@@ -741,7 +741,7 @@ def _compact_support_points(above_m: np.ndarray, plane, cfg: SegmentConfig) -> i
     return total
 
 
-def support_candidates(points_m: np.ndarray, cfg: SegmentConfig, viewpoint_m
+def support_candidates(points_m: np.ndarray, cfg: CloudSegmentConfig, viewpoint_m
                        ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Up to ``plane_candidates`` RANSAC planes, each found on the points the previous ones
     left: ``[(plane (4,) normal towards the viewpoint, inliers (K,) rows of points_m)]``.
@@ -781,7 +781,7 @@ def _through_plane(points_m: np.ndarray, plane: np.ndarray, viewpoint_m) -> np.n
 
 
 def judge_support(points_m: np.ndarray, plane: np.ndarray, inliers: np.ndarray,
-                  cfg: SegmentConfig, viewpoint_m=(0.0, 0.0, 0.0)) -> dict:
+                  cfg: CloudSegmentConfig, viewpoint_m=(0.0, 0.0, 0.0)) -> dict:
     """Whether a plane supports the rest of the cloud, and how well.
 
     Tests (on the points that are not inliers, heights measured along the plane's normal):
@@ -902,7 +902,7 @@ def local_ground(heights_m: np.ndarray, u_m: np.ndarray, v_m: np.ndarray, cell_m
     return smooth[cell]
 
 
-def _object_clusters(q: np.ndarray, keep: np.ndarray, cfg: SegmentConfig) -> list[np.ndarray]:
+def _object_clusters(q: np.ndarray, keep: np.ndarray, cfg: CloudSegmentConfig) -> list[np.ndarray]:
     """Clusters of ``q[keep]`` after size limits and radius outlier removal (rows of ``q``)."""
     out = []
     for c in cluster_points(q[keep], cfg.cluster_tolerance_m, cfg.min_cluster_points, cfg.cluster_voxel_m):
@@ -916,7 +916,7 @@ def _object_clusters(q: np.ndarray, keep: np.ndarray, cfg: SegmentConfig) -> lis
     return out
 
 
-def split_touching(points_m: np.ndarray, cfg: SegmentConfig) -> list[np.ndarray]:
+def split_touching(points_m: np.ndarray, cfg: CloudSegmentConfig) -> list[np.ndarray]:
     """One cluster's objects: split when it falls apart at a finer clustering distance.
 
     Objects standing closer than ``cluster_tolerance_m`` form one cluster; re-clustered at
@@ -948,7 +948,7 @@ def split_touching(points_m: np.ndarray, cfg: SegmentConfig) -> list[np.ndarray]
     return [np.flatnonzero(label == k) for k in range(len(big))]
 
 
-def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
+def segment_cloud(points_m: np.ndarray, cfg: CloudSegmentConfig | None = None,
                   viewpoint_m=(0.0, 0.0, 0.0)) -> Segmentation:
     """Split a scene into object clusters standing on a support plane.
 
@@ -968,11 +968,11 @@ def segment_scene(points_m: np.ndarray, cfg: SegmentConfig | None = None,
         A :class:`Segmentation`; indices refer to rows of ``points_m``. Never raises on bad
         clouds: an empty ``clusters`` list carries the ``reason``.
     """
-    cfg = cfg or SegmentConfig()
+    cfg = cfg or CloudSegmentConfig()
     if cfg.table not in ("auto", "require", "none"):
-        raise UserError(f"segment.table must be auto, require or none, got {cfg.table!r}")
+        raise UserError(f"cloud_segment.table must be auto, require or none, got {cfg.table!r}")
     if cfg.table_model not in ("plane", "quadric"):
-        raise UserError(f"segment.table_model must be plane or quadric, got {cfg.table_model!r}")
+        raise UserError(f"cloud_segment.table_model must be plane or quadric, got {cfg.table_model!r}")
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     finite = np.flatnonzero(np.all(np.isfinite(p), axis=1))
     info: dict = {"seed": int(cfg.seed)}

@@ -2,7 +2,7 @@
 
 Rows:
 
-* ``segmentation``: :func:`toolkit.pointcloud.segment_scene` on a ray-cast 640x480 organized
+* ``segmentation``: :func:`toolkit.pointcloud.segment_cloud` on a ray-cast 640x480 organized
   cloud (three objects on a table), target 500 ms.
 * ``cutting_plane/<object>`` and ``primitives/<object>``: one object's planning (the
   ``plan_object`` step, up to 20k points), targets 100 ms and 200 ms median.
@@ -69,7 +69,7 @@ def scene_cloud_640() -> np.ndarray:
 def object_cloud(kind, size, view) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """One object's points (at most 20k, the nearest-to-centroid subset beyond), up, plane."""
     org = c3.render_object(kind, size, noise_m=0.0015, seed=1, **view)
-    seg = pc.segment_scene(org.reshape(-1, 3))
+    seg = pc.segment_cloud(org.reshape(-1, 3))
     pts = org.reshape(-1, 3)[seg.clusters[0]]
     if len(pts) > MAX_OBJECT_POINTS:
         keep = np.random.default_rng(0).choice(len(pts), MAX_OBJECT_POINTS, replace=False)
@@ -172,9 +172,9 @@ def run(args) -> list[dict]:
     rows = []
     org = scene_cloud_640()
     flat = org.reshape(-1, 3)
-    seg_cfg = pc.SegmentConfig(table="require")
-    seg = pc.segment_scene(flat, seg_cfg)
-    ms = _median_ms(lambda: pc.segment_scene(flat, seg_cfg), repeat)
+    seg_cfg = pc.CloudSegmentConfig(table="require")
+    seg = pc.segment_cloud(flat, seg_cfg)
+    ms = _median_ms(lambda: pc.segment_cloud(flat, seg_cfg), repeat)
     rows.append({"name": "segmentation/640x480", "n_points": int(np.isfinite(flat[:, 2]).sum()),
                  "n_objects": len(seg.clusters), "median_ms": ms, "target": "<= 500 ms",
                  "ok": ms <= 500 and len(seg.clusters) == 3})

@@ -345,7 +345,7 @@ def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[
 
 
 def planner_seeds(config) -> dict[str, int]:
-    """Every ``seed`` field of a planner config, by dotted path (``{"segment.seed": 0, ...}``):
+    """Every ``seed`` field of a planner config, by dotted path (``{"cloud_segment.seed": 0, ...}``):
     the seeds of every random step, recorded with the output."""
     out: dict[str, int] = {}
 
@@ -455,12 +455,12 @@ class CloudPlannerBase:
         viewpoint = np.asarray(viewpoint_m, dtype=np.float64)
         t0 = time.perf_counter()
         pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
-        seg = pc.segment_scene(pts, config.segment, viewpoint)
+        seg = pc.segment_cloud(pts, config.cloud_segment, viewpoint)
         timing = {"segmentation": _ms(t0)}
         t1 = time.perf_counter()
         objects = []
         for k, _rows, obj, plan, dt in self._plan_objects(pts, seg, viewpoint, config,
-                                                          config.segment.smooth):
+                                                          config.cloud_segment.smooth):
             rec = {"id": k, "n_points": int(len(obj)),
                    "centroid": [round(float(v), 6) for v in obj.mean(axis=0)],
                    **plan.info, "timing_ms": {**plan.timing_ms, "total": dt},
@@ -506,7 +506,7 @@ class CloudPlannerBase:
         # frame, whose origin is also where the derived ranges are measured from.
         viewpoint = np.zeros(3)
         t1 = time.perf_counter()
-        seg = pc.segment_scene(sc.points_m, config.scene_segment, viewpoint)
+        seg = pc.segment_cloud(sc.points_m, config.scene_segment, viewpoint)
         t_seg = _ms(t1)
         info = {"cloud_source": sc.source, "intrinsics": sc.k_source, "n_points": len(sc.points_m),
                 "n_objects": len(seg.clusters), "seeds": planner_seeds(config)}

@@ -131,14 +131,14 @@ class ProtrusionConfig:
     axial_margin_m: float = 0.01
 
 
-def _default_scene_segment() -> pc.SegmentConfig:
+def _default_scene_segment() -> pc.CloudSegmentConfig:
     # Cornell scenes: a table is required; its derived depth bends the table a little (the
     # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
     # most of it), hence the quadric table; walls behind the table are larger than an object and
     # dropped. min_height_m 5 mm (not 8): Cornell has many flat objects; chosen by object-wise
     # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm). A Cornell
     # scene shows one object: no splitting of touching objects
-    return pc.SegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
+    return pc.CloudSegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
                             min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000,
                             split_tolerance_factor=0.0)
 
@@ -154,7 +154,7 @@ class PrimitivesConfig:
     """Settings of the ``primitives`` planner (metres, degrees).
 
     Attributes:
-        segment: segmentation of ``--cloud`` files (table ``auto``: segmented object clouds work).
+        cloud_segment: segmentation of ``--cloud`` files (table ``auto``: segmented object clouds work).
         scene_segment: segmentation of Cornell-layout scenes (a table is required).
         scene_source: ``cloud`` (the ``.txt`` cloud when present, else depth) or ``depth``.
         scene_camera: the Cornell camera behind ``d.tiff`` (:mod:`toolkit.cornell.camera`):
@@ -173,8 +173,8 @@ class PrimitivesConfig:
         pinch_window_m: radius around the pinch point searched for the wall's two sides.
     """
 
-    segment: pc.SegmentConfig = field(default_factory=pc.SegmentConfig)
-    scene_segment: pc.SegmentConfig = field(default_factory=_default_scene_segment)
+    cloud_segment: pc.CloudSegmentConfig = field(default_factory=pc.CloudSegmentConfig)
+    scene_segment: pc.CloudSegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
     scene_camera: str = "auto"
     # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the

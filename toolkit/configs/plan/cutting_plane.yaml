@@ -1,7 +1,7 @@
 # grasptk plan --planner cutting_plane --config configs/plan/cutting_plane.yaml (--cloud FILE | --cornell ROOT)
 # Cutting-plane planner (Zapata-Impata et al. 2017, Sec. 3). Metres and degrees. Gripper defaults: the
 # paper's Barrett hand (tip width 25 mm, maximum aperture 335 mm). See toolkit/planners/cutting_plane.py.
-segment:
+cloud_segment:
   min_z_m: 0.05
   max_z_m: 1.0
   crop_depth_m: 0.6

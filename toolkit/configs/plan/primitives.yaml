@@ -1,7 +1,7 @@
 # grasptk plan --planner primitives --config configs/plan/primitives.yaml (--cloud FILE | --cornell ROOT)
 # Shape-primitive planner (Jain & Argall 2016, Sec. IV). Metres and degrees. These are the defaults;
 # see toolkit/planners/primitives.py for what each key means.
-segment:
+cloud_segment:
   min_z_m: 0.05
   max_z_m: 1.0
   crop_depth_m: 0.6
