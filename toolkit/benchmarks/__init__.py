@@ -16,3 +16,27 @@ BENCHMARKS: dict[str, str] = {
     "grconvnet": "grconvnet",
     "executor": "executor",
 }
+
+
+def time_calls_ms(fn, repeat: int, warmup: int = 0):
+    """``(repeat,)`` float64 wall times in milliseconds of ``fn()``, after ``warmup`` untimed calls
+    (the one timing loop every benchmark uses)."""
+    import time
+
+    import numpy as np
+
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return np.asarray(out, dtype=np.float64)
+
+
+def median_ms(fn, repeat: int, warmup: int = 0) -> float:
+    """Median of :func:`time_calls_ms`."""
+    import numpy as np
+
+    return float(np.median(time_calls_ms(fn, repeat, warmup)))

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.benchmarks import time_calls_ms
 from toolkit.errors import UserError
 
 HELP = "GR-ConvNet latency: forward 224 (torch, ONNX), forward 480x640, per scene crop and full (median, p95)"
@@ -38,17 +39,6 @@ def configure(parser) -> None:
     parser.add_argument("--cornell", default=str(shared / "cornell-sample"), help="Cornell root for per-scene timing")
     parser.add_argument("--scenes", type=int, default=10, help="scenes timed per protocol (default 10)")
     parser.add_argument("--threads", type=int, default=1, help="intra-op threads (default 1)")
-
-
-def _times(fn, repeat: int, warmup: int = 2) -> np.ndarray:
-    for _ in range(warmup):
-        fn()
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append((time.perf_counter() - t0) * 1e3)
-    return np.asarray(out)
 
 
 def _row(stage: str, backend: str, t: np.ndarray, note: str = "") -> dict:
@@ -80,12 +70,12 @@ def run(args) -> list[dict]:
         torch_pred = load_bundle(run_dir)
         onnx_pred = OnnxGraspNetPredictor(run_dir / "export", threads=args.threads)
         x = np.random.default_rng(0).normal(0, 0.3, (1, 4, 224, 224)).astype(np.float32)
-        rows.append(_row("forward 224", "torch", _times(lambda: torch_pred._run(x), repeat)))
-        rows.append(_row("forward 224", "onnx", _times(lambda: onnx_pred._run(x), repeat)))
+        rows.append(_row("forward 224", "torch", time_calls_ms(lambda: torch_pred._run(x), repeat, warmup=2)))
+        rows.append(_row("forward 224", "onnx", time_calls_ms(lambda: onnx_pred._run(x), repeat, warmup=2)))
         big = np.random.default_rng(1).normal(0, 0.3, (1, 4, 480, 640)).astype(np.float32)
         with torch.no_grad():
             rows.append(_row("forward 480x640", "torch",
-                             _times(lambda: torch_pred.model(torch.from_numpy(big)), max(3, repeat // 4)),
+                             time_calls_ms(lambda: torch_pred.model(torch.from_numpy(big)), max(3, repeat // 4), warmup=2),
                              "whole frame; output 4x480x640"))
         ds = open_dataset(args.cornell)
         ids = list(ds.ids)[:n_scenes]

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.benchmarks import median_ms
+
 HELP = "2D planners: planning-alone and per-scene time, Cornell accuracy (training-free sources)"
 
 TARGET_PLAN_MS = {"features": 5.0, "sbconvnet": 20.0}
@@ -42,15 +44,6 @@ def _default_cornell() -> Path:
     repo = Path(__file__).resolve().parents[2]
     shared = Path(os.environ.get("GRASPTK_SHARED_DATA", repo.parent / "shared" / "data"))
     return shared / "cornell-sample"
-
-
-def _median_ms(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times)
 
 
 def _drawn_masks(n: int) -> list[np.ndarray]:
@@ -104,9 +97,9 @@ def _timing_rows(inputs, repeat: int) -> list[dict]:
     f_ms, s_ms = [], []
     for _, rgb, depth, mask in inputs:
         feats = extract_features(mask)
-        f_ms.append(_median_ms(lambda m=mask, f=feats: plan_features(m, f, fcfg), repeat))
+        f_ms.append(median_ms(lambda m=mask, f=feats: plan_features(m, f, fcfg), repeat))
         base = geometric_base(mask, scfg)
-        s_ms.append(_median_ms(lambda r=rgb, m=mask, b=base, d=depth: plan_sbconvnet(r, m, b, d, scfg),
+        s_ms.append(median_ms(lambda r=rgb, m=mask, b=base, d=depth: plan_sbconvnet(r, m, b, d, scfg),
                                repeat))
     rows = []
     for name, ms in (("features", f_ms), ("sbconvnet", s_ms)):

@@ -20,13 +20,12 @@ Times are medians over ``--repeat`` runs (default 7; 2 with ``--quick``) after o
 from __future__ import annotations
 
 import os
-import statistics
-import time
 from pathlib import Path
 
 import numpy as np
 
 from toolkit import pointcloud as pc
+from toolkit.benchmarks import median_ms
 from toolkit.planners import common3d as c3
 from toolkit.planners.cutting_plane import CuttingPlanePlanner
 from toolkit.planners.primitives import PrimitivesPlanner
@@ -43,16 +42,6 @@ MAX_OBJECT_POINTS = 20_000
 
 REAL = {"pcl/milk.pcd": ("box", False), "gpd/krylon.pcd": ("cylinder", False),
         "gpd/table_mug.pcd": ("cylinder", True)}
-
-
-def _median_ms(fn, repeat: int) -> float:
-    fn()  # warm-up (imports, KD-tree code paths)
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1000.0)
-    return round(statistics.median(times), 2)
 
 
 def scene_cloud_640() -> np.ndarray:
@@ -105,7 +94,7 @@ def real_rows(repeat: int) -> list[dict]:
                               for g in grasps), default=float("nan"))
             row = {"name": f"real/{planner.name}/{rel}", "n_points": len(cloud),
                    "n_objects": len(res["objects"]), "n_grasps": len(grasps),
-                   "median_ms": _median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
+                   "median_ms": median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
                                            max(1, repeat // 3)),
                    "within_limits": within, "max_contact_to_cloud_mm": round(contact_mm, 4)}
             ok = bool(grasps) and within and contact_mm < 1.0
@@ -146,7 +135,7 @@ def scene_rows(repeat: int) -> list[dict]:
             res = planner.plan_cloud_file(path, cfg)
             row = {"name": f"scene/{planner.name}/{rel}", "n_points": len(cloud),
                    "plane": res["table_plane"] is not None, "n_objects": len(res["objects"]),
-                   "median_ms": _median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
+                   "median_ms": median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
                                            max(1, repeat // 3)), "target": "<= 10000 ms"}
             ok = row["plane"] and row["median_ms"] <= 10000
             for name, (x, z) in expected.items():
@@ -174,7 +163,7 @@ def run(args) -> list[dict]:
     flat = org.reshape(-1, 3)
     seg_cfg = pc.CloudSegmentConfig(table="require")
     seg = pc.segment_cloud(flat, seg_cfg)
-    ms = _median_ms(lambda: pc.segment_cloud(flat, seg_cfg), repeat)
+    ms = median_ms(lambda: pc.segment_cloud(flat, seg_cfg), repeat)
     rows.append({"name": "segmentation/640x480", "n_points": int(np.isfinite(flat[:, 2]).sum()),
                  "n_objects": len(seg.clusters), "median_ms": ms, "target": "<= 500 ms",
                  "ok": ms <= 500 and len(seg.clusters) == 3})
@@ -187,7 +176,7 @@ def run(args) -> list[dict]:
             def once(p=pts, pl=planner, c=cfg, u=up, tp=plane):
                 return pl.plan_object(p, u, np.zeros(3), c, table_plane=tp)
 
-            ms = _median_ms(once, repeat)
+            ms = median_ms(once, repeat)
             res = planner.plan_object(pts, up, np.zeros(3), cfg, table_plane=plane)
             row = {"name": f"{planner.name}/{name}", "n_points": len(pts), "n_grasps": len(res.grasps),
                    "median_ms": ms, "target": f"<= {target:g} ms", "ok": ms <= target}

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from toolkit.benchmarks import time_calls_ms
 
 HELP = "detector latency per 640x480 image: .pt (Ultralytics) vs ONNX bundle (onnxruntime), median and p95"
 
@@ -37,17 +38,6 @@ def synthetic_scene(seed: int = 0, size_wh: tuple[int, int] = (640, 480)) -> np.
                             rng.uniform(40, 160), rng.uniform(20, 60))
         cv2.fillPoly(img, [np.round(c).astype(np.int32)], tuple(int(v) for v in rng.integers(0, 255, 3)))
     return img
-
-
-def _time_calls(fn, repeat: int, warmup: int) -> np.ndarray:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1000.0)
-    return np.asarray(times)
 
 
 def build_untrained_run(root: Path, model_yaml: str = "yolo11n-obb.yaml") -> Path:
@@ -76,7 +66,7 @@ def run(args) -> list[dict]:
         export_run(run_dir, imgsz=imgsz)
         backends = {"pt": load(run_dir / "weights" / "best.pt", imgsz=imgsz), "onnx": load(run_dir / "export")}
         for name, model in backends.items():
-            times = _time_calls(lambda m=model: m.predict(image, conf=0.25), repeat, warmup=3)
+            times = time_calls_ms(lambda m=model: m.predict(image, conf=0.25), repeat, warmup=3)
             target = TARGET_ONNX_MS if name == "onnx" else None
             median = float(np.median(times))
             rows.append({
