@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import pytest
-
 
 def test_models_load_reads_a_grasp_network_pt_once(tmp_path, monkeypatch):
-    torch = pytest.importorskip("torch")
-    from toolkit.models.grconvnet import build_model
+    import torch
 
-    from toolkit import grasp_network as gn
     from toolkit.config import to_dict
+    from toolkit.models import grasp_network as gn
     from toolkit.models import load
+    from toolkit.models.grasp_network.bundle import _save_checkpoint
+    from toolkit.models.grasp_network.network import build_model
 
     cfg = gn.GraspNetworkConfig()
     path = tmp_path / "best.pt"
-    gn._save_checkpoint(path, {"task": gn.TASK, "config": to_dict(cfg),
+    _save_checkpoint(path, {"task": gn.TASK, "config": to_dict(cfg),
                                "model_state": build_model(cfg.net).state_dict()})
     calls = []
     real = torch.load
