@@ -34,6 +34,55 @@ T = TypeVar("T")
 #: every integer option fits a signed 32-bit int (OpenCV, Open3D and numpy seeds take no more)
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 
+#: the field-metadata key holding a numeric option's declared ``(lo, hi)`` range
+RANGE_KEY = "range"
+
+
+def num(default, lo: float | None = None, hi: float | None = None, **field_kwargs):
+    """A numeric config field with its declared range: ``sigma_px: float = num(1.5, 0, 50)``.
+
+    The range is closed, ``lo <= value <= hi`` (None = unbounded on that side; integers stay
+    within int32 and floats finite anyway). It is checked when the config is built
+    (:func:`from_dict`), naming the key, for a scalar, each element of a list, and a value of an
+    ``X | None`` field that is not None. Every int and float field of a config dataclass declares
+    one (a test walks them all).
+
+    Args:
+        default: the default value (a list or tuple default is wrapped in a ``default_factory``).
+        lo, hi: the bounds.
+        **field_kwargs: passed on to :func:`dataclasses.field`.
+    """
+    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi)}
+    if isinstance(default, (list, tuple)):
+        value = default
+        return dataclasses.field(default_factory=lambda: type(value)(value), metadata=metadata, **field_kwargs)
+    return dataclasses.field(default=default, metadata=metadata, **field_kwargs)
+
+
+def declared_range(cls, name: str) -> tuple[float | None, float | None] | None:
+    """The ``(lo, hi)`` range declared with :func:`num` for field ``name`` of ``cls``, or None."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            return f.metadata.get(RANGE_KEY)
+    raise KeyError(name)
+
+
+def _check_range(value, bounds: tuple[float | None, float | None], where: str) -> None:
+    """Raise a UserError naming ``where`` when a number (or a list's element) leaves ``bounds``."""
+    if value is None:
+        return
+    if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _check_range(v, bounds, f"{where}[{i}]")
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return
+    lo, hi = bounds
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        raise UserError(f"{where}: {_short(value)} is outside its range [{lo_s}, {hi_s}]")
+
 
 def packaged_config_dir():
     """The folder of configs shipped with the package (a :mod:`importlib.resources` Traversable)."""
@@ -149,6 +198,9 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
     for name, value in data.items():
         tp = hints[name]
         kwargs[name] = _coerce(tp, value, f"{where}.{name}")
+        bounds = fields[name].metadata.get(RANGE_KEY)
+        if bounds is not None:
+            _check_range(kwargs[name], bounds, f"{where}.{name}")
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
