@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -343,3 +344,53 @@ def test_classification_on_synthetic_scenes(synth_root, planner):
         got = res.info["objects"][0]["primitive"] if res.info.get("objects") else None
         results.append((meta[sid]["shape"], got == expected))
     assert len(results) >= 4 and np.mean([ok for _, ok in results]) >= 0.9, results
+
+
+class RGBDScene(FakeScene):
+    """A FakeScene with a registered RGB image (for the image mask of ``scene_objects: mask``)."""
+
+    def __init__(self, depth, rgb):
+        super().__init__(depth)
+        self._rgb = rgb
+
+    def rgb(self):
+        return self._rgb
+
+    def background_rgb(self):
+        return None
+
+
+@pytest.fixture(scope="module")
+def flat_object_scene():
+    """A dark 3 x 14 cm bar 3 mm high (a pen, a remote) on a white table, Cornell-like view."""
+    K = c3.cornell_K()
+    kw = dict(distance_m=0.65, elevation_deg=70, K=K, noise_m=0.0005, seed=1)
+    org = c3.render_object("box", (0.03, 0.14, 0.003), yaw_deg=20, **kw)
+    bare = c3.render_object("box", (0.03, 0.14, 0.003), table=True, **{**kw, "seed": 2})
+    rng = np.linalg.norm(org, axis=-1).astype(np.float32)
+    table_only = c3.render_view([c3.primitive_mesh("table", (1.2, 1.2, 0.02))], K,
+                                c3.look_at(c3.camera_eye(0.65, 70, -90, (0, 0, 0.03)), (0, 0, 0.03)),
+                                640, 480, 0.0, 0)
+    obj_px = np.linalg.norm(table_only, axis=-1) - np.linalg.norm(bare, axis=-1) > 0.002
+    rgb = np.full((480, 640, 3), 225, np.uint8)
+    rgb[obj_px] = (40, 40, 50)
+    return RGBDScene(rng, rgb), obj_px
+
+
+@pytest.mark.parametrize("name", ["primitives", "cutting_plane"])
+def test_flat_object_found_by_its_image_mask(flat_object_scene, name):
+    """3 mm high: below the cloud segmentation's 5 mm cut, found by the image mask."""
+    scene, obj_px = flat_object_scene
+    cls = get_planner(name)
+    cloud = cls().plan_scene(scene, dataclasses.replace(cls.Config(), scene_objects="cloud"))
+    assert not cloud.grasps or not obj_px[int(cloud.grasps[0].y), int(cloud.grasps[0].x)]
+    res = cls().plan_scene(scene, cls.Config())
+    src = res.info["objects_from"]
+    assert src["source"] == "mask" and 0.0001 < src["table_sigma_m"] < 0.002, src
+    assert src["height_cut_m"] == pytest.approx(max(3 * src["table_sigma_m"], 0.001), abs=1e-5)
+    obj = res.info["objects"][0]
+    assert 0.02 < obj["size_m"]["narrow"] < 0.04 and 0.12 < obj["size_m"]["wide"] < 0.16
+    if name == "primitives":  # the Barrett hand's 25 mm tip refuses a 3 cm bar only across
+        assert res.grasps, res.reason
+        g = res.grasps[0]
+        assert obj_px[int(g.y), int(g.x)]

@@ -195,18 +195,21 @@ def _rendered_range_scene(fx, origin_m):
     return cc.ranges_from_points(org, origin_m)
 
 
-def test_calibration_recovers_a_known_range_origin_and_focal_length(tmp_path):
+@pytest.mark.parametrize("fx, origin", [(600.0, (0.05, 0.30, 0.10)),
+                                         (637.0, (-0.24, 0.64, 0.19))])  # the second: Cornell's
+def test_calibration_recovers_a_known_range_origin_and_focal_length(tmp_path, fx, origin):
     from toolkit.cornell import camera as cc
 
-    origin = (0.05, 0.30, 0.10)
-    ranges = [_rendered_range_scene(600.0, origin)]
+    ranges = [_rendered_range_scene(fx, origin)]
     cam = cc.estimate_calibration(ranges, cc.NOMINAL)
-    np.testing.assert_allclose(cam.range_origin_m, origin, atol=0.01)
-    assert cam.fx == pytest.approx(600.0, abs=3.0)
+    # within 3 mm and 1 px (a plane-band re-selection of the table pixels stopped 2-3 px off)
+    np.testing.assert_allclose(cam.range_origin_m, origin, atol=0.003)
+    assert cam.fx == pytest.approx(fx, abs=1.0)
     assert cam.report["rms_before_m"] > 0.005 > 0.001 > cam.report["rms_after_m"]
+    assert 1 <= cam.report["n_rounds"] <= 10
     # the camera back-projects the range image to the true points
     org = cc.range_to_cloud(ranges[0], cam)
-    truth = cc.range_to_cloud(ranges[0], cc.CornellCamera(fx=600.0, fy=600.0, range_origin_m=origin))
+    truth = cc.range_to_cloud(ranges[0], cc.CornellCamera(fx=fx, fy=fx, range_origin_m=origin))
     ok = np.isfinite(truth[..., 0])
     assert np.nanmax(np.linalg.norm(org[ok] - truth[ok], axis=-1)) < 0.01
     # save / load / the root's file

@@ -150,11 +150,16 @@ def table_flatness(ranges: list[np.ndarray], pixels: list[np.ndarray], camera: C
     return float(np.sqrt(np.mean(np.concatenate(res) ** 2)))
 
 
-def _initial_table_pixels(range_m: np.ndarray, camera: CornellCamera, stride: int,
-                          band_m: float) -> np.ndarray:
-    """Table pixels of one scene under a first camera guess: the pixels (on a ``stride`` grid)
-    within ``band_m`` of a robust quadratic surface around the dominant plane (objects and
-    walls stand out of it; the guess's bending is absorbed by the quadric)."""
+def _table_pixels(range_m: np.ndarray, camera: CornellCamera, stride: int,
+                  band_m: float) -> np.ndarray:
+    """Table pixels of one scene under a camera guess: the pixels (on a ``stride`` grid) within
+    ``band_m`` of a robust quadratic surface around the dominant plane.
+
+    Objects, walls and the floor beyond the table stand out of the band; the guess's remaining
+    bending is absorbed by the quadric, so the selection covers the whole table whatever the
+    guess (a selection by distance to a *plane* under the guess would keep only the part of the
+    table the guess already makes flat, and hold the fit in that guess's basin).
+    """
     from toolkit import pointcloud as pc
 
     org = range_to_cloud(range_m, camera)
@@ -173,33 +178,46 @@ def _initial_table_pixels(range_m: np.ndarray, camera: CornellCamera, stride: in
     return cand[np.abs(hgt) <= band_m]
 
 
+def _subset(pixels: np.ndarray, n_max: int, rng: np.random.Generator) -> np.ndarray:
+    """At most ``n_max`` of ``pixels`` (a seeded random subset, sorted)."""
+    return np.sort(rng.choice(pixels, n_max, replace=False)) if len(pixels) > n_max else pixels
+
+
 def estimate_calibration(ranges: list[np.ndarray], start: CornellCamera = NOMINAL, *,
-                         stride: int = 8, band_m: float = 0.01, rounds: int = 3,
+                         stride: int = 8, band_m: float = 0.01, rounds: int = 10,
                          max_pixels_per_scene: int = 3000, fit_focal: bool = True,
-                         fit_radial: bool = False, seed: int = 0) -> CornellCamera:
+                         fit_radial: bool = False, seed: int = 0,
+                         tol_origin_m: float = 5e-4, tol_focal_px: float = 0.5) -> CornellCamera:
     """Recover the range origin and the focal length behind range images by making the table flat.
 
     One camera for all the scenes, one plane per scene (eliminated: each evaluation fits the
     scene's plane by total least squares). Rounds of ``scipy.optimize.least_squares`` (soft L1
-    loss, 3 mm scale) on the table pixels, the table pixels re-selected after each round as the
-    pixels within ``band_m`` of their scene's plane (the first selection: a quadratic surface
-    under ``start``). The principal point stays at ``start``'s (fitting it too is
+    loss, 3 mm scale) on the table pixels; before each round the table pixels are selected
+    again under the current camera as those within ``band_m`` of a quadratic surface
+    (:func:`_table_pixels`: the whole table, not only the part the current camera already
+    makes flat). The rounds stop when the camera moves less than ``tol_origin_m`` and
+    ``tol_focal_px``. The principal point stays at ``start``'s (fitting it too is
     ill-conditioned: on the Cornell sample it runs to any bound given).
+
+    On the Cornell sample this matters: a plane-band selection held the fit at a camera leaving
+    a 4.5 mm RMS bowl (about a third of the table more than 1 cm off and dropped); the quadric
+    selection reaches 1.5 mm over the whole table (``datasets/CAMERA.md``).
 
     Args:
         ranges: ``(H, W)`` range images (m), e.g. Cornell ``d.tiff`` files of one rig.
         start: the first guess (and the fixed principal point).
         stride: pixel grid step of the candidate table pixels.
-        band_m: table pixels lie within this distance of their plane.
-        rounds: fit / re-select rounds.
+        band_m: table pixels lie within this distance of their scene's quadric.
+        rounds: at most this many select / fit rounds.
         max_pixels_per_scene: table pixels kept per scene (a seeded random subset).
         fit_focal: also fit ``f`` (``fx = fy``); else only the range origin.
         fit_radial: also fit the radial term ``k1`` (with ``fit_focal``).
         seed: the seed of the pixel subsets.
+        tol_origin_m, tol_focal_px: convergence of the rounds.
 
     Returns:
         The fitted :class:`CornellCamera`, ``report`` holding the table's RMS flatness before
-        (``start``) and after on the same final table pixels, the pixel and scene counts.
+        (``start``) and after on the same final table pixels, the pixel, scene and round counts.
 
     Raises:
         UserError: no scene with enough table pixels.
@@ -208,27 +226,22 @@ def estimate_calibration(ranges: list[np.ndarray], start: CornellCamera = NOMINA
 
     rng = np.random.default_rng(seed)
     ranges = [np.asarray(r, dtype=np.float64) for r in ranges]
-    pixels = []
-    for r in ranges:
-        px = _initial_table_pixels(r, start, stride, 2.0 * band_m)
-        if len(px) > max_pixels_per_scene:
-            px = np.sort(rng.choice(px, max_pixels_per_scene, replace=False))
-        pixels.append(px)
-    used = [k for k, px in enumerate(pixels) if len(px) >= 100]
-    if not used:
-        raise UserError("calibration: no scene has enough table pixels")
-    h, w = ranges[used[0]].shape
+    h, w = ranges[0].shape
 
     def camera_of(x) -> CornellCamera:
         return replace(start, fx=float(x[3]), fy=float(x[3]) * start.fy / start.fx, k1=float(x[4]),
                        range_origin_m=tuple(float(v) for v in x[:3]))
 
+    def select(cam: CornellCamera) -> dict[int, np.ndarray]:
+        sel = {k: _subset(_table_pixels(r, cam, stride, band_m), max_pixels_per_scene, rng)
+               for k, r in enumerate(ranges)}
+        return {k: v for k, v in sel.items() if len(v) >= 100}
+
     def residuals(x, sel):
         cam = camera_of(x)
         rays = pixel_rays(w, h, cam).reshape(-1, 3)
         out = []
-        for k in used:
-            px = sel[k]
+        for k, px in sel.items():
             p = _points_on_rays(rays[px], ranges[k].reshape(-1)[px], cam.range_origin_m)
             ok = np.isfinite(p[:, 0])  # a range the origin cannot reach: a fixed 5 cm residual
             res = np.full(len(p), 0.05)
@@ -242,52 +255,34 @@ def estimate_calibration(ranges: list[np.ndarray], start: CornellCamera = NOMINA
     x = np.array([*start.range_origin_m, start.fx, start.k1], dtype=np.float64)
     lo = np.array([-2.0, -2.0, -2.0, 0.5 * start.fx, -3.0])
     hi = np.array([2.0, 2.0, 2.0, 2.0 * start.fx, 3.0])
-    sel = {k: pixels[k] for k in used}
-    for _ in range(max(1, rounds)):
+    n_rounds = 0
+    while n_rounds < max(1, rounds):
+        n_rounds += 1
+        sel = select(camera_of(x))
+        if not sel:
+            raise UserError("calibration: no scene has enough table pixels")
         fixed = x[n_free:]
         sol = least_squares(lambda v, s=sel, fx=fixed: residuals(np.r_[v, fx], s), x[:n_free],
                             loss="soft_l1", f_scale=0.003, x_scale="jac",
                             bounds=(lo[:n_free], hi[:n_free]))
+        moved_m = float(np.max(np.abs(sol.x[:3] - x[:3])))
+        moved_px = float(abs(sol.x[3] - x[3])) if fit_focal else 0.0
         x = np.r_[sol.x, fixed]
-        cam = camera_of(x)
-        sel = {k: _reselect(ranges[k], cam, pixels[k], stride, band_m) for k in used}
-        sel = {k: v for k, v in sel.items() if len(v) >= 100}
-        used = sorted(sel)
-        if not used:
-            raise UserError("calibration: the table pixels vanished during the fit")
+        if moved_m < tol_origin_m and moved_px < tol_focal_px:
+            break
     cam = camera_of(x)
-    final = [sel[k] for k in used]
-    rs = [ranges[k] for k in used]
-    report = {"rms_before_m": round(table_flatness(rs, final, start), 6),
-              "rms_after_m": round(table_flatness(rs, final, cam), 6),
-              "n_scenes": len(used), "n_pixels": int(sum(len(p) for p in final)),
-              "band_m": band_m, "stride_px": stride, "seed": seed, "fit_focal": fit_focal,
-              "fit_radial": fit_radial,
+    final = select(cam)
+    if not final:
+        raise UserError("calibration: the table pixels vanished during the fit")
+    rs = [ranges[k] for k in final]
+    px = list(final.values())
+    report = {"rms_before_m": round(table_flatness(rs, px, start), 6),
+              "rms_after_m": round(table_flatness(rs, px, cam), 6),
+              "n_scenes": len(final), "n_pixels": int(sum(len(p) for p in px)),
+              "n_rounds": n_rounds, "band_m": band_m, "stride_px": stride, "seed": seed,
+              "fit_focal": fit_focal, "fit_radial": fit_radial,
               "start": {"fx": start.fx, "range_origin_m": list(start.range_origin_m)}}
     return replace(cam, source="estimated", report=report)
-
-
-def _reselect(range_m, cam: CornellCamera, pixels_hint: np.ndarray, stride: int, band_m: float) -> np.ndarray:
-    """Table pixels of one scene under ``cam``: on the ``stride`` grid, within ``band_m`` of the
-    plane fitted (trimmed twice) to the previous selection."""
-    from toolkit import pointcloud as pc
-
-    h, w = range_m.shape
-    flat = range_to_cloud(range_m, cam).reshape(-1, 3)
-    grid = np.zeros((h, w), bool)
-    grid[stride // 2::stride, stride // 2::stride] = True
-    cand = np.flatnonzero(grid.reshape(-1) & np.all(np.isfinite(flat), axis=1))
-    hint = pixels_hint[np.all(np.isfinite(flat[pixels_hint]), axis=1)]
-    if len(hint) < 3:
-        return np.zeros(0, np.int64)
-    plane = pc.refine_plane_lsq(flat[hint])
-    for band in (4.0 * band_m, 2.0 * band_m):
-        near = cand[np.abs(pc.plane_distances(flat[cand], plane)) <= band]
-        if len(near) < 3:
-            return np.zeros(0, np.int64)
-        plane = pc.refine_plane_lsq(flat[near])
-    out = cand[np.abs(pc.plane_distances(flat[cand], plane)) <= band_m]
-    return out[: len(pixels_hint)] if len(out) > len(pixels_hint) else out
 
 
 # --------------------------------------------------------------------------------------------

@@ -344,6 +344,92 @@ def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[
     return sorted(clusters, key=dist)
 
 
+@dataclass(frozen=True)
+class MaskObject:
+    """The object of a scene picked by its image mask (:func:`mask_object`).
+
+    Attributes:
+        rows: ``(M,)`` rows of the scene cloud that are the object's points.
+        plane: ``(4,)`` the table plane around the object, normal up (towards the camera).
+        info: how it was found (the mask's cue, the table noise, the height cut).
+    """
+
+    rows: np.ndarray
+    plane: np.ndarray
+    info: dict
+
+
+def _ring(mask: np.ndarray, inner_px: int, outer_px: int) -> np.ndarray:
+    """``(H, W)`` bool: the pixels between ``inner_px`` and ``outer_px`` outside ``mask``."""
+    import cv2
+
+    def grow(r):
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        return cv2.dilate(mask.astype(np.uint8), k) > 0
+
+    return grow(outer_px) & ~grow(inner_px)
+
+
+def mask_object(scene, sc: SceneCloud, noise_k: float, min_height_m: float, seed: int = 0,
+                ring_px: tuple[int, int] = (10, 40)) -> tuple[MaskObject | None, str]:
+    """The scene's object as the cloud points inside its image mask that stand off the table.
+
+    The object mask comes from the scene's registered images
+    (:func:`toolkit.segment.segment_image_mask`: background difference, depth, colour); it picks
+    the object *laterally*, so flat objects (pens, sunglasses a few millimetres high) that no
+    height threshold separates from the table are still found. The table is a plane fitted
+    (RANSAC, then least squares on its inliers) to the cloud points on a ring of pixels around
+    the mask, so the object's heights are measured from the table where it lies (a table that
+    the camera model bends a little elsewhere does not matter). The object's points are those in
+    the mask higher above that plane than ``max(noise_k * sigma, min_height_m)``, ``sigma`` the
+    table's noise on the ring (1.4826 x the median absolute height: robust).
+
+    Args:
+        scene: the Cornell-layout scene (its ``rgb()``, ``depth()``, ...).
+        sc: its cloud (:func:`scene_cloud`); ``sc.pixel_index`` maps points to pixels.
+        noise_k: the height cut in table-noise sigmas.
+        min_height_m: the height cut's floor.
+        seed: the plane RANSAC's seed.
+        ring_px: the ring's inner and outer distances from the mask (px).
+
+    Returns:
+        ``(MaskObject, "")``, or ``(None, why)`` when the scene has no usable mask or table.
+    """
+    from toolkit.segment import segment_image_mask
+
+    height = IMAGE_H if sc.width == IMAGE_W else int(sc.pixel_index.max() // sc.width + 1)
+    try:
+        seg = segment_image_mask(scene)
+    except (UserError, ValueError, OSError) as exc:
+        return None, f"no image mask ({exc})"
+    mask = np.asarray(seg.mask, bool)
+    if mask.shape != (height, sc.width) or not mask.any():
+        return None, f"no image mask (source {seg.source})"
+    flat = mask.reshape(-1)
+    in_mask = flat[sc.pixel_index]
+    on_ring = _ring(mask, *ring_px).reshape(-1)[sc.pixel_index]
+    if np.count_nonzero(on_ring) < 50 or np.count_nonzero(in_mask) < 10:
+        return None, "too few points in or around the image mask"
+    ring_pts = sc.points_m[on_ring]
+    fit = pc.fit_plane_ransac(ring_pts, 0.005, 200, seed=seed)
+    if fit is None:
+        return None, "no table plane around the image mask"
+    plane = pc.refine_plane_lsq(ring_pts[fit[1]])
+    plane = pc.orient_plane_towards(plane, np.zeros(3))
+    ring_h = pc.plane_distances(ring_pts[fit[1]], plane)
+    sigma_m = 1.4826 * float(np.median(np.abs(ring_h)))
+    cut_m = max(noise_k * sigma_m, min_height_m)
+    rows = np.flatnonzero(in_mask)
+    h = pc.plane_distances(sc.points_m[rows], plane)
+    rows = rows[h > cut_m]
+    info = {"source": "mask", "cue": seg.info.get("cue", seg.source),
+            "mask_px": int(mask.sum()), "table_sigma_m": round(sigma_m, 5),
+            "height_cut_m": round(cut_m, 5)}
+    if len(rows) < 10:
+        return None, f"fewer than 10 points of the image mask stand {1000 * cut_m:.1f} mm off the table"
+    return MaskObject(rows, plane, info), ""
+
+
 def planner_seeds(config) -> dict[str, int]:
     """Every ``seed`` field of a planner config, by dotted path (``{"cloud_segment.seed": 0, ...}``):
     the seeds of every random step, recorded with the output."""
@@ -506,10 +592,23 @@ class CloudPlannerBase:
         # frame, whose origin is also where the derived ranges are measured from.
         viewpoint = np.zeros(3)
         t1 = time.perf_counter()
-        seg = pc.segment_cloud(sc.points_m, config.scene_segment, viewpoint)
-        t_seg = _ms(t1)
+        if config.scene_objects not in ("mask", "cloud"):
+            raise UserError(f"scene_objects must be 'mask' or 'cloud', got {config.scene_objects!r}")
+        obj, why = (mask_object(scene, sc, config.scene_mask_noise_k, config.scene_mask_min_height_m,
+                                config.scene_segment.seed)
+                    if config.scene_objects == "mask" else (None, "scene_objects: cloud"))
         info = {"cloud_source": sc.source, "intrinsics": sc.k_source, "n_points": len(sc.points_m),
-                "n_objects": len(seg.clusters), "seeds": planner_seeds(config)}
+                "seeds": planner_seeds(config)}
+        if obj is not None:  # the image mask's object, on the table around it
+            plane = obj.plane
+            seg = pc.Segmentation([obj.rows], plane, plane[:3].copy(), None, len(sc.points_m),
+                                  info=obj.info)
+            info["objects_from"] = obj.info
+        else:  # the cloud's clusters above the support plane
+            seg = pc.segment_cloud(sc.points_m, config.scene_segment, viewpoint)
+            info["objects_from"] = {"source": "cloud", **({"mask": why} if config.scene_objects == "mask" else {})}
+        t_seg = _ms(t1)
+        info["n_objects"] = len(seg.clusters)
         if seg.warnings:
             info["warnings"] = list(seg.warnings)
         if not seg.clusters:

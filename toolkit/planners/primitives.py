@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolkit import pointcloud as pc
+from toolkit.config import num
 from toolkit.planners.common3d import (
     CloudPlannerBase,
     GripperLimits,
@@ -184,6 +185,14 @@ class PrimitivesConfig:
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
     scene_max_objects: int = 1
+    # which points of a Cornell scene are the object: "mask" (the registered images' object
+    # mask, toolkit.segment.segment_image_mask, on a table plane fitted around it: flat objects
+    # are found) or "cloud" (the clusters of scene_segment); common3d.mask_object
+    scene_objects: str = "mask"
+    # the mask's points count when higher above that table than max(k * its noise, floor):
+    # 3 sigma (the table noise measured on a ring around the mask), not tuned
+    scene_mask_noise_k: float = num(3.0, 0.0, 20.0)
+    scene_mask_min_height_m: float = num(0.001, 0.0, 0.05)
     gripper: GripperLimits = field(default_factory=_default_gripper)
     max_grasps: int = 8
     classify: ClassifyConfig = field(default_factory=ClassifyConfig)

@@ -71,6 +71,9 @@ scene_opening_scale: 2.0
 scene_jaw: half_opening
 scene_pick: central
 scene_max_objects: 1
+scene_objects: mask
+scene_mask_noise_k: 3.0
+scene_mask_min_height_m: 0.001
 gripper:
   min_width_m: 0.0
   max_width_m: 0.15
