@@ -394,3 +394,22 @@ def test_flat_object_found_by_its_image_mask(flat_object_scene, name):
         assert res.grasps, res.reason
         g = res.grasps[0]
         assert obj_px[int(g.y), int(g.x)]
+
+
+def test_a_lying_cylinder_taller_than_its_object_is_a_flat_face():
+    """A lying fit of radius above the object's height (a remote's slightly curved top) is no
+    cylinder; a lying 1 cm cylinder on a 2 cm high object, or an upright one, is."""
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(-0.09, 0.09, 500), rng.uniform(-0.025, 0.025, 500),
+                           rng.uniform(0.0, 0.02, 500)])  # 18 x 5 cm, 2 cm high, up = z
+    up = np.array([0.0, 0.0, 1.0])
+
+    def cyl(radius, axis):
+        a = np.asarray(axis, float)
+        return pr.CylinderModel(a / np.linalg.norm(a), np.zeros(3), radius, np.arange(10), 0.001,
+                                np.zeros(3), 0.18)
+
+    assert pr._too_flat_to_lie(cyl(0.25, (1, 0, 0)), pts, up, 1.0, 45.0)
+    assert not pr._too_flat_to_lie(cyl(0.01, (1, 0, 0)), pts, up, 1.0, 45.0)
+    assert not pr._too_flat_to_lie(cyl(0.25, (0, 0.2, 1)), pts, up, 1.0, 45.0)  # upright
+    assert pr._too_flat_to_lie(cyl(0.015, (1, 0, 0)), pts, up, 0.5, 45.0)  # the exact 2 r bound

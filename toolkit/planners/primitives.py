@@ -97,6 +97,10 @@ class ClassifyConfig:
     sphere_max_elongation: float = 1.6
     box_recheck_max_delta: float = 0.60
     cylinder_min_share: float = 0.55
+    # a lying cylinder stands 2 r tall: a lying fit whose radius exceeds this times the object's
+    # height is the curved face of a flat object (a remote, a shoe), taken as a box; 0.5 would
+    # be exact, 1.0 leaves a partial view's slack (geometry, not tuned)
+    lying_max_radius_to_height: float = num(1.0, 0.1, 10.0)
 
 
 @dataclass(frozen=True)
@@ -178,10 +182,12 @@ class PrimitivesConfig:
     scene_segment: pc.CloudSegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
     scene_camera: str = "auto"
-    # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
-    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
-    # checked on 40 synthetic scenes of seed 2027 (where primitives is insensitive to it)
-    scene_opening_scale: float = 2.0
+    # how grasps are drawn as Cornell rectangles (scales 1.0-2.5 x both jaws): chosen by
+    # object-wise nested CV on the 30-scene Cornell sample (calibrated camera, mask objects)
+    # jointly with synthetic sets (grasptk synth seed 2027: 30 scenes of the default classes, 20
+    # of configs/synth-hard.yaml), each candidate judged by the mean of its accuracy on the
+    # sample's training folds and on each synthetic set (scripts/tune_cornell_drawing.py --synth)
+    scene_opening_scale: float = 1.6
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
     scene_max_objects: int = 1
@@ -650,9 +656,14 @@ class PrimitivesPlanner(CloudPlannerBase):
             info["inlier_share"] = {"cylinder": round(share_c, 3)}
             if share_c >= cc.cylinder_min_share:
                 info["primitive"] = "cylinder"
+        fr = object_frame(pts.mean(axis=0), up, viewpoint_m)
+        if info["primitive"] == "cylinder" and cyl is not None and _too_flat_to_lie(
+                cyl, pts, fr.z, cc.lying_max_radius_to_height, cfg.upright_max_angle_deg):
+            info["primitive"] = "box"
+            info["not_cylinder"] = (f"a lying cylinder of radius {1000 * cyl.radius_m:.0f} mm on an object "
+                                    f"{1000 * _height_m(pts, fr.z):.0f} mm high: a flat object's face")
         timing["fit"] = _ms(t1)
         t2 = time.perf_counter()
-        fr = object_frame(pts.mean(axis=0), up, viewpoint_m)
         prim = info["primitive"]
         grasps: list[ObjectGrasp] = []
         if prim == "sphere" and sph is not None:
@@ -681,6 +692,20 @@ class PrimitivesPlanner(CloudPlannerBase):
         if not grasps and "reason" not in info:
             info["reason"] = "no grasp within the gripper's limits"
         return ObjectPlan(grasps, info, timing)
+
+
+def _height_m(points_m: np.ndarray, up) -> float:
+    """The object's height along ``up``: the 1-99 % range (m)."""
+    h = np.asarray(points_m) @ unit(up)
+    return float(np.percentile(h, 99.0) - np.percentile(h, 1.0))
+
+
+def _too_flat_to_lie(cyl: CylinderModel, points_m: np.ndarray, up, max_radius_to_height: float,
+                     upright_max_angle_deg: float) -> bool:
+    """A lying cylinder (axis more than ``upright_max_angle_deg`` from up) whose radius is more
+    than ``max_radius_to_height`` times the object's height: no cylinder could lie there."""
+    tilt_deg = math.degrees(math.acos(min(1.0, abs(float(unit(cyl.axis) @ unit(up))))))
+    return tilt_deg > upright_max_angle_deg and cyl.radius_m > max_radius_to_height * _height_m(points_m, up)
 
 
 def _window_contacts(points, center, closing, radius_m) -> tuple[int, int] | None:

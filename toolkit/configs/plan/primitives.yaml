@@ -67,7 +67,7 @@ scene_segment:
   ground_cell_m: 0.02
 scene_source: cloud
 scene_camera: auto
-scene_opening_scale: 2.0
+scene_opening_scale: 1.6
 scene_jaw: half_opening
 scene_pick: central
 scene_max_objects: 1
@@ -95,6 +95,7 @@ classify:
   sphere_max_elongation: 1.6
   box_recheck_max_delta: 0.6
   cylinder_min_share: 0.55
+  lying_max_radius_to_height: 1.0
 fit:
   iterations: 200
   inlier_m: 0.004
