@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from toolkit import pointcloud as pc
+from toolkit.errors import UserError
 from toolkit.planners import common3d as c3
 from toolkit.planners import cutting_plane as cp
 
@@ -111,6 +113,33 @@ def test_candidate_areas_parallel_and_thin_object():
     assert cp.candidate_areas(wide, up, cfg).radius_m == pytest.approx(0.05)  # 2 x 25 mm
     upright = bar[:, [1, 0, 2]]  # the bar turned along y (vertical): extremes on camera X
     assert cp.candidate_areas(upright, up, cfg).along == "x"
+
+
+def test_extremes_levelled_on_the_support():
+    """Looking across the table (the paper's camera) the levelled axes are the camera's; looking
+    down at it (Cornell's, 70 degrees) camera Z runs into the table and the levelled z stays
+    horizontal: a flat 6 cm bar lying across the view gets its extremes on its two long edges."""
+    for ax, e in zip(cp.extreme_axes([0.0, -1.0, 0.0]), np.eye(3)):
+        np.testing.assert_allclose(ax, e, atol=1e-12)
+    t = math.radians(70.0)  # the table normal in the camera frame of a camera pitched 70 deg down
+    up = np.array([0.0, -math.cos(t), -math.sin(t)])
+    x, y, z = cp.extreme_axes(up)
+    np.testing.assert_allclose(y, -up)
+    assert abs(z @ up) < 1e-12 and abs(x @ up) < 1e-12 and z[2] > 0 and x[0] > 0.99
+    # the bar in table coordinates (long along x, 6 cm across, 1 cm high) seen by that camera
+    rng = np.random.default_rng(0)
+    u = np.column_stack([rng.uniform(-0.15, 0.15, 4000), rng.uniform(-0.03, 0.03, 4000),
+                         rng.uniform(0.0, 0.01, 4000)])
+    bar = u[:, [0]] * np.array([1.0, 0, 0]) + u[:, [1]] * z + u[:, [2]] * up + np.array([0, 0, 0.7])
+    cfg = cp.CuttingPlaneConfig()
+    a = cp.candidate_areas(bar, up, cfg)
+    w = bar[a.p_max] - bar[a.p_min]
+    assert a.along == "z" and w @ z > 0.057  # edge to edge across the 6 cm, horizontally
+    lit = cp.candidate_areas(bar, up, dataclasses.replace(cfg, extremes_frame="camera"))
+    w_lit = bar[lit.p_max] - bar[lit.p_min]
+    assert abs(w_lit @ up) > 0.008 and w_lit @ z < w @ z  # the literal rule: top far to bottom near
+    with pytest.raises(UserError, match="extremes_frame"):
+        cp.extreme_axes(up, "world")
 
 
 def test_voxel_representatives_are_nearest_points():

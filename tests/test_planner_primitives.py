@@ -168,10 +168,12 @@ def test_mug_handle_is_a_protrusion_grasped_opposite(planner):
 
 
 def test_wide_cylinder_pinch(planner):
+    """Table III with a MICO-sized hand (Omega 0.15 m): a bowl 17 cm across gets a pinch."""
     pts, up, _ = render("cylinder", (0.085, 0.14), distance_m=0.8, elevation_deg=30)
-    res = plan(planner, pts, up)
+    mico = c3.GripperLimits(max_width_m=0.15)
+    res = plan(planner, pts, up, gripper=mico)
     assert res.info["primitive"] == "cylinder"
-    assert res.info["cylinder"]["radius_m"] > planner.Config().gripper.max_width_m / 2
+    assert res.info["cylinder"]["radius_m"] > mico.max_width_m / 2
     assert [g.grasp.kind for g in res.grasps] == ["pinch"]
     g = res.grasps[0]
     np.testing.assert_allclose(g.grasp.pose[:3, 2], -up, atol=1e-6)

@@ -8,7 +8,10 @@ Per object cluster ``C_k`` (already plane-segmented, clustered and outlier-filte
    extremes are the points of ``gamma`` with minimum and maximum camera **Z**; otherwise with
    minimum and maximum camera **X** (camera Y is avoided: it runs into the table). The camera
    axis is projected onto the cutting plane first (:func:`extreme_direction`), which changes
-   nothing when it lies in the plane and keeps the extremes defined when it does not.
+   nothing when it lies in the plane and keeps the extremes defined when it does not. The
+   camera's axes are levelled on the support first (``extremes_frame: support``,
+   :func:`extreme_axes`): the same for the paper's camera, which looks across the table, and
+   the paper's intent (horizontal extremes) for a camera looking down at it, as Cornell's does.
 3. Candidate spheres ``S_min``, ``S_max`` around them of radius ``r = 2 x tip_width``; when the
    object is thin (``w_obj = |p_max - p_min| <= 2 r``) ``r = 0.9 w_obj / 2``.
    ``C_min = S_min ∩ C_k``, ``C_max = S_max ∩ C_k``.
@@ -47,6 +50,7 @@ import numpy as np
 
 from toolkit import pointcloud as pc
 from toolkit.config import num
+from toolkit.errors import UserError
 from toolkit.planners.common3d import (
     CloudPlannerBase,
     GripperLimits,
@@ -88,6 +92,8 @@ class CuttingPlaneConfig:
         gripper: ``min_width_m`` = tip width, ``max_width_m`` = maximum aperture.
         plane_band_m: half-thickness of ``gamma`` around the cutting plane (1 cm).
         parallel_tolerance_deg: the main axis counts as parallel to the table within this angle.
+        extremes_frame: ``support`` or ``camera``: the axes step 2 takes extremes on
+            (:func:`extreme_axes`).
         sphere_factor: candidate sphere radius in tip widths (2).
         thin_factor: ``r = thin_factor * w_obj / 2`` for thin objects (0.9).
         voxel_factor: voxel leaf in tip widths (0.5).
@@ -123,6 +129,9 @@ class CuttingPlaneConfig:
     max_grasps: int = 5
     plane_band_m: float = 0.01
     parallel_tolerance_deg: float = 30.0
+    # the axes of step 2's extremes: "support" (the camera's levelled on the table, extreme_axes)
+    # or "camera" (the paper's literal camera X / Z); the same for the paper's camera
+    extremes_frame: str = "support"
     sphere_factor: float = 2.0
     thin_factor: float = 0.9
     voxel_factor: float = 0.5
@@ -171,21 +180,53 @@ def axis_parallel_to_table(axis, up, tolerance_deg: float) -> bool:
     return elevation <= tolerance_deg
 
 
-def extreme_direction(axis, along: str) -> np.ndarray:
-    """The camera axis (``"z"`` or ``"x"``) the extremes are taken on, within the cutting plane.
+def extreme_axes(up, frame: str = "support") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``(x, y, z)`` axes the paper's "camera X / Y / Z" extremes are taken on.
+
+    ``"camera"``: the camera's own axes, the paper's literal rule. ``"support"``: the camera's
+    axes levelled on the support: ``z`` the line of sight made horizontal, ``x`` the camera's x
+    made horizontal and perpendicular to it, ``y = -up``. For the paper's camera, looking
+    across the table, the two are the same; for a camera looking down at the table (Cornell's),
+    camera Z runs into the table as camera Y does in the paper, and the levelled axes keep the
+    paper's intent, horizontal extremes on the object's sides.
+
+    Args:
+        up: ``(3,)`` the support's up direction in the camera frame.
+        frame: ``"support"`` or ``"camera"``.
+    """
+    eye = np.eye(3)
+    if frame == "camera":
+        return eye[0], eye[1], eye[2]
+    if frame != "support":
+        raise UserError(f"cutting_plane extremes_frame must be 'support' or 'camera', got {frame!r}")
+    u = unit(up)
+    z = eye[2] - (eye[2] @ u) * u
+    if np.linalg.norm(z) < 0.3:  # looking straight down: the image's up is "away"
+        z = -eye[1] - (-eye[1] @ u) * u
+    z = unit(z)
+    x = unit(np.cross(-u, z))
+    if x @ eye[0] < 0:
+        x = -x
+    return x, -u, z
+
+
+def extreme_direction(axis, along: str, axes=None) -> np.ndarray:
+    """The axis (``"z"`` or ``"x"`` of ``axes``, :func:`extreme_axes`; default the camera's) the
+    extremes are taken on, within the cutting plane.
 
     The paper takes the raw camera component; its projection onto the cutting plane gives the
     same extremes whenever that axis lies in the plane (the paper's cases) and stays defined when
-    it does not (an object pointing at the camera): below 0.3 of its length the other camera
-    axis is used.
+    it does not (an object pointing at the camera): below 0.3 of its length the other axis is
+    used, then ``y``.
     """
     v = unit(axis)
-    first, other = (np.eye(3)[2], np.eye(3)[0]) if along == "z" else (np.eye(3)[0], np.eye(3)[2])
+    ex, ey, ez = axes if axes is not None else np.eye(3)
+    first, other = (ez, ex) if along == "z" else (ex, ez)
     for e in (first, other):
         e_in = e - (e @ v) * v
         if np.linalg.norm(e_in) >= 0.3:
             return unit(e_in)
-    return unit(np.eye(3)[1] - (np.eye(3)[1] @ v) * v)
+    return unit(ey - (ey @ v) * v)
 
 
 def candidate_areas(points_m: np.ndarray, up, cfg: CuttingPlaneConfig) -> CandidateAreas | None:
@@ -198,7 +239,7 @@ def candidate_areas(points_m: np.ndarray, up, cfg: CuttingPlaneConfig) -> Candid
     if len(gamma) < 2:
         return None
     along = "z" if axis_parallel_to_table(v, up, cfg.parallel_tolerance_deg) else "x"
-    comp = p[gamma] @ extreme_direction(v, along)
+    comp = p[gamma] @ extreme_direction(v, along, extreme_axes(up, cfg.extremes_frame))
     i_min, i_max = int(gamma[np.argmin(comp)]), int(gamma[np.argmax(comp)])
     r = cfg.sphere_factor * cfg.gripper.min_width_m
     w_obj = float(np.linalg.norm(p[i_max] - p[i_min]))

@@ -149,9 +149,13 @@ def _default_scene_segment() -> pc.CloudSegmentConfig:
 
 
 def _default_gripper() -> GripperLimits:
-    # Omega: the MICO gripper's usable opening, not stated in the paper; 0.15 m makes the
-    # paper's bowls (about 17 cm across) pinch grasps and mugs, cans and boxes side/top grasps.
-    return GripperLimits(min_width_m=0.0, max_width_m=0.15)
+    # Omega: the paper's MICO gripper opening is not stated (Sec. V names the robot only), so
+    # the default is the aperture both point-cloud planners share, the cutting-plane paper's
+    # Barrett hand (0.335 m), the envelope real objects are checked in: a 16 x 24 x 8 cm box on
+    # a floor (pointclouds/pcl/floor_laptop_box.pcd) has no grasp narrower than 16 cm. For the
+    # paper's Table III pinch rule with a MICO-sized hand set --set gripper.max_width_m=0.15
+    # (bowls about 17 cm across then get pinch grasps).
+    return GripperLimits(min_width_m=0.0, max_width_m=0.335)
 
 
 @dataclass(frozen=True)

@@ -83,6 +83,7 @@ gripper:
 max_grasps: 5
 plane_band_m: 0.01
 parallel_tolerance_deg: 30.0
+extremes_frame: support
 sphere_factor: 2.0
 thin_factor: 0.9
 voxel_factor: 0.5

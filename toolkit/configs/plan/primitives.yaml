@@ -76,7 +76,7 @@ scene_mask_noise_k: 3.0
 scene_mask_min_height_m: 0.001
 gripper:
   min_width_m: 0.0
-  max_width_m: 0.15
+  max_width_m: 0.335
   clearance_m: 0.005
   jaw_size_m: 0.02
   slab_m: 0.006
