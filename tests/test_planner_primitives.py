@@ -387,6 +387,9 @@ def test_flat_object_found_by_its_image_mask(flat_object_scene, name):
     cloud = cls().plan_scene(scene, dataclasses.replace(cls.Config(), scene_objects="cloud"))
     assert not cloud.grasps or not obj_px[int(cloud.grasps[0].y), int(cloud.grasps[0].x)]
     res = cls().plan_scene(scene, cls.Config())
+    again = cls().plan_scene(scene, cls.Config())  # deterministic: the mask and the plane seeded
+    strip = [{k: v for k, v in r.to_record("s").items() if k != "timing_ms"} for r in (res, again)]
+    assert strip[0] == strip[1]
     src = res.info["objects_from"]
     assert src["source"] == "mask" and 0.0001 < src["table_sigma_m"] < 0.002, src
     assert src["height_cut_m"] == pytest.approx(max(3 * src["table_sigma_m"], 0.001), abs=1e-5)
