@@ -72,8 +72,10 @@ def _default_scene_segment() -> pc.CloudSegmentConfig:
     # Cornell scenes: a table is required; its derived depth bends the table a little (the
     # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
     # most of it), hence the quadric table; walls behind the table are larger than an object and
-    # dropped. min_height_m 5 mm (not 8): Cornell has many flat objects; chosen by object-wise
-    # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm). A Cornell
+    # dropped. Used when scene_objects is "cloud" or the image mask fails (by default the
+    # image mask picks the object: common3d.mask_object). min_height_m 5 mm (not 8): Cornell has
+    # many flat objects; chosen by object-wise nested CV on the 30-scene sample alone, before
+    # the mask (scripts/tune_cornell_drawing.py; 8 vs 5 mm), not re-chosen since. A Cornell
     # scene shows one object: no splitting of touching objects
     return pc.CloudSegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
                             min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000,
@@ -86,7 +88,8 @@ class CuttingPlaneConfig:
 
     Attributes:
         segment, scene_segment, scene_source, scene_camera, scene_opening_scale, scene_jaw,
-            scene_max_objects, max_grasps: as
+            scene_max_objects, scene_objects, scene_mask_noise_k, scene_mask_min_height_m,
+            max_grasps: as
             for every point-cloud planner (``--cloud`` files / Cornell scenes; see
             :class:`~toolkit.planners.primitives.PrimitivesConfig`).
         gripper: ``min_width_m`` = tip width, ``max_width_m`` = maximum aperture.
@@ -110,9 +113,11 @@ class CuttingPlaneConfig:
     scene_segment: pc.CloudSegmentConfig = field(default_factory=_default_scene_segment)
     scene_source: str = "cloud"
     scene_camera: str = "auto"
-    # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
-    # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
-    # checked on 40 synthetic scenes of seed 2027 (also the best drawing there)
+    # how grasps are drawn as Cornell rectangles (scales 1.0-2.5 x both jaws): chosen by
+    # object-wise nested CV on the 30-scene Cornell sample (calibrated camera, mask objects)
+    # jointly with synthetic sets (grasptk synth seed 2027: 30 scenes of the default classes, 20
+    # of configs/synth-hard.yaml), each candidate judged by the mean of its accuracy on the
+    # sample's training folds and on each synthetic set (scripts/tune_cornell_drawing.py --synth)
     scene_opening_scale: float = 2.0
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"

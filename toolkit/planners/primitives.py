@@ -140,8 +140,10 @@ def _default_scene_segment() -> pc.CloudSegmentConfig:
     # Cornell scenes: a table is required; its derived depth bends the table a little (the
     # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
     # most of it), hence the quadric table; walls behind the table are larger than an object and
-    # dropped. min_height_m 5 mm (not 8): Cornell has many flat objects; chosen by object-wise
-    # nested CV on the 30-scene sample (scripts/tune_cornell_drawing.py; 8 vs 5 mm). A Cornell
+    # dropped. Used when scene_objects is "cloud" or the image mask fails (by default the
+    # image mask picks the object: common3d.mask_object). min_height_m 5 mm (not 8): Cornell has
+    # many flat objects; chosen by object-wise nested CV on the 30-scene sample alone, before
+    # the mask (scripts/tune_cornell_drawing.py; 8 vs 5 mm), not re-chosen since. A Cornell
     # scene shows one object: no splitting of touching objects
     return pc.CloudSegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
                             min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000,
@@ -175,6 +177,12 @@ class PrimitivesConfig:
             gripper's (``gripper``) or half the opening (``half_opening``, the reference
             metric's convention).
         scene_max_objects: clusters planned per Cornell scene (largest first).
+        scene_objects: which points of a Cornell scene are the object: ``mask`` (the scene's
+            image mask on a table plane fitted around it, :func:`~toolkit.planners.common3d.mask_object`;
+            the cloud's clusters when the scene has no usable mask) or ``cloud`` (the clusters
+            of ``scene_segment``).
+        scene_mask_noise_k, scene_mask_min_height_m: with ``mask``, a point counts when higher
+            above the table than ``max(k * sigma, floor)``, ``sigma`` the table's noise.
         gripper: opening limits; ``max_width_m`` is the paper's Omega.
         max_grasps: grasps kept per object.
         upright_max_angle_deg: a cylinder is upright when its axis is this close to up.
