@@ -418,3 +418,20 @@ def test_a_lying_cylinder_taller_than_its_object_is_a_flat_face():
     assert not pr._too_flat_to_lie(cyl(0.01, (1, 0, 0)), pts, up, 1.0, 45.0)
     assert not pr._too_flat_to_lie(cyl(0.25, (0, 0.2, 1)), pts, up, 1.0, 45.0)  # upright
     assert pr._too_flat_to_lie(cyl(0.015, (1, 0, 0)), pts, up, 0.5, 45.0)  # the exact 2 r bound
+
+
+def test_box_without_a_face_grasp_gets_table_iv_top_grasp_along_v0(planner):
+    """A thin upright slab (a laptop's screen, 35 x 1.2 x 22 cm): its visible face is wider than
+    the aperture across and no top face is fitted; Table IV's Top grasp closing along the narrow
+    horizontal axis v0 over the object's top still holds it, across its thickness."""
+    pts, up, _ = render("box", (0.35, 0.012, 0.22), distance_m=0.9, elevation_deg=15)
+    cfg = planner.Config()
+    fr = pr.object_frame(pts.mean(axis=0), up, ORIGIN)
+    grasps = planner._box_grasps(pts, pts, [], fr, cfg, ORIGIN)  # no face component at all
+    assert [g.extra["group"] for g in grasps] == ["top_v0"]
+    g = grasps[0]
+    # across the thickness: at most the slab's 12 mm plus the clearance (a partial view shows
+    # less of the back), never along its 35 cm
+    assert g.grasp.kind == "top" and 0.005 < g.grasp.width <= 0.012 + 0.005 + 0.003
+    assert (g.contacts_m.mean(axis=0) - pts.mean(axis=0)) @ up > 0.08  # at the top edge
+    check_grasps(pts, grasps, cfg.gripper)

@@ -631,7 +631,24 @@ class PrimitivesPlanner(CloudPlannerBase):
                                 cfg, viewpoint)
                 if g is not None:
                     out.append(g)
+        if not out:  # no face gave one: Table IV's Top grasp closing along v0 over the object's top
+            out = self._box_top_fallback(points, horiz, fr, cfg, viewpoint)
         return out
+
+    def _box_top_fallback(self, points, horiz: list[np.ndarray], fr: Frame, cfg, viewpoint):
+        """A Top grasp at the object's top (its points within ``finger_depth_m`` of the highest,
+        their centroid), closing along the narrow horizontal axis ``v0`` (else the major one):
+        for a box none of whose faces gave a grasp, e.g. a thin slab seen edge-on (an open
+        laptop's screen: its one visible face is tilted and wider than the aperture) or a small
+        box whose top face the fits see tilted."""
+        h = points @ fr.z
+        top = points[h >= h.max() - cfg.finger_depth_m]
+        center = top.mean(axis=0)
+        for v in (horiz or [fr.x]):
+            g = self._grasp(points, center, v, -fr.z, "top", "top_v0", center, cfg, viewpoint)
+            if g is not None:
+                return [g]
+        return []
 
     # ---- the per-object pipeline
     def plan_object(self, points_m, up, viewpoint_m, config=None, table_plane=None) -> ObjectPlan:
