@@ -11,7 +11,8 @@ Rows:
   protrusion), every grasp within the gripper's limits, and the largest distance of a contact to
   the cloud.
 * ``scene/<planner>/<file>``: a whole Kinect frame (floor, laptop, box, furniture behind): the
-  support plane found, the laptop and the box separate objects, their grasps or reasons, and
+  support plane found, the laptop and the box separate objects, each grasped (else its reason
+  and the row fails), and
   the time of one ``plan_cloud_file`` (read + segmentation + planning), target 10 s.
 
 Times are medians over ``--repeat`` runs (default 7; 2 with ``--quick``) after one warm-up run.
@@ -146,6 +147,7 @@ def scene_rows(repeat: int) -> list[dict]:
                     row[name] = "not found"
                     continue
                 g = hits[0]["grasps"]
+                ok = ok and bool(g)  # every expected object is grasped (issue 16)
                 dist = max((float(pc.nearest_distances(np.array(x["contacts"]), cloud).max())
                             for x in g), default=float("nan"))
                 row[name] = (f"{len(g)} grasps, contacts <= {1000 * dist:.3f} mm from the cloud" if g
