@@ -435,3 +435,26 @@ def test_box_without_a_face_grasp_gets_table_iv_top_grasp_along_v0(planner):
     assert g.grasp.kind == "top" and 0.005 < g.grasp.width <= 0.012 + 0.005 + 0.003
     assert (g.contacts_m.mean(axis=0) - pts.mean(axis=0)) @ up > 0.08  # at the top edge
     check_grasps(pts, grasps, cfg.gripper)
+
+
+def test_lying_cylinder_seen_from_above_only_closes_below_its_top(planner):
+    """A partial view of a lying 6 cm radius cylinder that shows only its upper shell, more than
+    the jaw search's 4.8 cm above the axis (a shoe's top seen from above): the Top grasp across
+    the axis closes a finger depth below the top instead of finding no contacts."""
+    rng = np.random.default_rng(0)
+    ang = rng.uniform(math.radians(60), math.radians(120), 3000)  # the shell above 0.87 r
+    x = rng.uniform(-0.08, 0.08, 3000)
+    pts = np.column_stack([x, 0.06 * np.cos(ang), 0.06 * np.sin(ang) + 0.6])  # axis along x
+    up = np.array([0.0, 0.0, 1.0])
+    cyl = pr.CylinderModel(np.array([1.0, 0, 0]), np.array([0, 0, 0.6]), 0.06, np.arange(3000), 0.0005,
+                           np.array([0, 0, 0.6]), 0.16)
+    cfg = planner.Config()
+    eye = np.array([0.0, -1.0, 0.6])
+    fr = pr.object_frame(pts.mean(axis=0), up, eye)
+    grasps = planner._cylinder_grasps(pts, cyl, [], fr, cfg, eye)
+    assert [g.grasp.kind for g in grasps] == ["top"]
+    g = grasps[0]
+    assert abs(g.grasp.pose[:3, 0] @ [1.0, 0, 0]) < 0.05  # closes across the axis
+    assert 0.04 < g.grasp.width < 0.075
+    assert g.contacts_m[:, 2].min() > 0.6 + 0.05  # on the visible shell
+    check_grasps(pts, grasps, cfg.gripper)

@@ -584,7 +584,13 @@ class PrimitivesPlanner(CloudPlannerBase):
                                    viewpoint, window=cfg.pinch_window_m))
         elif not upright:  # lying: Top grasp across the axis
             c_perp = perpendicular(ca, fr.z)
-            out.append(self._grasp(points, cc, c_perp, -fr.z, "top", "top", cc + cr * fr.z, cfg, viewpoint))
+            g = self._grasp(points, cc, c_perp, -fr.z, "top", "top", cc + cr * fr.z, cfg, viewpoint)
+            if g is None:  # a partial view without points at the axis' height: close below the top
+                h = points @ fr.z
+                top = points[h >= h.max() - min(cfg.finger_depth_m, cr)]
+                g = self._grasp(points, top.mean(axis=0), c_perp, -fr.z, "top", "top", cc + cr * fr.z,
+                                cfg, viewpoint)
+            out.append(g)
         elif protrusions:
             d = np.asarray(protrusions[0]["direction"])
             c_pr = -unit(d - (d @ ca) * ca)  # from the protrusion towards (and past) the axis
