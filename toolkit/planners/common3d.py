@@ -10,6 +10,9 @@
   depth image back-projected with ``synth.json``'s intrinsics or the Cornell camera
   (:mod:`toolkit.cornell.camera`: the root's ``cornell_camera.json`` calibration, else the
   documented approximation of ``datasets/CAMERA.md``).
+* The object of a Cornell scene (``scene_objects: mask``, :func:`mask_object`): the points
+  inside the scene's image mask standing off a table plane fitted around it (flat objects are
+  found); else the clusters of the scene segmentation.
 * Per object: its size in the support frame and, when the gripper cannot hold it in any
   direction, a reason instead of grasps (:func:`object_sizes_m`, :func:`size_reason`).
 * A small ray-cast renderer of primitives on a table (:func:`render_view`), used by the tests and
@@ -327,6 +330,11 @@ def project_grasp(sc: SceneCloud, og: ObjectGrasp, rows: np.ndarray, limits: Gri
     return g2, uv.tolist()
 
 
+def _image_height(sc: SceneCloud) -> int:
+    """The height (px) of the image a scene cloud's ``pixel_index`` refers to."""
+    return IMAGE_H if sc.width == IMAGE_W else int(sc.pixel_index.max() // sc.width + 1)
+
+
 def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[np.ndarray]:
     """Order a scene's clusters: ``"largest"`` first, or ``"central"`` (mean pixel nearest the
     image centre first; Cornell objects sit in the middle of the view)."""
@@ -334,8 +342,7 @@ def pick_clusters(clusters: list[np.ndarray], sc: SceneCloud, how: str) -> list[
         return list(clusters)
     if how != "central":
         raise UserError(f"scene_pick must be 'central' or 'largest', got {how!r}")
-    height = IMAGE_H if sc.width == IMAGE_W else int(sc.pixel_index.max() // sc.width + 1)
-    centre = np.array([sc.width / 2.0, height / 2.0])
+    centre = np.array([sc.width / 2.0, _image_height(sc) / 2.0])
 
     def dist(rows):
         r, c = np.divmod(sc.pixel_index[rows], sc.width)
@@ -397,7 +404,7 @@ def mask_object(scene, sc: SceneCloud, noise_k: float, min_height_m: float, seed
     """
     from toolkit.segment import segment_image_mask
 
-    height = IMAGE_H if sc.width == IMAGE_W else int(sc.pixel_index.max() // sc.width + 1)
+    height = _image_height(sc)
     try:
         seg = segment_image_mask(scene)
     except (UserError, ValueError, OSError) as exc:
