@@ -115,9 +115,10 @@ class CuttingPlaneConfig:
     scene_camera: str = "auto"
     # how grasps are drawn as Cornell rectangles (scales 1.0-2.5 x both jaws): chosen by
     # object-wise nested CV on the 30-scene Cornell sample (calibrated camera, mask objects)
-    # jointly with synthetic sets (grasptk synth seed 2027: 30 scenes of the default classes, 20
-    # of configs/synth-hard.yaml), each candidate judged by the mean of its accuracy on the
-    # sample's training folds and on each synthetic set (scripts/tune_cornell_drawing.py --synth)
+    # jointly with synthetic sets (grasptk synth seeds 2027 and 2028: 30 scenes of the default
+    # classes and 20 of configs/synth-hard.yaml each), each candidate judged by the mean of its
+    # accuracy on the sample's training folds and on each synthetic set
+    # (scripts/tune_cornell_drawing.py --synth; the same choice with seed 2027 alone)
     scene_opening_scale: float = 2.0
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
