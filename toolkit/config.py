@@ -38,7 +38,11 @@ INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 RANGE_KEY = "range"
 
 
-def num(default, lo: float | None = None, hi: float | None = None, **field_kwargs):
+#: the field-metadata key marking a ``[low, high]`` pair (two numbers, low <= high)
+PAIR_KEY = "pair"
+
+
+def num(default, lo: float | None = None, hi: float | None = None, *, pair: bool = False, **field_kwargs):
     """A numeric config field with its declared range: ``sigma_px: float = num(1.5, 0, 50)``.
 
     The range is closed, ``lo <= value <= hi`` (None = unbounded on that side; integers stay
@@ -50,9 +54,10 @@ def num(default, lo: float | None = None, hi: float | None = None, **field_kwarg
     Args:
         default: the default value (a list or tuple default is wrapped in a ``default_factory``).
         lo, hi: the bounds.
+        pair: the value is a ``[low, high]`` range of its own: exactly two numbers, low <= high.
         **field_kwargs: passed on to :func:`dataclasses.field`.
     """
-    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi)}
+    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi), PAIR_KEY: pair}
     if isinstance(default, (list, tuple)):
         value = default
         return dataclasses.field(default_factory=lambda: type(value)(value), metadata=metadata, **field_kwargs)
@@ -65,6 +70,12 @@ def declared_range(cls, name: str) -> tuple[float | None, float | None] | None:
         if f.name == name:
             return f.metadata.get(RANGE_KEY)
     raise KeyError(name)
+
+
+def _check_pair(value, where: str) -> None:
+    """Raise a UserError naming ``where`` unless ``value`` is ``[low, high]`` with low <= high."""
+    if len(value) != 2 or value[0] > value[1]:
+        raise UserError(f"{where}: expected [low, high] with low <= high, got {_short(value)}")
 
 
 def _check_range(value, bounds: tuple[float | None, float | None], where: str) -> None:
@@ -201,6 +212,8 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
         bounds = fields[name].metadata.get(RANGE_KEY)
         if bounds is not None:
             _check_range(kwargs[name], bounds, f"{where}.{name}")
+        if fields[name].metadata.get(PAIR_KEY) and kwargs[name] is not None:
+            _check_pair(kwargs[name], f"{where}.{name}")
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.config import num
 from toolkit.errors import InputFileError, UserError
 from toolkit.pcd import PcdHeader, decode_rgb
 
@@ -556,34 +557,34 @@ class CloudSegmentConfig:
     far noise, a cluster filling the cloud) and checked on the shared real clouds.
     """
 
-    min_z_m: float = 0.05
-    max_z_m: float = 1.0
-    crop_depth_m: float = 0.6
-    crop_near_percentile: float = 1.0
+    min_z_m: float = num(0.05, 0.0, 100.0)
+    max_z_m: float = num(1.0, 0.0, 100.0)
+    crop_depth_m: float = num(0.6, 0.0, 100.0)
+    crop_near_percentile: float = num(1.0, 0.0, 100.0)
     table: str = "auto"
-    plane_threshold_m: float = 0.008
-    plane_iterations: int = 300
-    plane_candidates: int = 4
-    table_min_fraction: float = 0.10
-    table_area_ratio: float = 2.0
-    footprint_cell_m: float = 0.02
-    max_object_extent_m: float = 0.6
-    dominant_fraction: float = 0.5
-    min_height_m: float = 0.008
-    max_height_m: float = 0.6
-    cluster_tolerance_m: float = 0.015
-    cluster_voxel_m: float = 0.004
-    split_tolerance_factor: float = 0.5
-    split_min_share: float = 0.25
-    min_cluster_points: int = 50
-    max_cluster_points: int = 2_000_000
-    outlier_radius_m: float = 0.01
-    outlier_min_neighbors: int = 3
+    plane_threshold_m: float = num(0.008, 0.0001, 1.0)
+    plane_iterations: int = num(300, 1, 100_000)
+    plane_candidates: int = num(4, 1, 50)
+    table_min_fraction: float = num(0.10, 0.0, 1.0)
+    table_area_ratio: float = num(2.0, 0.0, 1000.0)
+    footprint_cell_m: float = num(0.02, 0.001, 1.0)
+    max_object_extent_m: float = num(0.6, 0.001, 100.0)
+    dominant_fraction: float = num(0.5, 0.0, 1.0)
+    min_height_m: float = num(0.008, 0.0, 10.0)
+    max_height_m: float = num(0.6, 0.0, 100.0)
+    cluster_tolerance_m: float = num(0.015, 0.0001, 1.0)
+    cluster_voxel_m: float = num(0.004, 0.0, 1.0)
+    split_tolerance_factor: float = num(0.5, 0.0, 1.0)
+    split_min_share: float = num(0.25, 0.0, 1.0)
+    min_cluster_points: int = num(50, 1, None)
+    max_cluster_points: int = num(2_000_000, 1, None)
+    outlier_radius_m: float = num(0.01, 0.0, 1.0)
+    outlier_min_neighbors: int = num(3, 0, 10000)
     smooth: bool = False
-    seed: int = 0
+    seed: int = num(0, 0, None)
     table_model: str = "plane"
-    quadric_bands_m: tuple[float, ...] = (0.05, 0.02, 0.01)
-    ground_cell_m: float = 0.0
+    quadric_bands_m: tuple[float, ...] = num((0.05, 0.02, 0.01), 0.0001, 10.0)
+    ground_cell_m: float = num(0.0, 0.0, 10.0)
 
 
 @dataclass(frozen=True)

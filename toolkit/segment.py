@@ -50,6 +50,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from toolkit.config import num
+
 __all__ = [
     "SegmentConfig",
     "Segmentation",
@@ -140,33 +142,33 @@ class SegmentConfig:
     """
 
     sources: tuple[str, ...] = ("background", "depth", "cloud", "rgb")
-    min_height_m: float = 0.006
-    low_height_m: float = 0.0025
-    noise_k: float = 3.0
-    max_height_m: float = 0.5
-    fit_stride_px: int = 8
-    fit_iters: int = 8
-    fit_inlier_m: float = 0.005
-    background_thresh: float = 18.0
-    rgb_thresh: float = 22.0
-    rgb_weak_thresh: float = 11.0
-    cross_check_ratio: float = 4.0
-    lightness_weight: float = 0.5
+    min_height_m: float = num(0.006, 0.0, 5.0)
+    low_height_m: float = num(0.0025, 0.0, 5.0)
+    noise_k: float = num(3.0, 0.0, 100.0)
+    max_height_m: float = num(0.5, 0.0, 20.0)
+    fit_stride_px: int = num(8, 1, 1000)
+    fit_iters: int = num(8, 1, 100)
+    fit_inlier_m: float = num(0.005, 0.0001, 1.0)
+    background_thresh: float = num(18.0, 0.0, 442.0)
+    rgb_thresh: float = num(22.0, 0.0, 442.0)
+    rgb_weak_thresh: float = num(11.0, 0.0, 442.0)
+    cross_check_ratio: float = num(4.0, 1.0, 1e6)
+    lightness_weight: float = num(0.5, 0.0, 10.0)
     grabcut: bool = True
-    grabcut_iters: int = 3
-    grabcut_margin_px: int = 20
-    min_area_px: int = 60
-    max_area_frac: float = 0.25
-    border_margin_px: int = 2
-    border_penalty: float = 0.05
-    centre_sigma_frac: float = 0.35
-    merge_dist_px: int = 6
-    open_px: int = 1
-    close_px: int = 2
+    grabcut_iters: int = num(3, 0, 50)
+    grabcut_margin_px: int = num(20, 0, 10000)
+    min_area_px: int = num(60, 1, None)
+    max_area_frac: float = num(0.25, 0.0, 1.0)
+    border_margin_px: int = num(2, 0, 1000)
+    border_penalty: float = num(0.05, 0.0, 1.0)
+    centre_sigma_frac: float = num(0.35, 0.01, 10.0)
+    merge_dist_px: int = num(6, 0, 1000)
+    open_px: int = num(1, 0, 100)
+    close_px: int = num(2, 0, 100)
     fuse_rgb: bool = True
     grabcut_fused: bool = True
-    sure_height_m: float = 0.010
-    max_hole_px: int = -1
+    sure_height_m: float = num(0.010, 0.0, 5.0)
+    max_hole_px: int = num(-1, -1, None)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.sources if s not in SOURCES]

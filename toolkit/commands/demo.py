@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from toolkit.config import add_config_args, resolve
+from toolkit.config import add_config_args, num, resolve
 from toolkit.errors import UserError
 
 HELP = "run the toolkit end to end (synthetic scenes by default) and write the evaluation report"
@@ -29,15 +29,15 @@ HELP = "run the toolkit end to end (synthetic scenes by default) and write the e
 class DemoOptions:
     out: str = "eval/demo"
     cornell: str = ""
-    scenes: int = 120
-    seed: int = 0
-    folds: int = 5
+    scenes: int = num(120, 1, 100_000)
+    seed: int = num(0, 0, None)
+    folds: int = num(5, 2, 100)
     quick: bool = False
     train: bool = True
-    workers: int = 2
-    epochs: int = 0  # 0: the training configs' own value
+    workers: int = num(2, 1, 256)
+    epochs: int = num(0, 0, 100_000)  # 0: the training configs' own value
     split: str = ""  # a split file; default: an object-wise split of `folds` folds
-    fold: int = 0  # the fold the models train on (and are scored on)
+    fold: int = num(0, 0, 99)  # the fold the models train on (and are scored on)
 
 
 QUICK = {"scenes": 40, "folds": 3, "train": False}

@@ -28,7 +28,7 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from toolkit.config import add_config_args, resolve, to_dict
+from toolkit.config import add_config_args, num, resolve, to_dict
 from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
 from toolkit.executor import add_executor_args, executor_from_args, session
@@ -42,14 +42,14 @@ class EvalOptions:
     cornell: str = ""
     out: str = ""
     split: str = ""
-    fold: int = 0
+    fold: int = num(0, 0, 1000)
     part: str = "test"
     iou: str = "exact"
-    top_k: int = 1
+    top_k: int = num(1, 1, 1000)
     protocol: str = "full"
-    iou_threshold: float = 0.25
-    angle_threshold_deg: float = 30.0
-    crop_size_px: int = 224
+    iou_threshold: float = num(0.25, 0.0, 1.0)
+    angle_threshold_deg: float = num(30.0, 0.0, 90.0)
+    crop_size_px: int = num(224, 1, 100_000)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

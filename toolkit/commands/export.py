@@ -9,7 +9,7 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from toolkit.config import add_config_args, resolve
+from toolkit.config import add_config_args, num, resolve
 from toolkit.errors import UserError
 from toolkit.export import FORMATS
 
@@ -20,8 +20,8 @@ HELP = "export a training run to an ONNX bundle (model.onnx + model.json) usable
 class ExportOptions:
     run_dir: str = ""
     format: str = "onnx"
-    imgsz: int | None = None
-    opset: int | None = None
+    imgsz: int | None = num(None, 32, 8192)
+    opset: int | None = num(None, 7, 30)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from toolkit.config import add_config_args, resolve
+from toolkit.config import add_config_args, num, resolve
 from toolkit.errors import UserError
 from toolkit.io import atomic_write_json
 
@@ -35,8 +35,8 @@ class PredictOptions:
     model: str = ""
     images: str = ""
     out: str = ""
-    conf: float = 0.25
-    imgsz: int | None = None
+    conf: float = num(0.25, 0.0, 1.0)
+    imgsz: int | None = num(None, 32, 8192)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 
-from toolkit.config import add_config_args, resolve
+from toolkit.config import add_config_args, num, resolve
 from toolkit.errors import UserError
 
 HELP = "make a seeded image-wise, object-wise or legacy Cornell split and save it as JSON"
@@ -17,11 +17,11 @@ class SplitConfig:
 
     root: str = ""
     kind: str = "image"
-    folds: int = 5
-    seed: int = 0
-    val_fraction: float = 0.1
-    group_size: int = 5
-    test_fraction: float = 0.1
+    folds: int = num(5, 2, 1000)
+    seed: int = num(0, 0, None)
+    val_fraction: float = num(0.1, 0.0, 0.9)
+    group_size: int = num(5, 1, 100_000)
+    test_fraction: float = num(0.1, 0.0, 0.9)
     out: str = "splits.json"
 
 

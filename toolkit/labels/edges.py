@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from toolkit.config import num
 from toolkit.geometry import OrientedBox, line_intersection, wrap_angle
 
 __all__ = ["EdgeConfig", "FEATURE_CLASS_NAMES", "extract_features", "outline", "Piece"]
@@ -101,27 +102,27 @@ class EdgeConfig:
             ragged outlines of segmented masks at the cost of slightly rounder sharp corners.
     """
 
-    split_eps_px: float = 1.0
-    merge_angle_deg: float = 12.0
-    merge_tol_px: float = 1.6
-    merge_skip_px: float = 6.0
-    min_edge_len_px: float = 16.0
-    max_edge_rms_px: float = 0.9
-    max_edge_sag_px: float = 0.6
-    min_edge_radius_px: float = 300.0
-    edge_thickness_px: float = 8.0
-    corner_size_px: float = 16.0
-    corner_min_turn_deg: float = 25.0
-    curved_max_turn_deg: float = 135.0
-    max_corner_span_px: float = 60.0
-    sharp_turn_deg: float = 55.0
-    arc_check_max_len_px: float = 60.0
-    arc_max_radius_px: float = 400.0
-    arc_fit_rms_px: float = 0.45
-    junction_turn_deg: float = 35.0
-    kink_merge_px: float = 6.0
-    min_area_px: int = 30
-    smooth_sigma_px: float = 0.0
+    split_eps_px: float = num(1.0, 0.01, 1000.0)
+    merge_angle_deg: float = num(12.0, 0.0, 90.0)
+    merge_tol_px: float = num(1.6, 0.0, 1000.0)
+    merge_skip_px: float = num(6.0, 0.0, 1000.0)
+    min_edge_len_px: float = num(16.0, 0.0, 1e5)
+    max_edge_rms_px: float = num(0.9, 0.0, 1000.0)
+    max_edge_sag_px: float = num(0.6, 0.0, 1000.0)
+    min_edge_radius_px: float = num(300.0, 0.0, 1e7)
+    edge_thickness_px: float = num(8.0, 0.1, 1000.0)
+    corner_size_px: float = num(16.0, 0.1, 1000.0)
+    corner_min_turn_deg: float = num(25.0, 0.0, 180.0)
+    curved_max_turn_deg: float = num(135.0, 0.0, 180.0)
+    max_corner_span_px: float = num(60.0, 0.0, 1e5)
+    sharp_turn_deg: float = num(55.0, 0.0, 180.0)
+    arc_check_max_len_px: float = num(60.0, 0.0, 1e5)
+    arc_max_radius_px: float = num(400.0, 0.0, 1e7)
+    arc_fit_rms_px: float = num(0.45, 0.0, 1000.0)
+    junction_turn_deg: float = num(35.0, 0.0, 180.0)
+    kink_merge_px: float = num(6.0, 0.0, 1000.0)
+    min_area_px: int = num(30, 0, None)
+    smooth_sigma_px: float = num(0.0, 0.0, 50.0)
 
 
 @dataclass(frozen=True)

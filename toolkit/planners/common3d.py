@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from toolkit import pointcloud as pc
+from toolkit.config import num
 from toolkit.errors import InputFileError, UserError
 from toolkit.geometry import Grasp2D, Grasp3D
 from toolkit.planners.base import PlanResult
@@ -61,11 +62,11 @@ class GripperLimits:
         slab_m: half-thickness of the slab, around the closing line, searched for contacts.
     """
 
-    min_width_m: float = 0.0
-    max_width_m: float = 0.11
-    clearance_m: float = 0.005
-    jaw_size_m: float = 0.02
-    slab_m: float = 0.006
+    min_width_m: float = num(0.0, 0.0, 2.0)
+    max_width_m: float = num(0.11, 0.001, 2.0)
+    clearance_m: float = num(0.005, 0.0, 1.0)
+    jaw_size_m: float = num(0.02, 0.0001, 1.0)
+    slab_m: float = num(0.006, 0.0001, 1.0)
 
     def allows(self, width_m: float) -> bool:
         return self.min_width_m <= width_m <= self.max_width_m

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolkit import pointcloud as pc
+from toolkit.config import num
 from toolkit.planners.common3d import (
     CloudPlannerBase,
     GripperLimits,
@@ -106,23 +107,23 @@ class CuttingPlaneConfig:
     # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
     # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
     # checked on 40 synthetic scenes of seed 2027 (also the best drawing there)
-    scene_opening_scale: float = 2.0
+    scene_opening_scale: float = num(2.0, 0.1, 10.0)
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
-    scene_max_objects: int = 1
+    scene_max_objects: int = num(1, 1, 1000)
     gripper: GripperLimits = field(default_factory=_barrett)
-    max_grasps: int = 5
-    plane_band_m: float = 0.01
-    parallel_tolerance_deg: float = 30.0
-    sphere_factor: float = 2.0
-    thin_factor: float = 0.9
-    voxel_factor: float = 0.5
-    normal_radius_m: float = 0.03
-    max_normal_neighbours: int = 200
-    w1: float = 1.0
-    w2: float = 1.0
-    min_contact_height_m: float = 0.01
-    same_surface_cos: float = 0.25
+    max_grasps: int = num(5, 1, 1000)
+    plane_band_m: float = num(0.01, 0.0001, 1.0)
+    parallel_tolerance_deg: float = num(30.0, 0.0, 90.0)
+    sphere_factor: float = num(2.0, 0.0, 100.0)
+    thin_factor: float = num(0.9, 0.0, 10.0)
+    voxel_factor: float = num(0.5, 0.01, 10.0)
+    normal_radius_m: float = num(0.03, 0.0001, 1.0)
+    max_normal_neighbours: int = num(200, 3, 10000)
+    w1: float = num(1.0, 0.0, 1000.0)
+    w2: float = num(1.0, 0.0, 1000.0)
+    min_contact_height_m: float = num(0.01, 0.0, 1.0)
+    same_surface_cos: float = num(0.25, -1.0, 1.0)
 
 
 # --------------------------------------------------------------------------------------------

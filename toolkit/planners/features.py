@@ -51,6 +51,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from toolkit.config import num
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D, OrientedBox, angle_diff
 from toolkit.planners import common
@@ -117,32 +118,32 @@ class FeaturesConfig:
     """
 
     source: str = "labeller"
-    conf: float = 0.25
+    conf: float = num(0.25, 0.0, 1.0)
     edge_class: str = "edge"
     corner_class: str = "corner"
-    gripper_max_opening_m: float = 0.10
-    focal_px: float | None = None
-    camera_distance_m: float = 0.70
-    angle_start_deg: float = 10.0
-    angle_step_deg: float = 5.0
-    angle_max_deg: float = 45.0
-    align_min_deg: float = 60.0
+    gripper_max_opening_m: float = num(0.10, 0.001, 2.0)
+    focal_px: float | None = num(None, 1.0, 1e5)
+    camera_distance_m: float = num(0.70, 0.05, 20.0)
+    angle_start_deg: float = num(10.0, 0.0, 90.0)
+    angle_step_deg: float = num(5.0, 0.1, 90.0)
+    angle_max_deg: float = num(45.0, 0.0, 90.0)
+    align_min_deg: float = num(60.0, 0.0, 180.0)
     align_on: str = "centres"
-    small_area_px: float = 3000.0
-    rotation_step_deg: float = 5.0
+    small_area_px: float = num(3000.0, 0.0, 1e10)
+    rotation_step_deg: float = num(5.0, 0.1, 180.0)
     rotational_fallback: bool = True
-    concave_ratio: float = 0.3
-    margin_px: float = 10.0
-    jaw_px: float = 20.0
-    max_grasps: int = 5
-    min_mask_area_px: float = 50.0
-    area_ratio_ok: tuple[float, float] = (0.4, 1.2)
-    centroid_offset_ok: float = 0.25
+    concave_ratio: float = num(0.3, 0.0, 1.0)
+    margin_px: float = num(10.0, 0.0, 1e5)
+    jaw_px: float = num(20.0, 1.0, 1e5)
+    max_grasps: int = num(5, 1, 1000)
+    min_mask_area_px: float = num(50.0, 0.0, 1e10)
+    area_ratio_ok: tuple[float, float] = num((0.4, 1.2), 0.0, 100.0, pair=True)
+    centroid_offset_ok: float = num(0.25, 0.0, 10.0)
     unrepresentative: str = "rotational"
-    exceeds_reach_score: float = 0.01
+    exceeds_reach_score: float = num(0.01, 0.0, 1.0)
     top_face: bool = True
-    tall_min_m: float = 0.05
-    top_band_frac: float = 0.1
+    tall_min_m: float = num(0.05, 0.0, 5.0)
+    top_band_frac: float = num(0.1, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):

@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
+from toolkit.config import num
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D
 from toolkit.planners import common
@@ -59,10 +60,10 @@ class GRConvNetConfig:
 
     source: str = ""
     protocol: str = "crop"
-    width_scale_px: float | None = None
-    top_k: int = 5
-    conf: float | None = None
-    min_distance_px: float | None = None
+    width_scale_px: float | None = num(None, 0.001, 1e5)
+    top_k: int = num(5, 1, 1000)
+    conf: float | None = num(None, 0.0, 1.0)
+    min_distance_px: float | None = num(None, 1.0, 1e5)
 
     def __post_init__(self) -> None:
         if self.protocol not in PROTOCOLS:

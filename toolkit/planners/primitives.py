@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolkit import pointcloud as pc
+from toolkit.config import num
 from toolkit.planners.common3d import (
     CloudPlannerBase,
     GripperLimits,
@@ -83,52 +84,52 @@ __all__ = ["PrimitivesPlanner", "PrimitivesConfig", "classify_primitive", "surfa
 class ClassifyConfig:
     """Primitive selection (Sec. IV-A, Table I)."""
 
-    flat_threshold: float = 0.01  # delta
-    sphere_max: float = 0.10
-    cylinder_max: float = 0.40
+    flat_threshold: float = num(0.01, 0.0, 1.0)  # delta
+    sphere_max: float = num(0.10, 0.0, 10.0)
+    cylinder_max: float = num(0.40, 0.0, 10.0)
     exclude_upper_quartile: bool = True
-    neighbourhood_scale: float = 0.7
-    radius_min_m: float = 0.01
-    radius_max_m: float = 0.05
-    max_neighbours: int = 150
-    smooth_k: int = 10
-    sphere_vs_cylinder_margin: float = 0.10
-    sphere_max_elongation: float = 1.6
-    box_recheck_max_delta: float = 0.60
-    cylinder_min_share: float = 0.55
+    neighbourhood_scale: float = num(0.7, 0.01, 10.0)
+    radius_min_m: float = num(0.01, 0.0, 10.0)
+    radius_max_m: float = num(0.05, 0.0, 10.0)
+    max_neighbours: int = num(150, 1, 100_000)
+    smooth_k: int = num(10, 1, 10000)
+    sphere_vs_cylinder_margin: float = num(0.10, 0.0, 10.0)
+    sphere_max_elongation: float = num(1.6, 1.0, 100.0)
+    box_recheck_max_delta: float = num(0.60, 0.0, 10.0)
+    cylinder_min_share: float = num(0.55, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
 class FitConfig:
     """RANSAC + refinement."""
 
-    iterations: int = 200
-    inlier_m: float = 0.004
-    max_refine_points: int = 1500
-    normal_k: int = 20
-    seed: int = 0
+    iterations: int = num(200, 1, 100_000)
+    inlier_m: float = num(0.004, 0.0001, 1.0)
+    max_refine_points: int = num(1500, 3, 10_000_000)
+    normal_k: int = num(20, 3, 1000)
+    seed: int = num(0, 0, None)
 
 
 @dataclass(frozen=True)
 class BoxConfig:
     """Box decomposition into planes (Sec. IV-B3)."""
 
-    remaining_fraction: float = 0.10  # rho
-    plane_threshold_m: float = 0.005
-    max_planes: int = 6
-    min_plane_fraction: float = 0.03
-    axis_tolerance_deg: float = 30.0
+    remaining_fraction: float = num(0.10, 0.0, 1.0)  # rho
+    plane_threshold_m: float = num(0.005, 0.0001, 1.0)
+    max_planes: int = num(6, 1, 100)
+    min_plane_fraction: float = num(0.03, 0.0, 1.0)
+    axis_tolerance_deg: float = num(30.0, 0.0, 90.0)
 
 
 @dataclass(frozen=True)
 class ProtrusionConfig:
     """Clusters of points off a cylinder's surface (handles)."""
 
-    min_offset_m: float = 0.006
-    cluster_tolerance_m: float = 0.012
-    min_points: int = 15
-    min_fraction: float = 0.01
-    axial_margin_m: float = 0.01
+    min_offset_m: float = num(0.006, 0.0, 1.0)
+    cluster_tolerance_m: float = num(0.012, 0.0001, 1.0)
+    min_points: int = num(15, 1, 10_000_000)
+    min_fraction: float = num(0.01, 0.0, 1.0)
+    axial_margin_m: float = num(0.01, 0.0, 1.0)
 
 
 def _default_scene_segment() -> pc.CloudSegmentConfig:
@@ -180,19 +181,19 @@ class PrimitivesConfig:
     # how grasps are drawn as Cornell rectangles: chosen by object-wise nested CV on the
     # 30-scene Cornell sample (scripts/tune_cornell_drawing.py, scales 1.0-2.5 x both jaws),
     # checked on 40 synthetic scenes of seed 2027 (where primitives is insensitive to it)
-    scene_opening_scale: float = 2.0
+    scene_opening_scale: float = num(2.0, 0.1, 10.0)
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
-    scene_max_objects: int = 1
+    scene_max_objects: int = num(1, 1, 1000)
     gripper: GripperLimits = field(default_factory=_default_gripper)
-    max_grasps: int = 8
+    max_grasps: int = num(8, 1, 1000)
     classify: ClassifyConfig = field(default_factory=ClassifyConfig)
     fit: FitConfig = field(default_factory=FitConfig)
     box: BoxConfig = field(default_factory=BoxConfig)
     protrusion: ProtrusionConfig = field(default_factory=ProtrusionConfig)
-    upright_max_angle_deg: float = 45.0
-    finger_depth_m: float = 0.02
-    pinch_window_m: float = 0.015
+    upright_max_angle_deg: float = num(45.0, 0.0, 90.0)
+    finger_depth_m: float = num(0.02, 0.0, 1.0)
+    pinch_window_m: float = num(0.015, 0.0001, 1.0)
 
 
 # --------------------------------------------------------------------------------------------

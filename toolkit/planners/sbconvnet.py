@@ -51,6 +51,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from toolkit.config import num
 from toolkit.geometry import Grasp2D
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
@@ -114,37 +115,37 @@ class SBConvNetConfig:
 
     source: str = "geometric"
     base: str = "local_width"
-    max_opening_px: float = 85.0
-    min_width_px: float = 6.0
-    min_width_frac: float = 0.25
-    width_weight: float = 2.0
-    parallel_tol: float = 0.25
+    max_opening_px: float = num(85.0, 1.0, 1e5)
+    min_width_px: float = num(6.0, 0.0, 1e5)
+    min_width_frac: float = num(0.25, 0.0, 1.0)
+    width_weight: float = num(2.0, 0.0, 100.0)
+    parallel_tol: float = num(0.25, 0.0, 1.0)
     top_face: bool = True
-    tall_min_m: float = 0.05
-    top_band_frac: float = 0.1
+    tall_min_m: float = num(0.05, 0.0, 5.0)
+    top_band_frac: float = num(0.1, 0.0, 1.0)
     detector: str | None = None
-    conf: float = 0.25
-    base_top_k: int = 5
+    conf: float = num(0.25, 0.0, 1.0)
+    base_top_k: int = num(5, 1, 1000)
     segmentation: str = "auto"
     extent: str = "outer"
-    grabcut_iters: int = 3
-    grabcut_expand: float = 2.0
-    grabcut_margin_px: int = 20
+    grabcut_iters: int = num(3, 1, 50)
+    grabcut_expand: float = num(2.0, 1.0, 20.0)
+    grabcut_margin_px: int = num(20, 0, 10000)
     hand: str = "three_finger"
-    k0_px: float = 20.0
-    z0_m: float = 0.60
-    camera_distance_m: float = 0.70
-    finger_room_px: float | None = None
-    max_shift_px: float = 30.0
-    pivot_step_deg: float = 10.0
-    pivot_max_deg: float = 90.0
-    normal_half_window: int = 4
-    margin_px: float = 10.0
-    jaw_px: float = 20.0
-    lateral_threshold_px: float = 50.0
-    power_threshold_px: float = 100.0
-    power_height_m: float = 0.10
-    min_mask_area_px: float = 50.0
+    k0_px: float = num(20.0, 0.0, 1e5)
+    z0_m: float = num(0.60, 0.01, 20.0)
+    camera_distance_m: float = num(0.70, 0.05, 20.0)
+    finger_room_px: float | None = num(None, 0.0, 1e5)
+    max_shift_px: float = num(30.0, 0.0, 1e5)
+    pivot_step_deg: float = num(10.0, 0.1, 180.0)
+    pivot_max_deg: float = num(90.0, 0.0, 180.0)
+    normal_half_window: int = num(4, 1, 1000)
+    margin_px: float = num(10.0, 0.0, 1e5)
+    jaw_px: float = num(20.0, 1.0, 1e5)
+    lateral_threshold_px: float = num(50.0, 0.0, 1e5)
+    power_threshold_px: float = num(100.0, 0.0, 1e5)
+    power_height_m: float = num(0.10, 0.0, 5.0)
+    min_mask_area_px: float = num(50.0, 0.0, 1e10)
 
     def __post_init__(self) -> None:
         if not (self.source == "geometric" or self.source.startswith("model:")):

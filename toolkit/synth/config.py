@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from toolkit.config import num
 from toolkit.errors import UserError
 
 # Object library: category -> (shape class, parameter ranges). Every category belongs to one
@@ -66,52 +67,52 @@ COLOUR_KEYS = ("colour_value", "colour_saturation")
 class CameraConfig:
     """Pinhole camera over the table (Kinect-like)."""
 
-    width_px: int = 640
-    height_px: int = 480
-    focal_px: list[float] = field(default_factory=lambda: [570.0, 600.0])
-    distance_m: list[float] = field(default_factory=lambda: [0.68, 0.80])  # camera centre to look-at point
-    tilt_deg: list[float] = field(default_factory=lambda: [4.0, 14.0])  # optical axis from vertical
-    roll_deg: list[float] = field(default_factory=lambda: [-6.0, 6.0])
-    principal_jitter_px: float = 4.0
+    width_px: int = num(640, 32, 8192)
+    height_px: int = num(480, 32, 8192)
+    focal_px: list[float] = num([570.0, 600.0], 10.0, 1e5, pair=True)
+    distance_m: list[float] = num([0.68, 0.80], 0.1, 20.0, pair=True)  # camera centre to look-at point
+    tilt_deg: list[float] = num([4.0, 14.0], 0.0, 60.0, pair=True)  # optical axis from vertical
+    roll_deg: list[float] = num([-6.0, 6.0], -90.0, 90.0, pair=True)
+    principal_jitter_px: float = num(4.0, 0.0, 1000.0)
 
 
 @dataclass
 class TableConfig:
     """White table board on a darker floor, one light, the object placement."""
 
-    size_x_m: list[float] = field(default_factory=lambda: [0.72, 0.90])
-    size_y_m: list[float] = field(default_factory=lambda: [0.55, 0.70])
-    offset_m: list[float] = field(default_factory=lambda: [0.06, 0.05])  # board centre jitter (x, y)
-    thickness_m: float = 0.012
-    table_albedo: list[float] = field(default_factory=lambda: [0.90, 0.97])
-    table_tint: float = 0.03  # per-channel jitter of the white
-    floor_albedo: list[float] = field(default_factory=lambda: [0.22, 0.42])
-    floor_texture: float = 0.25  # relative amplitude of the floor's blotchy texture
-    light_elevation_deg: list[float] = field(default_factory=lambda: [55.0, 80.0])
-    ambient: float = 0.42
-    diffuse: float = 0.62
-    specular: float = 0.18
-    shininess: float = 30.0
-    shadow_strength: float = 0.28
-    shadow_blur_px: float = 5.0
-    vignetting: float = 0.18
-    placement_m: list[float] = field(default_factory=lambda: [0.09, 0.06])  # object centre jitter (x, y)
-    image_margin_px: int = 30  # the object silhouette keeps this far from the image border
-    scenes_per_background: int = 5  # scenes sharing one camera/table/light "session"
+    size_x_m: list[float] = num([0.72, 0.90], 0.05, 20.0, pair=True)
+    size_y_m: list[float] = num([0.55, 0.70], 0.05, 20.0, pair=True)
+    offset_m: list[float] = num([0.06, 0.05], 0.0, 5.0)  # board centre jitter (x, y)
+    thickness_m: float = num(0.012, 0.0, 1.0)
+    table_albedo: list[float] = num([0.90, 0.97], 0.0, 1.0, pair=True)
+    table_tint: float = num(0.03, 0.0, 1.0)  # per-channel jitter of the white
+    floor_albedo: list[float] = num([0.22, 0.42], 0.0, 1.0, pair=True)
+    floor_texture: float = num(0.25, 0.0, 1.0)  # relative amplitude of the floor's blotchy texture
+    light_elevation_deg: list[float] = num([55.0, 80.0], 0.0, 90.0, pair=True)
+    ambient: float = num(0.42, 0.0, 2.0)
+    diffuse: float = num(0.62, 0.0, 2.0)
+    specular: float = num(0.18, 0.0, 2.0)
+    shininess: float = num(30.0, 0.0, 1000.0)
+    shadow_strength: float = num(0.28, 0.0, 1.0)
+    shadow_blur_px: float = num(5.0, 0.0, 100.0)
+    vignetting: float = num(0.18, 0.0, 1.0)
+    placement_m: list[float] = num([0.09, 0.06], 0.0, 5.0)  # object centre jitter (x, y)
+    image_margin_px: int = num(30, 0, 1000)  # the object silhouette keeps this far from the image border
+    scenes_per_background: int = num(5, 1, 100_000)  # scenes sharing one camera/table/light "session"
 
 
 @dataclass
 class NoiseConfig:
     """Sensor noise and depth holes."""
 
-    rgb_sigma: float = 2.5  # gaussian noise, 0..255 units
-    rgb_blur_px: float = 0.7  # gaussian blur sigma before noise
-    depth_sigma_m: float = 0.0012  # at 0.4 m
-    depth_sigma_quad: float = 0.0019  # extra sigma per (z - 0.4 m)^2
-    edge_hole_prob: float = 0.45  # object border pixels without depth
-    shadow_band_px: int = 4  # Kinect parallax band left of the object with no depth
-    shadow_band_prob: float = 0.8
-    dropout_prob: float = 0.002  # isolated missing pixels anywhere
+    rgb_sigma: float = num(2.5, 0.0, 255.0)  # gaussian noise, 0..255 units
+    rgb_blur_px: float = num(0.7, 0.0, 100.0)  # gaussian blur sigma before noise
+    depth_sigma_m: float = num(0.0012, 0.0, 1.0)  # at 0.4 m
+    depth_sigma_quad: float = num(0.0019, 0.0, 1.0)  # extra sigma per (z - 0.4 m)^2
+    edge_hole_prob: float = num(0.45, 0.0, 1.0)  # object border pixels without depth
+    shadow_band_px: int = num(4, 0, 1000)  # Kinect parallax band left of the object with no depth
+    shadow_band_prob: float = num(0.8, 0.0, 1.0)
+    dropout_prob: float = num(0.002, 0.0, 1.0)  # isolated missing pixels anywhere
 
 
 @dataclass
@@ -120,10 +121,10 @@ class ObjectConfig:
 
     category_weights: dict = field(default_factory=lambda: {k: 1.0 for k in DEFAULT_CATEGORIES})
     categories: dict = field(default_factory=dict)  # per-category overrides of DEFAULT_CATEGORIES
-    scenes_per_object: int = 4
-    size_scale: list[float] = field(default_factory=lambda: [0.92, 1.08])  # per-object scale
-    saturation: list[float] = field(default_factory=lambda: [0.25, 0.9])
-    value: list[float] = field(default_factory=lambda: [0.12, 0.85])
+    scenes_per_object: int = num(4, 1, 100_000)
+    size_scale: list[float] = num([0.92, 1.08], 0.1, 10.0, pair=True)  # per-object scale
+    saturation: list[float] = num([0.25, 0.9], 0.0, 1.0, pair=True)
+    value: list[float] = num([0.12, 0.85], 0.0, 1.0, pair=True)
     pattern_weights: dict = field(default_factory=lambda: {"plain": 0.4, "label": 0.25, "stripes": 0.15,
                                                            "two_tone": 0.2})
 
@@ -132,39 +133,39 @@ class ObjectConfig:
 class GraspConfig:
     """Ground-truth grasp rectangles."""
 
-    max_opening_m: float = 0.10  # gripper stroke: wider rectangles are negatives ("too_wide")
-    margin_frac: list[float] = field(default_factory=lambda: [0.15, 0.35])  # of the object width, per side
-    margin_min_px: float = 4.0
-    jaw_ratio: list[float] = field(default_factory=lambda: [0.3, 0.5])  # jaw size / opening
-    parallel_tol_deg: float = 12.0  # faces this close to antiparallel count as parallel
-    positives_per_scene: list[int] = field(default_factory=lambda: [3, 8])  # drawn per scene
-    variant_angle_deg: float = 10.0  # extra positives: a candidate turned by up to this
-    max_negatives: int = 4
+    max_opening_m: float = num(0.10, 0.001, 2.0)  # gripper stroke: wider rectangles are negatives ("too_wide")
+    margin_frac: list[float] = num([0.15, 0.35], 0.0, 1.0, pair=True)  # of the object width, per side
+    margin_min_px: float = num(4.0, 0.0, 1000.0)
+    jaw_ratio: list[float] = num([0.3, 0.5], 0.01, 10.0, pair=True)  # jaw size / opening
+    parallel_tol_deg: float = num(12.0, 0.0, 90.0)  # faces this close to antiparallel count as parallel
+    positives_per_scene: list[int] = num([3, 8], 1, 1000, pair=True)  # drawn per scene
+    variant_angle_deg: float = num(10.0, 0.0, 90.0)  # extra positives: a candidate turned by up to this
+    max_negatives: int = num(4, 0, 1000)
 
 
 @dataclass
 class TruthConfig:
     """Edges and corners extracted from the exact silhouette polygon."""
 
-    min_edge_px: float = 16.0  # straight outline pieces at least this long are edges (= convert edges min_edge_len_px)
-    sharp_corner_deg: float = 25.0  # a polygon vertex turning at least this much is a corner
-    curved_corner_max_deg: float = 135.0  # a smooth bend between two edges up to this is a corner
-    chord_px: float = 4.0  # tessellation of curved surfaces (chord length in the image)
-    corner_merge_px: float = 6.0  # sharp vertices joined by a shorter side (a bevel) are one corner
+    min_edge_px: float = num(16.0, 0.0, 1e5)  # straight outline pieces at least this long are edges (= convert edges min_edge_len_px)
+    sharp_corner_deg: float = num(25.0, 0.0, 180.0)  # a polygon vertex turning at least this much is a corner
+    curved_corner_max_deg: float = num(135.0, 0.0, 180.0)  # a smooth bend between two edges up to this is a corner
+    chord_px: float = num(4.0, 0.1, 1000.0)  # tessellation of curved surfaces (chord length in the image)
+    corner_merge_px: float = num(6.0, 0.0, 1e5)  # sharp vertices joined by a shorter side (a bevel) are one corner
 
 
 @dataclass
 class OutputConfig:
     """File formats."""
 
-    cloud_decimals: int = 3
+    cloud_decimals: int = num(3, 0, 9)
     cloud_floor: bool = False  # floor pixels become points too (Cornell-like but bigger files)
     write_clouds: bool = True  # pcdXXXX.txt (~12 MB each); false: images, depth and labels only
-    rect_decimals: int = 2
+    rect_decimals: int = num(2, 0, 9)
     crlf: bool = True  # cpos/cneg line ends, like Cornell
-    scenes_per_folder: int = 100
-    first_number: int = 100  # pcd0100 is the first scene, like Cornell
-    preview_scenes: int = 12
+    scenes_per_folder: int = num(100, 1, 10000)
+    first_number: int = num(100, 0, 9999)  # pcd0100 is the first scene, like Cornell
+    preview_scenes: int = num(12, 0, 10000)
 
 
 @dataclass

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from toolkit.config import num
 from toolkit.models.grasp_network.decoding import REFERENCE_DECODE, DecodeConfig
 from toolkit.models.grasp_network.network import NetConfig
 
@@ -33,11 +34,11 @@ class AugmentConfig:
             ``[{name: RandomBrightnessContrast, p: 0.5, ...params}]``.
     """
 
-    degrees: float = 180.0
-    translate: float = 0.1
-    scale: float = 0.25
-    fliplr: float = 0.5
-    flipud: float = 0.0
+    degrees: float = num(180.0, 0.0, 180.0)
+    translate: float = num(0.1, 0.0, 1.0)
+    scale: float = num(0.25, 0.0, 0.99)
+    fliplr: float = num(0.5, 0.0, 1.0)
+    flipud: float = num(0.0, 0.0, 1.0)
     albumentations: list[dict] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -90,31 +91,31 @@ class GraspNetworkConfig:
     task: str = TASK
     data: str = ""
     split: str | None = None
-    fold: int = 0
-    folds: int = 5
-    val_fraction: float = 0.1
+    fold: int = num(0, 0, 99)
+    folds: int = num(5, 2, 100)
+    val_fraction: float = num(0.1, 0.0, 0.9)
     input: str = "rgbd"
     protocol: str = "crop"
-    imgsz: int = 224
-    crop_size: int = 224
-    channels: int = 16
-    residual_blocks: int = 3
-    dropout: float = 0.0
+    imgsz: int = num(224, 32, 4096)
+    crop_size: int = num(224, 32, 4096)
+    channels: int = num(16, 1, 1024)
+    residual_blocks: int = num(3, 0, 64)
+    dropout: float = num(0.0, 0.0, 1.0)
     arch: str = "toolkit"
-    max_width_px: float = 150.0
+    max_width_px: float = num(150.0, 1.0, 1e5)
     preprocess: str = "toolkit"
     decoding: str = "toolkit"
-    width_scale_px: float | None = None
+    width_scale_px: float | None = num(None, 0.001, 1e5)
     model: str | None = None
-    epochs: int = 30
-    time: float | None = None
-    patience: int = 0
-    batch: int = 8
-    lr0: float = 1e-3
-    weight_decay: float = 0.0
+    epochs: int = num(30, 1, 100_000)
+    time: float | None = num(None, 0.0, 10000.0)
+    patience: int = num(0, 0, 100_000)
+    batch: int = num(8, 1, 4096)
+    lr0: float = num(1e-3, 0.0, 10.0)
+    weight_decay: float = num(0.0, 0.0, 1.0)
     device: str = "auto"
-    seed: int = 0
-    workers: int = 0
+    seed: int = num(0, 0, None)
+    workers: int = num(0, 0, 256)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     project: str = "training"
     name: str = "grasp-network"
