@@ -121,6 +121,41 @@ def test_cli_strict_exit_2_and_warning_exit_0(fake_root, tmp_path, capsys):
     assert "pcd0101" in capsys.readouterr().err
 
 
+def test_strict_stop_still_writes_the_manifest(fake_root, tmp_path):
+    break_scenes(fake_root)
+    out = tmp_path / "strict"
+    assert main(["convert", "grasps", "--cornell", str(fake_root), "--part", "all", "--out", str(out), "--strict"]) == 2
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["interrupted"] is True and "pcd0101" in manifest["error"]
+    assert "pcd0100" in manifest["scenes"]  # what was finished before the stop is listed
+
+
+def test_a_full_disk_skips_the_scene_and_the_run_goes_on(fake_root, tmp_path, monkeypatch):
+    """ENOSPC while one scene is written: that scene is skipped with the reason, what it had written
+    is removed (no image without its label), every other scene is converted, the manifest says so."""
+    import errno
+
+    import toolkit.labels.dataset as dataset
+
+    real = dataset.atomic_write_text
+
+    def full_for_one(path, text):
+        if Path(path).name == "pcd0102.txt":
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, text)
+
+    monkeypatch.setattr(dataset, "atomic_write_text", full_for_one)
+    out = tmp_path / "ds"
+    m = run_conversion("edges", fake_root, out, ConvertConfig(), part="all")
+    assert [s["scene"] for s in m["skipped"]] == ["pcd0102"]
+    assert "No space left on device" in m["skipped"][0]["reason"] and "pcd0102.txt" in m["skipped"][0]["reason"]
+    assert len(m["scenes"]) == N_SCENES - 1
+    assert not (out / "images" / "train" / "pcd0102.png").exists()
+    monkeypatch.setattr(dataset, "atomic_write_text", real)  # space again: a re-run fills the gap
+    again = run_conversion("edges", fake_root, out, ConvertConfig(), part="all")
+    assert again["skipped"] == [] and again["n_resumed"] == N_SCENES - 1
+
+
 def test_resume_skips_finished_and_overwrite_redoes(fake_root, tmp_path):
     out = tmp_path / "ds"
     first = run_conversion("edges", fake_root, out, ConvertConfig(), part="all")

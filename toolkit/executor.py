@@ -37,10 +37,15 @@ Faults, the same for both executors:
   whose worker died; a local pool only says that it broke, so the tasks lost with it are run again
   one at a time: the task that kills its worker keeps dying and spends its retries, a task that
   was merely in flight with it finishes on its rerun.
-* Ctrl-C (KeyboardInterrupt) cancels what has not started, lets running local tasks finish their
-  (atomically written) item, cancels running Ray tasks and waits until they have stopped (at a
-  Python boundary; atomic writes leave no partial file), stops a Ray started here, and re-raises so the caller can write
-  what it has (``convert`` writes a manifest marked interrupted; re-running resumes).
+* Ctrl-C (KeyboardInterrupt) cancels what has not started, lets running tasks finish their
+  (atomically written) item (local workers; the Ray tasks in flight, at most two per CPU, up to
+  30 s: cancelling them can abort the driver inside Ray 2.60), stops a Ray started here, and
+  re-raises so the caller can write what it has (``convert`` writes a manifest marked
+  interrupted; re-running resumes).
+* Killed outright (SIGKILL, out of memory), this process takes its local workers with it: each
+  watches its parent (:func:`exit_with_parent`) and exits within :data:`PARENT_POLL_S`. Ray's
+  own processes are Ray's: a private Ray started here goes with its driver (Ray's raylet notices the
+  driver's death), a joined cluster stays up and drops the dead driver's tasks.
 """
 
 from __future__ import annotations
@@ -49,6 +54,8 @@ import argparse
 import contextlib
 import os
 import signal
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -186,8 +193,25 @@ def _run_one(fn: Callable, shared: Any, item: Any, initializer: Callable | None)
 _LOCAL: dict[str, Any] = {}
 
 
-def _local_init(fn: Callable, shared: Any, initializer: Callable | None) -> None:
+#: how often a local worker checks that the process that started it is alive (seconds)
+PARENT_POLL_S = 0.2
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> None:
+    """End this process as soon as ``parent_pid`` is no longer its parent (the parent died, even by
+    SIGKILL, and this process was handed to init): a daemon thread polls ``os.getppid()``. A pool
+    worker otherwise waits forever on its task queue, holding its memory."""
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="grasptk-exit-with-parent", daemon=True).start()
+
+
+def _local_init(fn: Callable, shared: Any, initializer: Callable | None, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    exit_with_parent(parent_pid)
     _LOCAL.update(fn=fn, shared=shared, initializer=initializer)
 
 
@@ -307,7 +331,7 @@ def _run_local(fn, items, shared, spec: ExecutorSpec, start_method, initializer,
 
     def new_pool():
         return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init,
-                                   initargs=(fn, shared, initializer))
+                                   initargs=(fn, shared, initializer, os.getpid()))
 
     pool = new_pool()
     running: dict = {}
@@ -452,9 +476,10 @@ def _run_ray(fn, items, shared, spec: ExecutorSpec, initializer, collect: _Colle
                     _lost(index, attempts, spec, queue, collect, f"{type(exc).__name__}: {first[:200]}")
             yield from collect.ready()
     finally:
-        if refs:  # Ctrl-C or an error on this side: stop the cluster work, and wait until it has
-            for ref in refs:  # stopped (a worker killed at the driver's exit could leave a temp file)
-                ray.cancel(ref, force=False)
+        if refs:  # Ctrl-C or an error on this side: let the tasks in flight (at most the window)
+            # finish, so a worker killed at the driver's exit leaves no temp file. Not ray.cancel:
+            # cancelling a task whose reply is arriving aborts the driver inside Ray 2.60
+            # ("Tried to complete task that was not pending"), before the caller's manifest is written.
             ray.wait(list(refs), num_returns=len(refs), timeout=30.0)
         if started:
             ray.shutdown()

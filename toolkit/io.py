@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import tempfile
@@ -42,3 +43,39 @@ def atomic_write_image(path: str | os.PathLike, image) -> Path:
     if not ok:
         raise OSError(f"could not encode image for {path}")
     return atomic_write_bytes(path, buf.tobytes())
+
+
+#: the names :func:`atomic_write_bytes` gives its temporary files: ``.<name>.<random>.tmp``
+TEMP_GLOB = ".*.tmp"
+
+
+def remove_stray_temporaries(folder: str | os.PathLike) -> int:
+    """Delete the temporary files a killed run left under ``folder`` (recursively), those named
+    like :func:`atomic_write_bytes`'s (``.<name>.<random>.tmp``); a resumed run calls this first.
+
+    Returns:
+        How many files were removed.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        return 0
+    n = 0
+    for p in root.rglob(TEMP_GLOB):
+        if p.is_file() and not p.is_symlink():
+            p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+def remove_stray_temporaries_of(*paths: str | os.PathLike) -> int:
+    """Delete the temporary files a killed run left while writing these files (``.<name>.*.tmp``
+    beside each), and nothing else in their folders."""
+    n = 0
+    for path in map(Path, paths):
+        if path.parent.is_dir():
+            for p in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+                if p.is_file() and not p.is_symlink():
+                    p.unlink(missing_ok=True)
+                    n += 1
+    return n
+

@@ -7,8 +7,16 @@ extras beside each grasp; a scene the planner cannot handle gets ``"grasps": []`
     grasptk plan --planner features --cornell ROOT [--source labeller|model:PATH]
                  [--split FILE|image|object|legacy --fold K --part test|val|train|all]
                  [--config F] [--set key=value ...] --out predictions.jsonl
-                 [--overlays DIR] [--top-k K] [--workers N]
+                 [--overlays DIR] [--top-k K] [--workers N] [--overwrite] [--no-timing]
                  [--executor local|ray [--address auto|HOST:PORT]]
+
+Resumable: each scene's record is appended to a journal (``.<out name>.partial.jsonl`` beside
+``--out``) as soon as it is planned, and the predictions file and its config are written (atomically)
+when all are done. A run stopped in any way (Ctrl-C, SIGKILL) and started again with the same
+planner, config, root and ``--top-k`` plans only the scenes not yet in the journal; so does a re-run
+after a finished run (its config file carries the plan's key). ``--overwrite`` plans everything again.
+Records carry each scene's ``timing_ms``, a measurement that differs from run to run;
+``--no-timing`` leaves it out, and a resumed file is then byte-identical to an uninterrupted one.
 
 Without ``--split`` every scene under ROOT is planned. ``--split`` takes a split file written by
 ``grasptk split`` or a split kind (made on the fly with 5 folds, seed 0). ``--source`` and
@@ -24,10 +32,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
+import os
 import statistics
 import sys
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +47,7 @@ from toolkit.config import add_config_args, to_dict
 from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
 from toolkit.executor import add_executor_args, executor_from_args
-from toolkit.io import atomic_write_image, atomic_write_json
+from toolkit.io import atomic_write_image, atomic_write_json, remove_stray_temporaries_of
 from toolkit.predictions import jsonable, write_predictions
 
 HELP = "run a grasp planner on Cornell scenes (predictions.jsonl) or on a point cloud (--cloud)"
@@ -66,6 +77,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="grasps written per scene (default: all the planner ranks)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--limit", type=int, default=None, help="plan only the first N scenes")
+    parser.add_argument("--no-timing", dest="no_timing", action="store_true",
+                        help="leave the per-scene timing_ms out: the file then depends on the input alone "
+                             "(byte-identical across runs, diffable)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="plan every scene again (by default a re-run with the same planner, config "
+                             "and root reuses the scenes an earlier or stopped run finished)")
     add_executor_args(parser)
     add_config_args(parser)
 
@@ -94,17 +111,106 @@ def resolve_planner_config(cls: type, args: argparse.Namespace):
 
 
 def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: int | None = None,
-                 workers: int = 1, executor=None, stats=None) -> list[dict]:
+                 workers: int = 1, executor=None, stats=None,
+                 on_record: Callable[[dict], None] | None = None, timing: bool = True) -> list[dict]:
     """Predictions records (JSON-ready) for ``ids``, in order.
 
     The scene loop is :func:`toolkit.planners.run.plan_scenes` (shared with ``eval`` and the demo):
-    a scene that raises gets an empty grasp list and the error as its ``reason``.
+    a scene that raises gets an empty grasp list and the error as its ``reason``. ``on_record``
+    receives each record as soon as its scene is planned. ``timing=False`` leaves the per-scene
+    ``timing_ms`` out, so that the records depend on the input alone (byte-identical across runs).
     """
     from toolkit.planners.run import plan_scenes
 
+    def record(image_id: str, result) -> dict:
+        rec = jsonable(result.to_record(image_id, top_k))
+        if not timing:
+            rec.pop("timing_ms", None)
+        return rec
+
+    def each(image_id: str, result) -> None:
+        if on_record is not None:
+            on_record(record(image_id, result))
+
     results = plan_scenes(planner_name, root, ids, config, workers=workers,
-                          progress=sys.stderr.isatty(), executor=executor, stats=stats)
-    return [jsonable(results[i].to_record(i, top_k)) for i in ids]
+                          progress=sys.stderr.isatty(), executor=executor, stats=stats, on_result=each)
+    return [record(i, results[i]) for i in ids]
+
+
+# --------------------------------------------------------------------------------------------
+# resuming: a journal of finished scenes beside the output
+
+
+def plan_key(planner: str, config, root: str, top_k: int | None, timing: bool = True) -> str:
+    """Digest of what determines a scene's record (a resumed run must match it)."""
+    from toolkit import __version__
+
+    text = json.dumps({"planner": planner, "config": to_dict(config), "root": str(Path(root).resolve()),
+                       "top_k": top_k, "timing": timing, "toolkit_version": __version__},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def journal_path(out: Path) -> Path:
+    """``.<name>.partial.jsonl`` beside ``out``: a header line ``{"plan_key"}``, then one record per
+    finished scene, appended as each is planned (a torn last line is ignored)."""
+    return out.with_name(f".{out.name}.partial.jsonl")
+
+
+def _read_jsonl(path: Path) -> list:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return []
+    rows = []
+    for line in text.split("\n"):
+        try:
+            rows.append(json.loads(line))
+        except ValueError:  # the line a killed run was writing
+            continue
+    return rows
+
+
+def finished_records(out: Path, key: str) -> dict[str, dict]:
+    """Records already planned for ``key``: from a finished ``out`` whose config file carries the
+    same key, and from the journal of a run that was stopped."""
+    done: dict[str, dict] = {}
+    meta = _read_json_file(_config_path(out))
+    if isinstance(meta, dict) and meta.get("plan_key") == key:
+        done.update({r["image"]: r for r in _read_jsonl(out) if isinstance(r, dict) and "image" in r})
+    rows = _read_jsonl(journal_path(out))
+    if rows and isinstance(rows[0], dict) and rows[0].get("plan_key") == key:
+        done.update({r["image"]: r for r in rows[1:] if isinstance(r, dict) and isinstance(r.get("image"), str)})
+    return done
+
+
+def _read_json_file(path: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+class _Journal:
+    """Appends each finished scene's record to :func:`journal_path` (flushed per line)."""
+
+    def __init__(self, out: Path, key: str, keep: list[dict]) -> None:
+        self.path = journal_path(out)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")
+        tmp.write_text("".join(json.dumps(r, allow_nan=False) + "\n" for r in [{"plan_key": key}, *keep]),
+                       encoding="utf-8")
+        os.replace(tmp, self.path)
+        self.fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
+
+    def add(self, record: dict) -> None:
+        self.fh.write(json.dumps(record, allow_nan=False) + "\n")
+        self.fh.flush()
+
+    def close(self, remove: bool) -> None:
+        self.fh.close()
+        if remove:
+            self.path.unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,15 +307,31 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.executor import ExecutorStats
 
     stats = ExecutorStats()
-    records = plan_records(cls.name, str(args.cornell), ids, cfg, args.top_k, args.workers,
-                           executor_from_args(args), stats)
     out = Path(args.out)
+    key = plan_key(cls.name, cfg, str(args.cornell), args.top_k, timing=not args.no_timing)
+    remove_stray_temporaries_of(out, _config_path(out), journal_path(out))
+    done = {} if args.overwrite else finished_records(out, key)
+    kept = [done[i] for i in ids if i in done]
+    todo = [i for i in ids if i not in done]
+    if kept:
+        print(f"resuming: {len(kept)} of {len(ids)} scene(s) already planned ({len(todo)} to go)", file=sys.stderr)
+    journal = _Journal(out, key, kept)
+    try:
+        fresh = plan_records(cls.name, str(args.cornell), todo, cfg, args.top_k, args.workers,
+                             executor_from_args(args), stats, on_record=journal.add,
+                             timing=not args.no_timing) if todo else []
+    except BaseException:
+        journal.close(remove=False)  # what is finished stays for the next run
+        raise
+    by_id = {**{r["image"]: r for r in kept}, **{r["image"]: r for r in fresh}}
+    records = [by_id[i] for i in ids]
     write_predictions(out, [json.dumps(r, allow_nan=False) for r in records])
     atomic_write_json(_config_path(out), {
         "planner": cls.name, "config": to_dict(cfg), "cornell": str(args.cornell),
         "split": args.split, "fold": args.fold if args.split else None,
         "part": args.part if args.split else "all", "top_k": args.top_k, "n_scenes": len(ids),
-        "toolkit_version": __version__})
+        "plan_key": key, "toolkit_version": __version__})
+    journal.close(remove=True)
     if args.overlays:
         odir = Path(args.overlays)
         for image_id, rec in zip(ids, records):

@@ -1,5 +1,9 @@
 """``grasptk synth --out DIR [--scenes N] [--seed S] [--config configs/synth.yaml] [--workers N] [--preview]
-[--executor local|ray [--address auto|HOST:PORT]]``."""
+[--overwrite] [--executor local|ray [--address auto|HOST:PORT]]``.
+
+A run that is stopped (Ctrl-C, SIGKILL, a failed task) resumes when started again with the same
+seed, count and config: only missing scenes are rendered, and the set is byte-identical to one
+uninterrupted run (:func:`toolkit.synth.dataset.generate_dataset`)."""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ import dataclasses
 import time
 from dataclasses import dataclass
 
-from toolkit.config import add_config_args, resolve
+from toolkit.config import add_config_args, num, resolve
 from toolkit.errors import UserError
 from toolkit.executor import add_executor_args, executor_from_args
 from toolkit.synth.config import SynthConfig
@@ -21,10 +25,11 @@ class SynthRun(SynthConfig):
     """Options of ``grasptk synth``: the generator's settings plus what to run."""
 
     out: str = ""
-    scenes: int = 100
-    seed: int = 0
-    workers: int = 1
+    scenes: int = num(100, 1, 1_000_000)
+    seed: int = num(0, 0, None)
+    workers: int = num(1, 1, 256)
     preview: bool = False
+    overwrite: bool = False
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -35,6 +40,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="worker processes (default 1; the output does not depend on it)")
     parser.add_argument("--preview", action="store_true", default=None,
                         help="also write OUT/preview.png, a contact sheet with the rectangles drawn")
+    parser.add_argument("--overwrite", action="store_true", default=None,
+                        help="render every scene again (by default a re-run with the same seed, count and "
+                             "config resumes: only missing scenes are rendered)")
     add_executor_args(parser)
     add_config_args(parser)
 
@@ -49,14 +57,15 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.synth.preview import write_preview
 
     cfg = resolve(SynthRun, args, {"out": args.out, "scenes": args.scenes, "seed": args.seed,
-                                   "workers": args.workers, "preview": args.preview})
+                                   "workers": args.workers, "preview": args.preview,
+                                   "overwrite": args.overwrite})
     if not cfg.out:
         raise UserError("no output folder given (--out DIR or 'out:' in --config)")
     if cfg.scenes < 1:
         raise UserError(f"--scenes must be >= 1, got {cfg.scenes}")
     t0 = time.perf_counter()
     root = generate_dataset(cfg.out, n_scenes=cfg.scenes, seed=cfg.seed, config=synth_config(cfg),
-                            workers=cfg.workers, progress=True,
+                            workers=cfg.workers, progress=True, overwrite=cfg.overwrite,
                             executor=executor_from_args(args, workers=cfg.workers))
     dt = time.perf_counter() - t0
     print(f"wrote {cfg.scenes} scenes to {root} in {dt:.1f} s (seed {cfg.seed}, {cfg.workers} worker(s))")

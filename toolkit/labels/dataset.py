@@ -17,9 +17,12 @@ writes its image, label, optional DOTA/overlay files and finally its record, eve
 atomically; a scene counts as finished when its record exists, was made with the same kind and
 configuration, and its label and image files are present. Re-running therefore skips finished
 scenes (``--overwrite`` redoes them), whichever executor wrote them. A scene that fails (unreadable
-image, malformed cpos, no object mask, a task that raised, a worker that died more often than the
-executor retries) is listed in ``manifest["skipped"]`` with the reason; ``--strict`` stops at the
-first. Ctrl-C writes a manifest of what is finished, marked ``"interrupted": true``.
+image, malformed cpos, no object mask, files that cannot be written: a full disk, a read-only
+folder; a task that raised, a worker that died more often than the executor retries) is listed in
+``manifest["skipped"]`` with the reason, and what it had written is removed; ``--strict`` stops at
+the first. Ctrl-C, or any error that stops the run, writes a manifest of what is finished, marked
+``"interrupted": true`` (with ``"error"``). A run killed outright (SIGKILL) resumes the same way,
+byte for byte; the temporary files it left are removed first.
 
 Parts: from a split file (``--split S --fold k``: :func:`toolkit.cornell.splits.load_split`), or a
 seeded image-wise default (``split.val_fraction``/``split.test_fraction``/``split.seed``, 80/10/10);
@@ -32,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,10 +43,15 @@ import numpy as np
 import yaml
 
 from toolkit import __version__
-from toolkit.config import to_dict
+from toolkit.config import num, to_dict
 from toolkit.errors import InputFileError, UserError
 from toolkit.geometry import format_obb_line
-from toolkit.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from toolkit.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    remove_stray_temporaries,
+)
 from toolkit.labels.edges import FEATURE_CLASS_NAMES, EdgeConfig, extract_features
 from toolkit.labels.grasps import GRASP_CLASS_NAMES, grasp_to_obb
 from toolkit.labels.objects import HouseholdMap, load_class_map, mask_box_xyxy, yolo_detect_line
@@ -59,9 +68,9 @@ PARTS = ("train", "val", "test")
 class SplitDefaults:
     """The seeded image-wise default split (used without ``--split``)."""
 
-    val_fraction: float = 0.1
-    test_fraction: float = 0.1
-    seed: int = 0
+    val_fraction: float = num(0.1, 0.0, 0.9)
+    test_fraction: float = num(0.1, 0.0, 0.9)
+    seed: int = num(0, 0, None)
 
 
 @dataclass(frozen=True)
@@ -83,8 +92,8 @@ class ConvertConfig:
     split: SplitDefaults = field(default_factory=SplitDefaults)
     class_map: str = ""
     images: str = "link"
-    contact_sheet_max: int = 48
-    thumb_px: int = 240
+    contact_sheet_max: int = num(48, 0, 100_000)
+    thumb_px: int = num(240, 16, 4096)
 
     def __post_init__(self) -> None:
         if self.images not in ("link", "copy"):
@@ -225,7 +234,7 @@ def _place_image(src: Path, dst: Path, mode: str) -> None:
                 return  # already this file (a re-run with --overwrite)
         except OSError:
             pass
-        tmp = dst.with_name(f".{dst.name}.{os.getpid()}.lnk")
+        tmp = dst.with_name(f".{dst.name}.{os.getpid()}.lnk.tmp")  # a stray one: io.remove_stray_temporaries
         try:
             tmp.unlink(missing_ok=True)
             os.link(src, tmp)
@@ -299,14 +308,49 @@ def _roi_xyxy(corners: list[np.ndarray], mask: np.ndarray | None) -> list[float]
     return [float(v) for v in (*allp.min(axis=0), *allp.max(axis=0))]
 
 
+def _write_scene(task: SceneTask, paths: dict[str, Path], rgb: np.ndarray, items: list, seg, extra: dict,
+                 names: list[str], lines: list[str], counts: dict) -> dict:
+    """Write one converted scene's files, its record last (the resume marker); returns the record."""
+    from toolkit.labels.review import dota_line, draw_overlay
+
+    out = Path(task.out)
+    image_id = task.scene.id
+    src = task.scene.files.rgb
+    _remove_stale(out, task.part, image_id)
+    _place_image(Path(src), paths["image"], task.config.images)
+    atomic_write_text(paths["label"], "".join(f"{ln}\n" for ln in lines))
+    if task.dota:
+        atomic_write_text(paths["dota"], "".join(f"{dota_line(c, names[cls])}\n" for cls, c, *_ in items))
+    if task.overlays:
+        from toolkit.io import atomic_write_image
+
+        mask = seg.mask if seg is not None else None
+        atomic_write_image(paths["overlay"], draw_overlay(rgb, [(names[cls], c) for cls, c, *_ in items],
+                                                          mask, title=f"{image_id} {task.kind}"))
+    roi = _roi_xyxy([c for _, c, *_ in items], seg.mask if seg is not None else None)
+    record = {"part": task.part, "image": str(paths["image"].relative_to(out)),
+              "label": str(paths["label"].relative_to(out)),
+              "mask_source": seg.source if seg is not None else None,
+              "counts": counts, **extra, "config_hash": task.config_hash, "roi_xyxy": roi}
+    atomic_write_json(paths["record"], record)
+    return record
+
+
+def _remove_outputs(paths: dict[str, Path]) -> None:
+    """Remove what a scene whose writing failed had written (no image without its label)."""
+    for key in ("record", "label", "dota", "overlay", "image"):
+        try:
+            paths[key].unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
 def convert_scene(task: SceneTask) -> dict:
     """Convert one scene (module docstring); never raises for bad input.
 
     Returns:
         ``{"scene", "status": "done"|"resumed"|"skipped", "record" | "reason"}``.
     """
-    from toolkit.labels.review import dota_line, draw_overlay
-
     image_id = task.scene.id
     out = Path(task.out)
     paths = _paths(out, task.part, image_id)
@@ -329,23 +373,13 @@ def convert_scene(task: SceneTask) -> dict:
     counts = {n: 0 for n in names} if task.kind != "objects" else {}
     for cls, *_ in items:
         counts[names[cls]] = counts.get(names[cls], 0) + 1
-    _remove_stale(out, task.part, image_id)
-    _place_image(Path(src), paths["image"], task.config.images)
-    atomic_write_text(paths["label"], "".join(f"{ln}\n" for ln in lines))
-    if task.dota:
-        atomic_write_text(paths["dota"], "".join(f"{dota_line(c, names[cls])}\n" for cls, c, *_ in items))
-    if task.overlays:
-        from toolkit.io import atomic_write_image
-
-        mask = seg.mask if seg is not None else None
-        atomic_write_image(paths["overlay"], draw_overlay(rgb, [(names[cls], c) for cls, c, *_ in items],
-                                                          mask, title=f"{image_id} {task.kind}"))
-    roi = _roi_xyxy([c for _, c, *_ in items], seg.mask if seg is not None else None)
-    record = {"part": task.part, "image": str(paths["image"].relative_to(out)),
-              "label": str(paths["label"].relative_to(out)),
-              "mask_source": seg.source if seg is not None else None,
-              "counts": counts, **extra, "config_hash": task.config_hash, "roi_xyxy": roi}
-    atomic_write_json(paths["record"], record)
+    try:
+        record = _write_scene(task, paths, rgb, items, seg, extra, names, lines, counts)
+    except OSError as exc:  # disk full, read-only folder...: this scene is skipped, the run goes on
+        _remove_outputs(paths)
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        return {"scene": image_id, "status": "skipped",
+                "reason": f"cannot write {where}{exc.strerror or exc}"}
     return {"scene": image_id, "status": "done", "record": record}
 
 
@@ -452,6 +486,7 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
     items = [(ds.scene(i), p) for i, p in parts.items()]
     executor = executor or ExecutorSpec("local", max(1, int(workers)))
     out.mkdir(parents=True, exist_ok=True)
+    remove_stray_temporaries(out)  # a killed run's half-written files
     previous = read_manifest(out) or {}
     scenes: dict[str, dict] = {}
     skipped: list[dict] = []
@@ -469,12 +504,18 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
             rec = {k: v for k, v in res["record"].items() if k not in ("config_hash", "roi_xyxy")}
             scenes[res["scene"]] = rec
             rois[res["scene"]] = res["record"].get("roi_xyxy")
-    except KeyboardInterrupt:
+    except BaseException as exc:  # Ctrl-C, --strict, a failure on this side: keep what is finished
         results.close()  # stops the executor's work first
         manifest = _manifest(out, kind, cornell_root, split, fold, part, fmt, cfg, class_map, scenes, skipped,
                              warnings, resumed, previous, overwrite)
         manifest.update(interrupted=True, n_pending=len(items) - len(scenes) - len(skipped))
-        atomic_write_json(out / "manifest.json", manifest)
+        if not isinstance(exc, KeyboardInterrupt):
+            manifest["error"] = f"{type(exc).__name__}: {exc}"[:500]
+        try:
+            atomic_write_json(out / "manifest.json", manifest)
+        except OSError as write_exc:  # e.g. the disk is full: the first error is the one to report
+            print(f"warning: {out / 'manifest.json'}: not written ({write_exc.strerror or write_exc})",
+                  file=sys.stderr)
         raise
     finally:
         results.close()

@@ -10,7 +10,7 @@ and the error as its ``reason``.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +87,7 @@ def _not_planned(image_id: str, reason: str) -> tuple[str, PlanResult]:
 
 def plan_scenes(name: str, root: str | Path, image_ids: Sequence[str], config, workers: int = 1,
                 progress: bool = True, desc: str | None = None, executor=None,
-                stats=None) -> dict[str, PlanResult]:
+                stats=None, on_result: Callable[[str, PlanResult], None] | None = None) -> dict[str, PlanResult]:
     """Plan every scene in ``image_ids`` with planner ``name``.
 
     Args:
@@ -101,6 +101,8 @@ def plan_scenes(name: str, root: str | Path, image_ids: Sequence[str], config, w
         executor: a :class:`toolkit.executor.ExecutorSpec` (local pool or Ray); each worker
             builds the planner (and loads its model) once, on its first scene.
         stats: a :class:`toolkit.executor.ExecutorStats` to fill (what ran where, what loaded).
+        on_result: called with ``(image_id, result)`` for each scene as soon as it is planned, in
+            ``image_ids`` order (``plan`` journals each scene so that a killed run resumes).
 
     Returns:
         image id -> PlanResult, in ``image_ids`` order.
@@ -114,4 +116,9 @@ def plan_scenes(name: str, root: str | Path, image_ids: Sequence[str], config, w
     results = map_ordered(_plan_item, ids, shared=(name, config, str(root)), spec=spec,
                           on_error=_not_planned, progress=progress, desc=desc or f"plan {name}",
                           unit="scene", leave=False, stats=stats)
-    return dict(results)
+    out: dict[str, PlanResult] = {}
+    for image_id, result in results:
+        out[image_id] = result
+        if on_result is not None:
+            on_result(image_id, result)
+    return out

@@ -8,9 +8,11 @@ whichever worker renders it and in whatever order: ``workers > 1`` gives the sam
 from __future__ import annotations
 
 import colorsys
+import hashlib
 import io
 import json
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -381,18 +383,25 @@ def _task(plan: _Plan, args: tuple) -> dict | None:
     if kind == "bg":
         session = sample_session(plan.seed, k, cfg)
         rgb = render_background(k, plan.seed, session, cfg)
-        atomic_write_image(out / "backgrounds" / f"pcdb_{session.number:04d}.png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        atomic_write_image(_background_path(out, plan.seed, k, cfg, session), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         return None
     spec = sample_object(plan.seed, obj_of[k], cfg)
     session = sample_session(plan.seed, ses_of[k], cfg)
     res = render_scene(k, plan.seed, spec, session, cfg)
     write_scene(out, res, cfg)
+    atomic_write_json(out / RECORDS_DIR / f"{res.record['id']}.json", res.record)  # last: the scene is done
     return res.record
 
 
 def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthConfig | None = None,
-                     workers: int = 1, progress: bool = False, executor=None) -> Path:
+                     workers: int = 1, progress: bool = False, executor=None, overwrite: bool = False) -> Path:
     """Write a synthetic Cornell-layout dataset (see :mod:`toolkit.synth` for the layout).
+
+    Resumable: each scene writes its files, then its record (``.synth-records/<id>.json``); a run
+    stopped in any way (Ctrl-C, SIGKILL, a failed task) and started again with the same seed,
+    scene count and config renders only what is missing and writes the same bytes as one
+    uninterrupted run. A finished set asked for again is reused as it is (``overwrite`` renders
+    everything again); another seed, count or config replaces the earlier set's files.
 
     Args:
         out_dir: target folder (created; existing files of the same names are replaced).
@@ -405,6 +414,7 @@ def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthC
         progress: show a progress bar (tqdm, on stderr).
         executor: a :class:`toolkit.executor.ExecutorSpec` (local pool or Ray); the output does
             not depend on it.
+        overwrite: render every scene again, even those a previous run of this plan finished.
 
     Raises:
         UserError: bad sizes, a folder that is not an earlier synth output, or a scene whose
@@ -424,11 +434,17 @@ def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthC
     if n_scenes > limit:  # two-digit folders and four-digit ids, as Cornell readers expect
         raise UserError(f"synth: at most {limit} scenes with these output settings, got {n_scenes}")
     out = Path(out_dir)
-    _clear_previous(out)
+    key = plan_key(int(seed), int(n_scenes), cfg)
+    done = _prepare_folder(out, key, cfg, overwrite)
     out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / RUN_MARKER, {"plan_key": key, "seed": int(seed), "n_scenes": int(n_scenes)})
     plan = _Plan(int(seed), int(n_scenes), cfg, str(out))
     obj_of, ses_of, n_obj, n_ses = plan.objects_sessions()
-    tasks = [("scene", i) for i in range(n_scenes)] + [("bg", j) for j in range(n_ses)]
+    names = [scene_name(i, cfg)[1] for i in range(n_scenes)]
+    tasks = [("scene", i) for i in range(n_scenes) if names[i] not in done] \
+        + [("bg", j) for j in range(n_ses) if not _background_path(out, plan.seed, j, cfg).is_file()]
+    if done and progress:
+        print(f"synth: resuming, {len(done)} of {n_scenes} scenes already written in {out}", file=sys.stderr)
     from toolkit.executor import ExecutorSpec, map_ordered
 
     spec = executor or ExecutorSpec("local", max(1, int(workers)))
@@ -442,7 +458,8 @@ def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthC
                                desc="synth", unit="task", start_method="spawn", initializer=_init_worker))
     if failed:
         raise UserError(f"synth: {len(failed)} task(s) failed, first {failed[0]}")
-    records = [r for r in results if r is not None]
+    fresh = {r["id"]: r for r in results if r is not None}
+    records = [fresh[n] if n in fresh else done[n] for n in names]
     specs = [sample_object(seed, k, cfg) for k in range(n_obj)]
 
     z_lines = [f"{r['id'][3:]} {r['object_id']} {r['category'].replace(' ', '_')} {r['folder']}/{r['id']}r.png"
@@ -464,6 +481,7 @@ def generate_dataset(out_dir, n_scenes: int = 100, seed: int = 0, config: SynthC
         "scenes": {r["id"]: r for r in records},
     }
     atomic_write_json(out / "synth.json", meta, indent=1)
+    _remove_bookkeeping(out)
     return out
 
 
@@ -491,27 +509,109 @@ CONVENTIONS = {
 SCENE_SUFFIXES = ("r.png", "d.tiff", ".txt", "cpos.txt", "cneg.txt", "mask.png")
 
 
-def _clear_previous(out: Path) -> None:
-    """Make ``out`` ready for a new set: an earlier synth output there loses exactly the files it
-    listed (so a smaller new set leaves no stale scenes); any other non-empty folder is refused.
+#: a run in progress: ``{"plan_key", "seed", "n_scenes"}`` (removed when the set is complete)
+RUN_MARKER = ".synth-run.json"
+#: per-scene records of a run in progress, written after each scene's files
+RECORDS_DIR = ".synth-records"
+
+
+def plan_key(seed: int, n_scenes: int, cfg: SynthConfig) -> str:
+    """Digest of what determines every byte of a set (a resumed run must match it)."""
+    from toolkit.config import to_dict
+
+    text = json.dumps({"seed": seed, "n_scenes": n_scenes, "config": to_dict(cfg), "format_version": FORMAT_VERSION},
+                      sort_keys=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def _background_path(out: Path, seed: int, j: int, cfg: SynthConfig, session: R.Session | None = None) -> Path:
+    session = session or sample_session(seed, j, cfg)
+    return out / "backgrounds" / f"pcdb_{session.number:04d}.png"
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _finished_records(out: Path, key: str, cfg: SynthConfig) -> dict[str, dict]:
+    """Records of the scenes already written for plan ``key`` (from a finished ``synth.json`` or a
+    run in progress), by scene id; only scenes whose files are all there count."""
+    records: dict[str, dict] = {}
+    meta = _read_json(out / "synth.json")
+    if isinstance(meta, dict) and isinstance(meta.get("scenes"), dict) and isinstance(meta.get("config"), dict):
+        from toolkit.config import from_dict
+        from toolkit.errors import UserError
+
+        try:
+            same = plan_key(int(meta["seed"]), int(meta["n_scenes"]), from_dict(SynthConfig, meta["config"]))
+        except (KeyError, TypeError, ValueError, UserError):
+            same = None
+        if same == key:
+            records.update({str(k): v for k, v in meta["scenes"].items() if isinstance(v, dict)})
+    marker = _read_json(out / RUN_MARKER)
+    if isinstance(marker, dict) and marker.get("plan_key") == key and (out / RECORDS_DIR).is_dir():
+        for p in sorted((out / RECORDS_DIR).glob("*.json")):
+            rec = _read_json(p)
+            if isinstance(rec, dict) and rec.get("id") == p.stem:
+                records[p.stem] = rec
+    return {k: r for k, r in records.items() if _scene_files_present(out, r, cfg)}
+
+
+def _scene_files_present(out: Path, rec: dict, cfg: SynthConfig) -> bool:
+    stem = out / str(rec.get("folder", "")) / str(rec.get("id", ""))
+    return all(Path(f"{stem}{suffix}").is_file() for suffix in SCENE_SUFFIXES
+               if suffix != ".txt" or cfg.output.write_clouds)
+
+
+def _prepare_folder(out: Path, key: str, cfg: SynthConfig, overwrite: bool) -> dict[str, dict]:
+    """Make ``out`` ready for plan ``key`` and return the scenes already finished for it.
+
+    An earlier set or run of the same plan is resumed (its stray temporary files removed; nothing
+    is resumed with ``overwrite``); one of another plan loses exactly the files it listed (so a
+    smaller new set leaves no stale scenes); any other non-empty folder is refused.
 
     Raises:
-        UserError: ``out`` is a file, or a non-empty folder without ``synth.json``.
+        UserError: ``out`` is a file, or a non-empty folder that is not a synth output.
     """
     from toolkit.errors import UserError
+    from toolkit.io import remove_stray_temporaries
 
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a folder")
     if not out.is_dir() or not any(out.iterdir()):
-        return
-    meta_path = out / "synth.json"
-    if not meta_path.is_file():
+        return {}
+    if not (out / "synth.json").is_file() and not (out / RUN_MARKER).is_file():
         raise UserError(f"{out}: folder is not empty and holds no synth.json; choose an empty or new folder")
-    try:
-        old = json.loads(meta_path.read_text(encoding="utf-8"))
-        scenes = list(old["scenes"].values())
-    except (ValueError, KeyError, TypeError, AttributeError):
-        raise UserError(f"{meta_path}: not a synth.json written by grasptk synth; choose another folder") from None
+    remove_stray_temporaries(out)
+    done = {} if overwrite else _finished_records(out, key, cfg)
+    if not done:
+        _clear_previous(out)
+    return done
+
+
+def _clear_previous(out: Path) -> None:
+    """Remove an earlier set's or run's files (those its ``synth.json`` or records list).
+
+    Raises:
+        UserError: a ``synth.json`` that grasptk did not write.
+    """
+    from toolkit.errors import UserError
+
+    scenes: list[dict] = []
+    meta_path = out / "synth.json"
+    if meta_path.is_file():
+        try:
+            old = json.loads(meta_path.read_text(encoding="utf-8"))
+            scenes = list(old["scenes"].values())
+        except (ValueError, KeyError, TypeError, AttributeError):
+            raise UserError(f"{meta_path}: not a synth.json written by grasptk synth; choose another folder") from None
+    for p in sorted((out / RECORDS_DIR).glob("*.json")) if (out / RECORDS_DIR).is_dir() else []:
+        rec = _read_json(p)
+        if isinstance(rec, dict):
+            scenes.append(rec)
     for rec in scenes:
         stem = out / str(rec.get("folder", "")) / str(rec.get("id", ""))
         for suffix in SCENE_SUFFIXES:
@@ -520,6 +620,15 @@ def _clear_previous(out: Path) -> None:
             (out / "backgrounds" / str(rec["background"])).unlink(missing_ok=True)
     for name in ("z.txt", "backgroundMapping.txt", "synth.json", "preview.png"):
         (out / name).unlink(missing_ok=True)
+    _remove_bookkeeping(out)
+
+
+def _remove_bookkeeping(out: Path) -> None:
+    """Drop the run marker and per-scene records (the set is complete, or being replaced)."""
+    import shutil
+
+    shutil.rmtree(out / RECORDS_DIR, ignore_errors=True)
+    (out / RUN_MARKER).unlink(missing_ok=True)
 
 
 def load_truth(root) -> dict:
