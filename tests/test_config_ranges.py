@@ -5,70 +5,17 @@ it, and a value outside it is a one-line error naming the key, checked when the 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
 import typing
 
 import pytest
+from helpers_configs import config_classes, numeric_fields
 
 from toolkit.cli import main
 from toolkit.config import INT_MAX, PAIR_KEY, RANGE_KEY, from_dict, to_dict
 from toolkit.errors import UserError
 
-
-def _roots() -> list[type]:
-    """The dataclasses commands build configs from (every nested config is reached from them)."""
-    from toolkit.commands.demo import DemoOptions
-    from toolkit.commands.eval import EvalOptions
-    from toolkit.commands.export import ExportOptions
-    from toolkit.commands.predict import PredictOptions
-    from toolkit.commands.split import SplitConfig
-    from toolkit.commands.synth import SynthRun
-    from toolkit.labels.dataset import ConvertConfig
-    from toolkit.models.grasp_network.config import GraspNetworkConfig
-    from toolkit.planners import PLANNERS
-
-    planners = []
-    for spec in PLANNERS.values():
-        module, cls = spec.split(":")
-        planners.append(getattr(importlib.import_module(module), cls).Config)
-    return planners + [SplitConfig, ExportOptions, DemoOptions, PredictOptions, EvalOptions, SynthRun,
-                       ConvertConfig, GraspNetworkConfig]
-
-
-def _types(tp) -> list:
-    return [tp] + [t for a in typing.get_args(tp) for t in _types(a)]
-
-
-def _config_classes() -> list[type]:
-    seen: list[type] = []
-
-    def walk(cls):
-        if cls in seen:
-            return
-        seen.append(cls)
-        for tp in typing.get_type_hints(cls).values():
-            for t in _types(tp):
-                if isinstance(t, type) and dataclasses.is_dataclass(t):
-                    walk(t)
-
-    for root in _roots():
-        walk(root)
-    return seen
-
-
-def _numeric_fields() -> list[tuple[type, dataclasses.Field, type]]:
-    out = []
-    for cls in _config_classes():
-        hints = typing.get_type_hints(cls)
-        for f in dataclasses.fields(cls):
-            kinds = [t for t in _types(hints[f.name]) if t in (int, float)]
-            if kinds:
-                out.append((cls, f, float if float in kinds else int))
-    return out
-
-
-FIELDS = _numeric_fields()
+FIELDS = numeric_fields()
 
 
 def _id(item) -> str:
@@ -77,7 +24,7 @@ def _id(item) -> str:
 
 
 def test_the_walk_reaches_every_config_family():
-    names = {c.__name__ for c in _config_classes()}
+    names = {c.__name__ for c in config_classes()}
     for expected in ("FeaturesConfig", "SBConvNetConfig", "PrimitivesConfig", "CuttingPlaneConfig",
                      "GRConvNetConfig", "CloudSegmentConfig", "GripperLimits", "SegmentConfig", "EdgeConfig",
                      "CameraConfig", "NoiseConfig", "GraspNetworkConfig", "AugmentConfig", "EvalOptions"):
@@ -120,7 +67,7 @@ def test_a_value_past_either_bound_is_refused_naming_the_key(item):
 
 def test_defaults_build_through_from_dict():
     """The defaults, written out and read back, pass every check (ranges and pairs)."""
-    for cls in _config_classes():
+    for cls in config_classes():
         assert from_dict(cls, to_dict(cls())) == cls()
 
 
@@ -131,7 +78,7 @@ def test_pairs_need_low_before_high():
     assert "focal_px" in pairs
     with pytest.raises(UserError, match=r"cfg\.focal_px: expected \[low, high\] with low <= high"):
         from_dict(CameraConfig, {"focal_px": [600.0, 570.0]}, where="cfg")
-    with pytest.raises(UserError, match=r"cfg\.focal_px: expected \[low, high\]"):
+    with pytest.raises(UserError, match=r"cfg\.focal_px: expected 2 numbers"):
         from_dict(CameraConfig, {"focal_px": [600.0]}, where="cfg")
 
 

@@ -2,10 +2,12 @@
 stderr, or exit 0 with the bad item reported; never a traceback (an exception out of ``main``).
 
 Families: label files (cpos), predictions, split files, z.txt, images, YAML configs, ``--set``
-values, point clouds, own-data grasp files. Kept small (a few hundred cases in all)."""
+values (the planners' options, and every numeric option of every command's config), point clouds,
+own-data grasp files. Kept small (a few hundred cases in all)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import string
@@ -153,6 +155,62 @@ def test_set_values(planner, data, value, tiny_root, tmp_path, capsys):
                     "--out", str(tmp_path / "p.jsonl")], capsys)
     if rc == 2:
         assert "--set" in err or key in err
+
+
+def _bad_numbers(bounds, kind, field) -> list:
+    """Values a numeric option must refuse: past either declared bound, NaN/inf, too large for the
+    type, of the wrong type (an empty list, unless the option is a list that may be empty)."""
+    from toolkit.config import LENGTH_KEY
+
+    lo, hi = bounds
+    out: list = ["nan", "inf", "-inf", "1e400", "1" * 400, "{}", "true", "abc"]
+    is_list = field.default_factory is not dataclasses.MISSING or isinstance(field.default, (list, tuple))
+    if not is_list or field.metadata.get(LENGTH_KEY):
+        out.append("[]")
+    if hi is not None and hi < 2**31 - 1:
+        out.append(str(int(hi) + 1 if kind is int else hi * 1.5 + 1))
+    if lo is not None:
+        out.append(str(int(lo) - 1 if kind is int else lo - abs(lo) * 0.5 - 1))
+    if kind is int:
+        out += ["2.5", str(2**40)]
+    return out
+
+
+def _command_for(root: str, tiny_root: Path, tmp_path: Path) -> list[str]:
+    if root.startswith("plan/"):
+        return ["plan", "--planner", root[5:], "--data", str(tiny_root), "--limit", "1", "--out", str(tmp_path / "p.jsonl")]
+    return {"split": ["split", str(tiny_root), "--out", str(tmp_path / "s.json")],
+            "export": ["export", str(tmp_path / "run")],
+            "demo": ["demo", "--quick", "--out", str(tmp_path / "demo")],
+            "predict": ["predict", str(tmp_path / "m.pt"), "--images", str(tiny_root), "--out", str(tmp_path / "d.json")],
+            "eval": ["eval", "--predictions", str(tmp_path / "p.jsonl"), "--data", str(tiny_root), "--out", str(tmp_path / "e")],
+            "synth": ["synth", "--out", str(tmp_path / "synth"), "--scenes", "1"],
+            "convert": ["convert", "edges", "--data", str(tiny_root), "--out", str(tmp_path / "c")],
+            "train/grasp-network": ["train", "train/grasp-network"]}[root]
+
+
+def _every_numeric_key() -> list[tuple[str, str, tuple, type, object]]:
+    from helpers_configs import config_roots, numeric_keys
+
+    from toolkit.config import RANGE_KEY
+
+    return [(root, key, f.metadata[RANGE_KEY], kind, f) for root, cls in config_roots().items()
+            for key, _, f, kind in numeric_keys(cls)]
+
+
+NUMERIC_KEYS = _every_numeric_key()
+
+
+@settings(SETTINGS, max_examples=60)
+@given(data=st.data())
+def test_every_numeric_option_refuses_bad_values(data, tiny_root, tmp_path, capsys):
+    """Any numeric key of any command's config, given a value past its range, NaN, inf, too large
+    or of the wrong type, stops the command before any work: exit 2, one line naming the key."""
+    root, key, bounds, kind, field = data.draw(st.sampled_from(NUMERIC_KEYS))
+    value = data.draw(st.sampled_from(_bad_numbers(bounds, kind, field)))
+    rc, err = _run(_command_for(root, tiny_root, tmp_path) + ["--set", f"{key}={value}"], capsys)
+    assert rc == 2, (root, key, value, err)
+    assert key.rsplit(".", 1)[-1] in err, (root, key, value, err)
 
 
 # --- images, clouds, own-data files -----------------------------------------------------------

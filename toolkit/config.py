@@ -40,9 +40,12 @@ RANGE_KEY = "range"
 
 #: the field-metadata key marking a ``[low, high]`` pair (two numbers, low <= high)
 PAIR_KEY = "pair"
+#: the field-metadata key holding a list option's required number of elements
+LENGTH_KEY = "length"
 
 
-def num(default, lo: float | None = None, hi: float | None = None, *, pair: bool = False, **field_kwargs):
+def num(default, lo: float | None = None, hi: float | None = None, *, pair: bool = False,
+        length: int | None = None, **field_kwargs):
     """A numeric config field with its declared range: ``sigma_px: float = num(1.5, 0, 50)``.
 
     The range is closed, ``lo <= value <= hi`` (None = unbounded on that side; integers stay
@@ -55,9 +58,11 @@ def num(default, lo: float | None = None, hi: float | None = None, *, pair: bool
         default: the default value (a list or tuple default is wrapped in a ``default_factory``).
         lo, hi: the bounds.
         pair: the value is a ``[low, high]`` range of its own: exactly two numbers, low <= high.
+        length: a list option's required number of elements (``[x, y]``: 2).
         **field_kwargs: passed on to :func:`dataclasses.field`.
     """
-    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi), PAIR_KEY: pair}
+    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi), PAIR_KEY: pair,
+                LENGTH_KEY: 2 if pair else length}
     if isinstance(default, (list, tuple)):
         value = default
         return dataclasses.field(default_factory=lambda: type(value)(value), metadata=metadata, **field_kwargs)
@@ -74,7 +79,7 @@ def declared_range(cls, name: str) -> tuple[float | None, float | None] | None:
 
 def _check_pair(value, where: str) -> None:
     """Raise a UserError naming ``where`` unless ``value`` is ``[low, high]`` with low <= high."""
-    if len(value) != 2 or value[0] > value[1]:
+    if value[0] > value[1]:
         raise UserError(f"{where}: expected [low, high] with low <= high, got {_short(value)}")
 
 
@@ -212,6 +217,9 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
         bounds = fields[name].metadata.get(RANGE_KEY)
         if bounds is not None:
             _check_range(kwargs[name], bounds, f"{where}.{name}")
+        length = fields[name].metadata.get(LENGTH_KEY)
+        if length is not None and kwargs[name] is not None and len(kwargs[name]) != length:
+            raise UserError(f"{where}.{name}: expected {length} numbers, got {_short(kwargs[name])}")
         if fields[name].metadata.get(PAIR_KEY) and kwargs[name] is not None:
             _check_pair(kwargs[name], f"{where}.{name}")
     try:

@@ -82,7 +82,7 @@ class TableConfig:
 
     size_x_m: list[float] = num([0.72, 0.90], 0.05, 20.0, pair=True)
     size_y_m: list[float] = num([0.55, 0.70], 0.05, 20.0, pair=True)
-    offset_m: list[float] = num([0.06, 0.05], 0.0, 5.0)  # board centre jitter (x, y)
+    offset_m: list[float] = num([0.06, 0.05], 0.0, 5.0, length=2)  # board centre jitter (x, y)
     thickness_m: float = num(0.012, 0.0, 1.0)
     table_albedo: list[float] = num([0.90, 0.97], 0.0, 1.0, pair=True)
     table_tint: float = num(0.03, 0.0, 1.0)  # per-channel jitter of the white
@@ -96,7 +96,7 @@ class TableConfig:
     shadow_strength: float = num(0.28, 0.0, 1.0)
     shadow_blur_px: float = num(5.0, 0.0, 100.0)
     vignetting: float = num(0.18, 0.0, 1.0)
-    placement_m: list[float] = num([0.09, 0.06], 0.0, 5.0)  # object centre jitter (x, y)
+    placement_m: list[float] = num([0.09, 0.06], 0.0, 5.0, length=2)  # object centre jitter (x, y)
     image_margin_px: int = num(30, 0, 1000)  # the object silhouette keeps this far from the image border
     scenes_per_background: int = num(5, 1, 100_000)  # scenes sharing one camera/table/light "session"
 
