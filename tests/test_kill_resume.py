@@ -158,16 +158,25 @@ def test_plan_killed_three_times_resumes_byte_identical(reference_set, tmp_path)
     _no_temporaries(out.parent)
 
 
-def test_plan_resume_keeps_finished_records_with_their_timings(reference_set, tmp_path):
-    """With timings (the default) the records of scenes finished before the kill are kept byte for
-    byte; a finished run asked for again plans nothing; another config plans everything again."""
+def test_plan_resume_keeps_journaled_records_with_their_timings(reference_set, tmp_path):
+    """With timings (the default) the records of scenes finished before the stop are kept byte for
+    byte; a journal of another config, or --overwrite, is not used; a finished run is not reused."""
+    from toolkit.commands.plan import journal_path, plan_key
+    from toolkit.planners.run import planner_config
+
     out = tmp_path / "p.jsonl"
     common = ["plan", "--planner", "features", "--data", str(reference_set), "--out", str(out), "--limit", "4"]
     _finish(common)
-    first = out.read_bytes()
-    again = _finish(common)
-    assert "4 of 4 scene(s) already planned" in again.stderr and out.read_bytes() == first
-    other = _finish(common + ["--set", "max_grasps=2"])
-    assert "already planned" not in other.stderr
-    redo = _finish(common + ["--overwrite"])
-    assert "already planned" not in redo.stderr
+    lines = out.read_text().splitlines()
+    assert "already planned" not in _finish(common).stderr  # finished: planned again
+    header = json.dumps({"plan_key": plan_key("features", planner_config("features"), str(reference_set), None)})
+    journal_path(out).write_text(header + "\n" + lines[0] + "\n" + lines[1] + "\n" + lines[2][:40])  # torn last line
+    resumed = _finish(common)
+    assert "2 of 4 scene(s) already planned" in resumed.stderr
+    assert out.read_text().splitlines()[:2] == lines[:2]  # kept byte for byte, timings included
+    assert not journal_path(out).exists()
+    journal_path(out).write_text(header + "\n" + lines[0] + "\n")
+    assert "already planned" not in _finish(common + ["--set", "max_grasps=2"]).stderr
+    journal_path(out).write_text(header + "\n" + lines[0] + "\n")
+    assert "already planned" not in _finish(common + ["--overwrite"]).stderr
+

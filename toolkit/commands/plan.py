@@ -13,8 +13,8 @@ extras beside each grasp; a scene the planner cannot handle gets ``"grasps": []`
 Resumable: each scene's record is appended to a journal (``.<out name>.partial.jsonl`` beside
 ``--out``) as soon as it is planned, and the predictions file and its config are written (atomically)
 when all are done. A run stopped in any way (Ctrl-C, SIGKILL) and started again with the same
-planner, config, root and ``--top-k`` plans only the scenes not yet in the journal; so does a re-run
-after a finished run (its config file carries the plan's key). ``--overwrite`` plans everything again.
+planner, config, root and ``--top-k`` plans only the scenes not yet in the journal (``--overwrite``
+plans everything again); a re-run after a finished run plans everything again.
 Records carry each scene's ``timing_ms``, a measurement that differs from run to run;
 ``--no-timing`` leaves it out, and a resumed file is then byte-identical to an uninterrupted one.
 
@@ -172,23 +172,12 @@ def _read_jsonl(path: Path) -> list:
 
 
 def finished_records(out: Path, key: str) -> dict[str, dict]:
-    """Records already planned for ``key``: from a finished ``out`` whose config file carries the
-    same key, and from the journal of a run that was stopped."""
-    done: dict[str, dict] = {}
-    meta = _read_json_file(_config_path(out))
-    if isinstance(meta, dict) and meta.get("plan_key") == key:
-        done.update({r["image"]: r for r in _read_jsonl(out) if isinstance(r, dict) and "image" in r})
+    """Records a stopped run of plan ``key`` journaled, by image id. A finished run's output is
+    not reused: a re-run after it plans again (its inputs may have changed since)."""
     rows = _read_jsonl(journal_path(out))
-    if rows and isinstance(rows[0], dict) and rows[0].get("plan_key") == key:
-        done.update({r["image"]: r for r in rows[1:] if isinstance(r, dict) and isinstance(r.get("image"), str)})
-    return done
-
-
-def _read_json_file(path: Path):
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+    if not rows or not isinstance(rows[0], dict) or rows[0].get("plan_key") != key:
+        return {}
+    return {r["image"]: r for r in rows[1:] if isinstance(r, dict) and isinstance(r.get("image"), str)}
 
 
 class _Journal:
@@ -330,7 +319,7 @@ def run(args: argparse.Namespace) -> int:
         "planner": cls.name, "config": to_dict(cfg), "cornell": str(args.cornell),
         "split": args.split, "fold": args.fold if args.split else None,
         "part": args.part if args.split else "all", "top_k": args.top_k, "n_scenes": len(ids),
-        "plan_key": key, "toolkit_version": __version__})
+        "toolkit_version": __version__})
     journal.close(remove=True)
     if args.overlays:
         odir = Path(args.overlays)

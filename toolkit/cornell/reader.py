@@ -234,8 +234,13 @@ def read_depth(path: str | os.PathLike) -> np.ndarray:
     Raises:
         InputFileError: missing file, not a decodable TIFF, or not a 2D image.
     """
+    import logging
+
     import tifffile
 
+    # tifffile logs what it finds wrong in a corrupt file ("invalid offset to first page") on
+    # stderr; the InputFileError below is the one line the user gets
+    logging.getLogger("tifffile").setLevel(logging.ERROR)
     try:
         arr = tifffile.imread(str(path))
     except FileNotFoundError:
