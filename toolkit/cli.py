@@ -103,6 +103,12 @@ def describe_failure(exc: BaseException) -> str:
         what = exc.strerror or str(exc) or type(exc).__name__
         if exc.errno == errno.ENOSPC:
             what = "no space left on the device (free some space and run again; finished work is kept)"
+        elif exc.errno == errno.EEXIST and exc.filename is not None and not os.path.isdir(exc.filename):
+            what = "is a file where a folder is needed"
+        elif exc.errno == errno.ENOTDIR:
+            what = "a part of this path is a file, not a folder"
+        elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            what = f"{what} (choose a folder you can write to)"
         names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
         return f"{' -> '.join(names)}: {what}" if names else what
     if isinstance(exc, UnicodeDecodeError):

@@ -309,17 +309,17 @@ def run(args: argparse.Namespace) -> int:
         fresh = plan_records(cls.name, str(args.cornell), todo, cfg, args.top_k, args.workers,
                              executor_from_args(args), stats, on_record=journal.add,
                              timing=not args.no_timing) if todo else []
+        by_id = {**{r["image"]: r for r in kept}, **{r["image"]: r for r in fresh}}
+        records = [by_id[i] for i in ids]
+        write_predictions(out, [json.dumps(r, allow_nan=False) for r in records])
+        atomic_write_json(_config_path(out), {
+            "planner": cls.name, "config": to_dict(cfg), "cornell": str(args.cornell),
+            "split": args.split, "fold": args.fold if args.split else None,
+            "part": args.part if args.split else "all", "top_k": args.top_k, "n_scenes": len(ids),
+            "toolkit_version": __version__})
     except BaseException:
         journal.close(remove=False)  # what is finished stays for the next run
         raise
-    by_id = {**{r["image"]: r for r in kept}, **{r["image"]: r for r in fresh}}
-    records = [by_id[i] for i in ids]
-    write_predictions(out, [json.dumps(r, allow_nan=False) for r in records])
-    atomic_write_json(_config_path(out), {
-        "planner": cls.name, "config": to_dict(cfg), "cornell": str(args.cornell),
-        "split": args.split, "fold": args.fold if args.split else None,
-        "part": args.part if args.split else "all", "top_k": args.top_k, "n_scenes": len(ids),
-        "toolkit_version": __version__})
     journal.close(remove=True)
     if args.overlays:
         odir = Path(args.overlays)
