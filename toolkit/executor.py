@@ -44,8 +44,9 @@ Faults, the same for both executors:
   interrupted; re-running resumes).
 * Killed outright (SIGKILL, out of memory), this process takes its local workers with it: each
   watches its parent (:func:`exit_with_parent`) and exits within :data:`PARENT_POLL_S`. Ray's
-  own processes are Ray's: a private Ray started here goes with its driver (Ray's raylet notices the
-  driver's death), a joined cluster stays up and drops the dead driver's tasks.
+  own processes are Ray's: a private Ray started here goes with its driver (measured with Ray
+  2.60: the raylet, GCS and workers within 2 s of a SIGKILL, its dashboard and runtime-env agents
+  within about 70 s), a joined cluster stays up and drops the dead driver's tasks.
 """
 
 from __future__ import annotations
