@@ -163,7 +163,7 @@ class OutputConfig:
     write_clouds: bool = True  # pcdXXXX.txt (~12 MB each); false: images, depth and labels only
     rect_decimals: int = num(2, 0, 9)
     crlf: bool = True  # cpos/cneg line ends, like Cornell
-    scenes_per_folder: int = num(100, 1, 10000)
+    scenes_per_folder: int = num(100, 1, 100)  # Cornell's folders hold 100 scenes
     first_number: int = num(100, 0, 9999)  # pcd0100 is the first scene, like Cornell
     preview_scenes: int = num(12, 0, 10000)
 
@@ -204,8 +204,6 @@ class SynthConfig:
         weights = [float(w) for w in self.objects.category_weights.values()]
         if not weights or min(weights) < 0 or sum(weights) <= 0:
             raise UserError("synth objects.category_weights: need non-negative weights with a positive sum")
-        if self.output.scenes_per_folder < 1 or self.output.scenes_per_folder > 100:
-            raise UserError("synth output.scenes_per_folder must be 1..100")
 
     def category_table(self) -> dict[str, dict]:
         """DEFAULT_CATEGORIES and HARD_CATEGORIES merged with ``objects.categories`` overrides
