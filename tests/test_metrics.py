@@ -142,6 +142,18 @@ def test_threshold_curves_from_one_pass_equal_rescoring_at_each_threshold():
         threshold_curves(evaluate(preds, gt))
 
 
+def test_one_angle_rule_for_verdicts_and_curves_at_the_boundary():
+    """Exactly the threshold passes in both modes; raster compares as the reference (no slack, a
+    NaN passes), exact allows 1e-9 rad for the rounding of corners."""
+    from toolkit.metrics import angle_within
+
+    at = math.pi / 6
+    above = np.nextafter(at, 1.0)
+    assert list(angle_within(np.array([at, above, math.nan]), 30.0, "raster")) == [True, False, True]
+    assert list(angle_within(np.array([math.radians(30) + 5e-10, math.radians(30) + 2e-9, math.nan]), 30.0,
+                             "exact")) == [True, False, False]
+
+
 def test_accepts_grasp_array_and_thresholds_configurable():
     arr = GraspArray.from_grasps([Grasp2D(100, 100, 0.0, 10, 10)])
     assert not evaluate({"a": arr}, GT).verdicts["a"].success

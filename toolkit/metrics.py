@@ -232,7 +232,6 @@ def evaluate(
     """
     config = config or MetricConfig()
     ids = list(ground_truth) if image_ids is None else list(image_ids)
-    angle_thr = math.radians(config.angle_threshold_deg)
 
     scored, missing, no_gt = [], [], []
     gt_list, pred_list = [], []
@@ -288,12 +287,9 @@ def evaluate(
         # of the rounded ground truth, compared as it does (rejected only above the threshold)
         p_ang, g_ang = _first_edge_angle(P_corners), _first_edge_angle(np.rint(G))
         diff = np.abs(np.mod(p_ang[pair_pred] - g_ang[pair_gt] + math.pi / 2, math.pi) - math.pi / 2)
-        thr = math.pi / (180.0 / config.angle_threshold_deg) if config.angle_threshold_deg else 0.0  # 30 -> pi/6
-        angle_ok = ~(diff > thr)
     else:
         diff = np.atleast_1d(angle_diff(P[pair_pred, 2], g_angle[pair_gt])) if len(pair_pred) else np.zeros(0)
-        # 1e-9 rad of slack so that "exactly 30 degrees" survives float rounding of corners.
-        angle_ok = diff <= angle_thr + 1e-9
+    angle_ok = angle_within(diff, config.angle_threshold_deg, config.iou_mode)
     top1 = pair_rank == 0
     curve_max_rad = math.radians(max(max(CURVE_ANGLE_THRESHOLDS_DEG), config.angle_threshold_deg)) + 1e-9
     need = angle_ok | (top1 & (diff <= curve_max_rad)) if keep_pairs else angle_ok
@@ -341,6 +337,25 @@ def evaluate(
     return MetricsResult(config, verdicts, missing, no_gt, pairs)
 
 
+def angle_within(diff_rad: np.ndarray, threshold_deg: float, iou_mode: str) -> np.ndarray:
+    """Which angle differences pass the angle test, the one rule of verdicts and curves.
+
+    Args:
+        diff_rad: ``(N,)`` absolute angle differences modulo pi, radians.
+        threshold_deg: the angle threshold; exactly the threshold passes.
+        iou_mode: ``"raster"`` compares as the reference does (``not diff > pi / (180 / t)``, so
+            a NaN passes); ``"exact"`` allows 1e-9 rad of slack so that "exactly 30 degrees"
+            survives the float rounding of corners.
+
+    Returns:
+        ``(N,)`` bool.
+    """
+    if iou_mode == "raster":
+        thr = math.pi / (180.0 / threshold_deg) if threshold_deg else 0.0  # 30 -> pi/6
+        return ~(diff_rad > thr)
+    return diff_rad <= math.radians(threshold_deg) + 1e-9
+
+
 #: thresholds of the report's curves
 CURVE_IOU_THRESHOLDS = (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7)
 CURVE_ANGLE_THRESHOLDS_DEG = (5, 10, 15, 20, 25, 30, 35, 40, 45, 60)
@@ -371,8 +386,8 @@ def threshold_curves(result: MetricsResult, iou_thresholds: Sequence[float] = CU
         hit[img[ok]] = True
         return float(hit.sum() / n) if n else 0.0
 
-    angle_ok = diff <= math.radians(cfg.angle_threshold_deg) + 1e-9
+    angle_ok = angle_within(diff, cfg.angle_threshold_deg, cfg.iou_mode)
     iou_ok = iou > cfg.iou_threshold
     return {"iou": [(float(t), accuracy(angle_ok & (iou > t))) for t in iou_thresholds],
-            "angle_deg": [(float(a), accuracy(iou_ok & (diff <= math.radians(a) + 1e-9)))
+            "angle_deg": [(float(a), accuracy(iou_ok & angle_within(diff, a, cfg.iou_mode)))
                           for a in angle_thresholds_deg]}
