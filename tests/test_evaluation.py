@@ -82,6 +82,9 @@ def test_eval_planner_over_all_folds(cornell_sample, tmp_path, oracle, capsys):
         ids_k = sorted(f["per_image"])
         assert rescore_predictions_file(f["predictions_file"], cornell_sample, ids_k, MetricConfig()) == f["per_image"]
     assert (out / "summary.md").read_text().count("| oracle |") == 2
+    row = next(r for r in m["summary"] if r["protocol"] == "full" and r["iou"] == "exact")
+    assert row["pooled"] == pytest.approx(sum(expected_success(i) for i in ids) / 30)  # all images together
+    assert row["accuracy"] == pytest.approx(exact["accuracy_mean"])
     html = (out / "report.html").read_text()
     assert "Skipped runs" in html and "data:image/png;base64" in html
     printed = capsys.readouterr().out

@@ -211,7 +211,8 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
     atomic_write_text(out / "summary.md", summary_markdown(metrics))
     from toolkit.report import write_evaluation_report
 
-    write_evaluation_report(out, metrics, [_report_run(rr, combos[0], truth, top_k) for rr in run_results],
+    write_evaluation_report(out, metrics, [_report_run(rr, combos[0], truth, top_k, metric_overrides or {})
+                                           for rr in run_results],
                             gt, lambda i: ds.scene(i).rgb())
     return metrics
 
@@ -299,13 +300,15 @@ class SceneTruth:
                         image_sizes_wh=sizes, keep_pairs=keep_pairs)
 
 
-def _report_run(rr: RunResult, combo: tuple[str, str], truth: SceneTruth, top_k: int):
-    """A run's folds pooled and scored in the first protocol/IoU mode, for the report."""
+def _report_run(rr: RunResult, combo: tuple[str, str], truth: SceneTruth, top_k: int, metric_extra: dict):
+    """A run's folds pooled and scored in the first protocol/IoU mode, for the report (with the
+    same metric settings as the figures in metrics.json)."""
     from toolkit.report import ScoredRun
 
     plans = {i: r for f in rr.folds.values() for i, r in f["plans"].items()}
     preds = predictions_of(plans)
-    result = truth.score(preds, list(plans), _metric_config(combo[0], combo[1], top_k, {}), keep_pairs=True)
+    result = truth.score(preds, list(plans), _metric_config(combo[0], combo[1], top_k, metric_extra),
+                         keep_pairs=True)
     return ScoredRun(rr.spec.label, result, preds, {i: r.reason for i, r in plans.items() if r.reason})
 
 
@@ -369,6 +372,7 @@ def summary_rows(metrics: dict) -> list[dict[str, Any]]:
             rows.append({"planner": run["planner"], "source": run["run"].split("/", 1)[1] if "/" in run["run"] else "default",
                          "protocol": mode["protocol"], "iou": mode["iou_mode"],
                          "accuracy": mode["accuracy_mean"], "std": mode["accuracy_std"],
+                         "pooled": mode["pooled_accuracy"],
                          "folds": len(mode["folds"]), "images": mode["n_images"],
                          "median_ms": lat})
     return rows
@@ -376,16 +380,19 @@ def summary_rows(metrics: dict) -> list[dict[str, Any]]:
 
 def summary_markdown(metrics: dict) -> str:
     """The summary table in Markdown (for a paper or a pull request) plus skipped runs."""
-    lines = ["| planner | source | protocol | IoU | accuracy (mean ± std over folds) | folds | images | median ms/scene |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| planner | source | protocol | IoU | accuracy (mean ± std over folds) | pooled | folds | images "
+             "| median ms/scene |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in metrics["summary"]:
         lat = "-" if r["median_ms"] is None else f"{r['median_ms']:.1f}"
         lines.append(f"| {r['planner']} | {r['source']} | {r['protocol']} | {r['iou']} | "
-                     f"{100 * r['accuracy']:.1f} % ± {100 * r['std']:.1f} | {r['folds']} | {r['images']} | {lat} |")
+                     f"{100 * r['accuracy']:.1f} % ± {100 * r['std']:.1f} | {100 * r['pooled']:.1f} % | "
+                     f"{r['folds']} | {r['images']} | {lat} |")
     for s in metrics.get("skipped", []):
         lines.append(f"\nSkipped {s['run']}: {s['reason']}")
     lines.append(f"\nCornell metric: top-1, IoU > 0.25, angle <= 30 deg; split {metrics.get('split_kind')}, "
-                 f"folds {metrics.get('folds')}, part {metrics.get('part')}.")
+                 f"folds {metrics.get('folds')}, part {metrics.get('part')}. Pooled: all the folds' images "
+                 f"scored together (differs from the mean over folds when folds differ in size).")
     return "\n".join(lines) + "\n"
 
 

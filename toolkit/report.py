@@ -161,9 +161,11 @@ def write_evaluation_report(out_dir: Path, metrics: dict, runs: Sequence[ScoredR
         gt: image id -> ``(N, 4, 2)`` ground truth.
         load_rgb: image id -> RGB image.
     """
-    header = ["planner", "source", "protocol", "IoU", "accuracy", "std", "folds", "images", "median ms/scene"]
+    header = ["planner", "source", "protocol", "IoU", "accuracy (mean over folds)", "std", "pooled", "folds",
+              "images", "median ms/scene"]
     rows = [[r["planner"], r["source"], r["protocol"], r["iou"], f"{100 * r['accuracy']:.1f} %",
-             f"{100 * r['std']:.1f}", r["folds"], r["images"], "-" if r["median_ms"] is None else f"{r['median_ms']:.1f}"]
+             f"{100 * r['std']:.1f}", f"{100 * r['pooled']:.1f} %", r["folds"], r["images"],
+             "-" if r["median_ms"] is None else f"{r['median_ms']:.1f}"]
             for r in metrics["summary"]]
     sections: list[tuple[str, str]] = [("Summary", H.table(header, rows))]
     if metrics.get("skipped"):
