@@ -61,7 +61,7 @@ def test_a_value_past_either_bound_is_refused_naming_the_key(item):
     assert beyond, f"{cls.__name__}.{f.name}: no finite bound"
     for v in beyond:
         value = [v, v] if is_list else v
-        with pytest.raises(UserError, match=rf"cfg\.{f.name}(\[\d\])?: .* outside its range"):
+        with pytest.raises(UserError, match=rf"cfg: {f.name}(\[\d\])?: .* outside its range"):
             from_dict(cls, {f.name: value}, where="cfg")
 
 
@@ -76,9 +76,9 @@ def test_pairs_need_low_before_high():
 
     pairs = [f.name for f in dataclasses.fields(CameraConfig) if f.metadata.get(PAIR_KEY)]
     assert "focal_px" in pairs
-    with pytest.raises(UserError, match=r"cfg\.focal_px: expected \[low, high\] with low <= high"):
+    with pytest.raises(UserError, match=r"cfg: focal_px: expected \[low, high\] with low <= high"):
         from_dict(CameraConfig, {"focal_px": [600.0, 570.0]}, where="cfg")
-    with pytest.raises(UserError, match=r"cfg\.focal_px: expected 2 numbers"):
+    with pytest.raises(UserError, match=r"cfg: focal_px: expected 2 numbers"):
         from_dict(CameraConfig, {"focal_px": [600.0]}, where="cfg")
 
 

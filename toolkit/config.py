@@ -193,11 +193,27 @@ def _is_dataclass_type(tp) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
+class _KeyPath(str):
+    """An error label that already names a key (``src: segment``): nested keys join with ``.``."""
+
+
+def _child(where: str, name: str) -> _KeyPath:
+    """``"file.yaml"`` + ``"segment"`` -> ``"file.yaml: segment"``; ``"file.yaml: segment"`` +
+    ``"close_px"`` -> ``"file.yaml: segment.close_px"``."""
+    return _KeyPath(f"{where}.{name}" if isinstance(where, _KeyPath) else f"{where}: {name}")
+
+
 def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") -> T:
     """Build dataclass ``cls`` from a mapping, recursing into nested dataclass fields.
 
+    Args:
+        cls: the dataclass.
+        data: the mapping (None = all defaults).
+        where: where the mapping came from, for errors (a file, ``--set``); an error names it and
+            the key: ``"file.yaml: segment.close_px: 1000 is outside its range [0, 100]"``.
+
     Raises:
-        UserError: unknown keys (listing valid ones) or values of the wrong type.
+        UserError: unknown keys (listing valid ones) or values of the wrong type or range.
     """
     data = data or {}
     if not isinstance(data, dict):
@@ -213,15 +229,16 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
     kwargs = {}
     for name, value in data.items():
         tp = hints[name]
-        kwargs[name] = _coerce(tp, value, f"{where}.{name}")
+        key = _child(where, name)
+        kwargs[name] = _coerce(tp, value, key)
         bounds = fields[name].metadata.get(RANGE_KEY)
         if bounds is not None:
-            _check_range(kwargs[name], bounds, f"{where}.{name}")
+            _check_range(kwargs[name], bounds, key)
         length = fields[name].metadata.get(LENGTH_KEY)
         if length is not None and kwargs[name] is not None and len(kwargs[name]) != length:
-            raise UserError(f"{where}.{name}: expected {length} numbers, got {_short(kwargs[name])}")
+            raise UserError(f"{key}: expected {length} numbers, got {_short(kwargs[name])}")
         if fields[name].metadata.get(PAIR_KEY) and kwargs[name] is not None:
-            _check_pair(kwargs[name], f"{where}.{name}")
+            _check_pair(kwargs[name], key)
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
