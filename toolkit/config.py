@@ -38,7 +38,14 @@ INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 RANGE_KEY = "range"
 
 
-def num(default, lo: float | None = None, hi: float | None = None, **field_kwargs):
+#: the field-metadata key marking a ``[low, high]`` pair (two numbers, low <= high)
+PAIR_KEY = "pair"
+#: the field-metadata key holding a list option's required number of elements
+LENGTH_KEY = "length"
+
+
+def num(default, lo: float | None = None, hi: float | None = None, *, pair: bool = False,
+        length: int | None = None, **field_kwargs):
     """A numeric config field with its declared range: ``sigma_px: float = num(1.5, 0, 50)``.
 
     The range is closed, ``lo <= value <= hi`` (None = unbounded on that side; integers stay
@@ -50,9 +57,12 @@ def num(default, lo: float | None = None, hi: float | None = None, **field_kwarg
     Args:
         default: the default value (a list or tuple default is wrapped in a ``default_factory``).
         lo, hi: the bounds.
+        pair: the value is a ``[low, high]`` range of its own: exactly two numbers, low <= high.
+        length: a list option's required number of elements (``[x, y]``: 2).
         **field_kwargs: passed on to :func:`dataclasses.field`.
     """
-    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi)}
+    metadata = {**field_kwargs.pop("metadata", {}), RANGE_KEY: (lo, hi), PAIR_KEY: pair,
+                LENGTH_KEY: 2 if pair else length}
     if isinstance(default, (list, tuple)):
         value = default
         return dataclasses.field(default_factory=lambda: type(value)(value), metadata=metadata, **field_kwargs)
@@ -65,6 +75,12 @@ def declared_range(cls, name: str) -> tuple[float | None, float | None] | None:
         if f.name == name:
             return f.metadata.get(RANGE_KEY)
     raise KeyError(name)
+
+
+def _check_pair(value, where: str) -> None:
+    """Raise a UserError naming ``where`` unless ``value`` is ``[low, high]`` with low <= high."""
+    if value[0] > value[1]:
+        raise UserError(f"{where}: expected [low, high] with low <= high, got {_short(value)}")
 
 
 def _check_range(value, bounds: tuple[float | None, float | None], where: str) -> None:
@@ -177,11 +193,27 @@ def _is_dataclass_type(tp) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
+class _KeyPath(str):
+    """An error label that already names a key (``src: segment``): nested keys join with ``.``."""
+
+
+def _child(where: str, name: str) -> _KeyPath:
+    """``"file.yaml"`` + ``"segment"`` -> ``"file.yaml: segment"``; ``"file.yaml: segment"`` +
+    ``"close_px"`` -> ``"file.yaml: segment.close_px"``."""
+    return _KeyPath(f"{where}.{name}" if isinstance(where, _KeyPath) else f"{where}: {name}")
+
+
 def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") -> T:
     """Build dataclass ``cls`` from a mapping, recursing into nested dataclass fields.
 
+    Args:
+        cls: the dataclass.
+        data: the mapping (None = all defaults).
+        where: where the mapping came from, for errors (a file, ``--set``); an error names it and
+            the key: ``"file.yaml: segment.close_px: 1000 is outside its range [0, 100]"``.
+
     Raises:
-        UserError: unknown keys (listing valid ones) or values of the wrong type.
+        UserError: unknown keys (listing valid ones) or values of the wrong type or range.
     """
     data = data or {}
     if not isinstance(data, dict):
@@ -197,10 +229,16 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "config") 
     kwargs = {}
     for name, value in data.items():
         tp = hints[name]
-        kwargs[name] = _coerce(tp, value, f"{where}.{name}")
+        key = _child(where, name)
+        kwargs[name] = _coerce(tp, value, key)
         bounds = fields[name].metadata.get(RANGE_KEY)
         if bounds is not None:
-            _check_range(kwargs[name], bounds, f"{where}.{name}")
+            _check_range(kwargs[name], bounds, key)
+        length = fields[name].metadata.get(LENGTH_KEY)
+        if length is not None and kwargs[name] is not None and len(kwargs[name]) != length:
+            raise UserError(f"{key}: expected {length} numbers, got {_short(kwargs[name])}")
+        if fields[name].metadata.get(PAIR_KEY) and kwargs[name] is not None:
+            _check_pair(kwargs[name], key)
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:

@@ -119,10 +119,10 @@ class CuttingPlaneConfig:
     # classes and 20 of configs/synth-hard.yaml each), each candidate judged by the mean of its
     # accuracy on the sample's training folds and on each synthetic set
     # (scripts/tune_cornell_drawing.py --synth; the same choice with seed 2027 alone)
-    scene_opening_scale: float = 2.0
+    scene_opening_scale: float = num(2.0, 0.1, 10.0)
     scene_jaw: str = "half_opening"
     scene_pick: str = "central"
-    scene_max_objects: int = 1
+    scene_max_objects: int = num(1, 1, 1000)
     # which points of a Cornell scene are the object: "mask" (the registered images' object
     # mask, toolkit.segment.segment_image_mask, on a table plane fitted around it: flat objects
     # are found) or "cloud" (the clusters of scene_segment); common3d.mask_object
@@ -132,21 +132,21 @@ class CuttingPlaneConfig:
     scene_mask_noise_k: float = num(3.0, 0.0, 20.0)
     scene_mask_min_height_m: float = num(0.001, 0.0, 0.05)
     gripper: GripperLimits = field(default_factory=_barrett)
-    max_grasps: int = 5
-    plane_band_m: float = 0.01
-    parallel_tolerance_deg: float = 30.0
+    max_grasps: int = num(5, 1, 1000)
+    plane_band_m: float = num(0.01, 0.0001, 1.0)
+    parallel_tolerance_deg: float = num(30.0, 0.0, 90.0)
     # the axes of step 2's extremes: "support" (the camera's levelled on the table, extreme_axes)
     # or "camera" (the paper's literal camera X / Z); the same for the paper's camera
     extremes_frame: str = "support"
-    sphere_factor: float = 2.0
-    thin_factor: float = 0.9
-    voxel_factor: float = 0.5
-    normal_radius_m: float = 0.03
-    max_normal_neighbours: int = 200
-    w1: float = 1.0
-    w2: float = 1.0
-    min_contact_height_m: float = 0.01
-    same_surface_cos: float = 0.25
+    sphere_factor: float = num(2.0, 0.0, 100.0)
+    thin_factor: float = num(0.9, 0.0, 10.0)
+    voxel_factor: float = num(0.5, 0.01, 10.0)
+    normal_radius_m: float = num(0.03, 0.0001, 1.0)
+    max_normal_neighbours: int = num(200, 3, 10000)
+    w1: float = num(1.0, 0.0, 1000.0)
+    w2: float = num(1.0, 0.0, 1000.0)
+    min_contact_height_m: float = num(0.01, 0.0, 1.0)
+    same_surface_cos: float = num(0.25, -1.0, 1.0)
 
 
 # --------------------------------------------------------------------------------------------
