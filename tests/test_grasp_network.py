@@ -292,6 +292,35 @@ def test_resume_continues_and_matches_a_straight_run(tiny_run, tiny_root, tmp_pa
         train_run(dict(TINY, data=str(tiny_root)), tmp_path / "empty", resume=True)
 
 
+def test_init_from_another_run_is_checked_loaded_and_recorded(tiny_run, tiny_root, tmp_path):
+    import hashlib
+
+    import torch
+    import yaml
+
+    best = tiny_run / "weights" / "best.pt"
+    run = tmp_path / "ft"
+    # lr0 = 0: the fine-tuned parameters must be exactly the donor's (proves they were loaded)
+    train_run(dict(TINY, data=str(tiny_root), init=str(tiny_run), lr0=0.0, seed=7), run)
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["init"] == str(best.resolve())
+    assert saved["init_sha256"] == hashlib.sha256(best.read_bytes()).hexdigest()
+    donor = torch.load(best, weights_only=True)["model_state"]
+    got = torch.load(run / "weights" / "best.pt", weights_only=True)
+    assert got["init_sha256"] == saved["init_sha256"]
+    learned = [k for k in donor if not k.endswith(("running_mean", "running_var", "num_batches_tracked"))]
+    assert learned and all(torch.equal(donor[k], got["model_state"][k]) for k in learned)  # BN statistics move
+    pytest.importorskip("onnxruntime")
+    meta = json.loads((export_bundle(run) / "model.json").read_text())
+    assert meta["init"] == {"weights": str(best.resolve()), "sha256": saved["init_sha256"]}
+    with pytest.raises(UserError, match="channels 4 .init. vs 8"):
+        train_run(dict(TINY, data=str(tiny_root), init=str(best), channels=8), tmp_path / "other")
+    with pytest.raises(UserError, match="not a training run folder"):
+        train_run(dict(TINY, data=str(tiny_root), init=str(tmp_path)), tmp_path / "none")
+    with pytest.raises(UserError, match="not both"):
+        train_run(dict(TINY, data=str(tiny_root), init=str(best), model=str(best)), tmp_path / "both")
+
+
 def test_training_needs_data_and_a_validation_part(tiny_root, tmp_path):
     with pytest.raises(UserError, match="'data'"):
         train_run(dict(TINY), tmp_path / "r")

@@ -57,6 +57,8 @@ __all__ = [
     "build_albumentations",
     "DatasetInfo",
     "validate_dataset",
+    "init_weights",
+    "resolve_init",
     "train",
     "TrainResult",
     "detection_metrics",
@@ -196,6 +198,15 @@ def init_weights(source, where: str = "init") -> Path:
     if p.suffix != ".pt":
         raise UserError(f"{where}: init must be a run folder or a .pt file, got {p.name}")
     return p.resolve()
+
+
+def resolve_init(source, where: str = "init") -> tuple[Path, str]:
+    """``(weights path, its sha256)`` of an ``init`` (:func:`init_weights`); what a run records.
+
+    The one resolution of ``init`` for every trainer (Ultralytics runs and the grasp network).
+    """
+    path = init_weights(source, where)
+    return path, _sha256(path)
 
 
 def _sha256(path: Path) -> str:

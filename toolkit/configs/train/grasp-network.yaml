@@ -21,7 +21,8 @@ max_width_px: 150.0                   # width targets: opening / 150 input px (t
 preprocess: toolkit                   # toolkit | reference (the published pipeline's crop and normalisation)
 decoding: toolkit                     # toolkit | reference (the published post-processing)
 width_scale_px: null                  # decoding's width scale; null = max_width_px
-model: null                           # optional .pt of an earlier grasp-network run to start from
+init: null                            # start from another run's weights: RUN_DIR (its weights/best.pt) or a .pt
+model: null                           # the older name of init
 name: grasp-network
 project: training
 epochs: 30

@@ -403,6 +403,8 @@ def export_bundle(run_dir: str | os.PathLike, weights: str = "best.pt", opset: i
         "weights": wpath.name,
         "epoch": ckpt.get("epoch"),
         "train_config": ckpt["config"],
+        **({"init": {"weights": ckpt["config"].get("init"), "sha256": ckpt["init_sha256"]}}
+           if ckpt.get("init_sha256") else {}),
         "metrics": {k: metrics.get(k) for k in ("best_epoch", "best_val_accuracy", "protocol", "split", "test")
                     if k in metrics},
         **{k: run_meta[k] for k in ("source", "licence", "training", "width_scale_note") if k in run_meta},

@@ -75,7 +75,13 @@ class GraspNetworkConfig:
         decoding: ``toolkit`` or ``reference`` (:mod:`toolkit.models.grasp_network.decoding`).
         width_scale_px: decoding's width scale (input px per width-map unit); None = ``max_width_px``.
             Imported GR-ConvNet runs set the reference's 150 (it trained with 112).
-        model: optional ``.pt`` of a previous grasp-network run to start from.
+        init: start from another grasp-network run's weights: a run folder (its
+            ``weights/best.pt``, else ``last.pt``) or a ``.pt`` file (resolved as for Ultralytics
+            runs, :func:`toolkit.train.init_weights`). The network must have the same layers
+            (``input``, ``channels``, ``residual_blocks``, ``arch``); the resolved path and its
+            sha256 are saved in the run's ``config.yaml`` (``init``, ``init_sha256``), its
+            checkpoints and the export bundle's ``model.json`` (``init``).
+        model: the older name of ``init`` (a ``.pt``; same loading, checks and record).
         epochs: maximum number of epochs.
         time: optional wall-clock budget in hours; training stops after the epoch that exceeds it.
         patience: stop after this many epochs without a better validation accuracy (0 = never).
@@ -105,6 +111,7 @@ class GraspNetworkConfig:
     preprocess: str = "toolkit"
     decoding: str = "toolkit"
     width_scale_px: float | None = None
+    init: str | None = None
     model: str | None = None
     epochs: int = 30
     time: float | None = None

@@ -125,6 +125,34 @@ def _stop_reason(cfg: GraspNetworkConfig, history: list[dict], best: dict) -> st
     return None
 
 
+def _init_weights(cfg: GraspNetworkConfig) -> tuple[GraspNetworkConfig, dict | None, str | None]:
+    """Resolve ``init`` (or its older name ``model``): ``(cfg with init resolved, state, sha256)``.
+
+    The weights must come from a network with this config's layers (``input``, ``channels``,
+    ``residual_blocks``, ``arch``); ``imgsz``, protocol, augmentation and the rest may differ.
+
+    Raises:
+        UserError: both keys given, nothing at the path, not a grasp-network checkpoint, or
+            another architecture (naming the differing fields).
+    """
+    from toolkit.train import resolve_init
+
+    if cfg.init and cfg.model:
+        raise UserError("grasp-network config: give init or model (its older name), not both")
+    source = cfg.init or cfg.model
+    if not source:
+        return cfg, None, None
+    path, sha = resolve_init(source, "grasp-network config: init")
+    donor = read_checkpoint(path)
+    theirs = resolve_config(donor["config"]).net
+    mine = cfg.net
+    diff = [f"{k} {getattr(theirs, k)!r} (init) vs {getattr(mine, k)!r}"
+            for k in ("input", "channels", "residual_blocks", "arch") if getattr(theirs, k) != getattr(mine, k)]
+    if diff:
+        raise UserError(f"grasp-network config: init {path} is another network: {'; '.join(diff)}")
+    return replace(cfg, init=str(path), model=None), donor["model_state"], sha
+
+
 def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.PathLike,
               resume: bool = False) -> dict:
     """Train (or resume) a grasp-network run into ``run_dir``.
@@ -152,6 +180,7 @@ def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.Pat
     run_dir = Path(run_dir)
     cfg = resolve_config(config)
     ckpt = None
+    init_sha = None
     if resume:
         last = run_dir / "weights" / "last.pt"
         if not last.is_file():
@@ -159,6 +188,7 @@ def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.Pat
         ckpt = read_checkpoint(last)
         saved = resolve_config(ckpt["config"])
         cfg = replace(saved, epochs=max(saved.epochs, cfg.epochs))
+        init_sha = ckpt.get("init_sha256")
     if not cfg.data:
         raise UserError("grasp-network config: 'data' (the Cornell root) is required")
     if cfg.preprocess != "toolkit":
@@ -179,8 +209,10 @@ def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.Pat
     from toolkit.models.grasp_network.network import build_model
 
     model = build_model(cfg.net).to(device)
-    if ckpt is None and cfg.model:
-        model.load_state_dict(read_checkpoint(cfg.model)["model_state"])
+    if ckpt is None:
+        cfg, init_state, init_sha = _init_weights(cfg)
+        if init_state is not None:
+            model.load_state_dict(init_state)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr0, weight_decay=cfg.weight_decay)
     history: list[dict] = []
     best = {"epoch": None, "val_accuracy": -1.0, "val_loss": math.inf}
@@ -195,7 +227,8 @@ def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.Pat
     val_loader = torch.utils.data.DataLoader(val_ds, batch_size=cfg.batch, shuffle=False, num_workers=cfg.workers)
     weights = run_dir / "weights"
     resolved = to_dict(cfg)
-    atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
+    init_record = {"init_sha256": init_sha} if init_sha else {}
+    atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(dict(resolved, **init_record), sort_keys=False))
     predictor = TorchGraspNetPredictor(model=model, cfg=cfg, device=device)
 
     def metrics_doc(status: str) -> dict:
@@ -222,7 +255,7 @@ def train_run(config: dict[str, Any] | GraspNetworkConfig, run_dir: str | os.Pat
         improved = (result.accuracy > best["val_accuracy"]
                     or (result.accuracy == best["val_accuracy"] and val_loss < best["val_loss"]))
         payload = {"task": TASK, "config": resolved, "epoch": epoch + 1, "history": history,
-                   "model_state": model.state_dict(), "toolkit_version": __version__}
+                   "model_state": model.state_dict(), "toolkit_version": __version__, **init_record}
         if improved:
             best = {"epoch": epoch + 1, "val_accuracy": result.accuracy, "val_loss": val_loss}
             _save_checkpoint(weights / "best.pt", dict(payload, best=best))
