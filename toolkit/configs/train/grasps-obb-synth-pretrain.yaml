@@ -1,0 +1,40 @@
+# Recipe step 1 of 2 for the grasp-rectangle model (sbconvnet planner source): pre-train on synthetic scenes.
+# Synthetic scenes are free (grasptk synth), so this runs once and every real fine-tuning starts
+# from it (step 2: grasps-obb-finetune.yaml). Strong augmentation: the synthetic renderer's colours,
+# textures and noise are not the camera's, so the model must not lean on them.
+#   grasptk synth --out datasets/synth/scenes --scenes 120
+#   grasptk convert grasps --cornell datasets/synth/scenes --out datasets/synth/grasps
+#   grasptk train train/grasps-obb-synth-pretrain        # -> training/grasps-obb-synth-pretrain/
+# GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=640 (and 2000+ synthetic scenes).
+task: obb
+data: datasets/synth/grasps/data.yaml
+model: yolo11n-obb.yaml          # from scratch (nothing is downloaded)
+name: grasps-obb-synth-pretrain
+project: training
+epochs: 6                        # the CPU recipe's value (README: recipe timings)
+imgsz: 320
+batch: 8
+nbs: 16
+device: auto
+seed: 0
+workers: 0
+patience: 20
+augment:
+  degrees: 180.0                 # a rotated grasp stays a grasp (the class rule is rotation-invariant)
+  translate: 0.1
+  scale: 0.2
+  fliplr: 0.5
+  flipud: 0.5
+  mosaic: 1.0
+  close_mosaic: 2
+  hsv_h: 0.05                    # synthetic colours are not the camera's
+  hsv_s: 0.7
+  hsv_v: 0.5
+  albumentations:                # pixel-level only: boxes follow Ultralytics' own geometry
+    - {name: RandomBrightnessContrast, p: 0.5, brightness_limit: [-0.3, 0.3], contrast_limit: [-0.3, 0.3]}
+    - {name: GaussianBlur, p: 0.2, blur_limit: [3, 5]}
+    - {name: GaussNoise, p: 0.3, std_range: [0.02, 0.08]}
+    - {name: ImageCompression, p: 0.2, quality_range: [60, 95]}
+cornell:
+  enabled: auto                  # the Cornell metric on the validation images after training
+  conf: 0.001

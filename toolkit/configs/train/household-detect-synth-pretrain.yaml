@@ -1,0 +1,38 @@
+# Recipe step 1 of 2 for the household object detector (boxes for GrabCut in sbconvnet): pre-train on
+# synthetic scenes (their object classes; the fine-tuning may have other ones: the head is re-made).
+# Synthetic scenes are free (grasptk synth), so this runs once and every real fine-tuning starts
+# from it (step 2: household-detect-finetune.yaml). Strong augmentation: the synthetic renderer's colours,
+# textures and noise are not the camera's, so the model must not lean on them.
+#   grasptk synth --out datasets/synth/scenes --scenes 120
+#   grasptk convert objects --cornell datasets/synth/scenes --out datasets/synth/objects
+#   grasptk train train/household-detect-synth-pretrain        # -> training/household-detect-synth-pretrain/
+# GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=640 (and 2000+ synthetic scenes).
+task: detect
+data: datasets/synth/objects/data.yaml
+model: yolo11n.yaml          # from scratch (nothing is downloaded)
+name: household-detect-synth-pretrain
+project: training
+epochs: 6                        # the CPU recipe's value (README: recipe timings)
+imgsz: 320
+batch: 8
+nbs: 16
+device: auto
+seed: 0
+workers: 0
+patience: 20
+augment:
+  degrees: 0.0                   # axis-aligned boxes: rotation would loosen them
+  translate: 0.1
+  scale: 0.5
+  fliplr: 0.5
+  flipud: 0.0
+  mosaic: 1.0
+  close_mosaic: 2
+  hsv_h: 0.05                    # synthetic colours are not the camera's
+  hsv_s: 0.7
+  hsv_v: 0.5
+  albumentations:                # pixel-level only: boxes follow Ultralytics' own geometry
+    - {name: RandomBrightnessContrast, p: 0.5, brightness_limit: [-0.3, 0.3], contrast_limit: [-0.3, 0.3]}
+    - {name: GaussianBlur, p: 0.2, blur_limit: [3, 5]}
+    - {name: GaussNoise, p: 0.3, std_range: [0.02, 0.08]}
+    - {name: ImageCompression, p: 0.2, quality_range: [60, 95]}
