@@ -1,4 +1,4 @@
-"""``grasptk demo [--quick] [--data ROOT [--split FILE --fold K]] [--out DIR]``: the whole toolkit end to end.
+"""``grasptk demo [--quick] [--data ROOT [--split FILE] [--fold K|all] [--routes R]] [--out DIR]``: the toolkit end to end.
 
 What ``make demo`` runs. With no ``--cornell`` it generates a seeded synthetic scene set in the
 Cornell layout (the embedded default); then it checks the set (``info``), makes an object-wise
@@ -10,6 +10,15 @@ evaluation report. ``--split FILE`` (a ``grasptk split`` file, or one written by
 format) fixes which scenes train and which test; the models train on ``--fold K`` (default 0).
 Every step prints what it does; a step that cannot run is reported as skipped with the reason,
 and the run goes on.
+
+On a given root (``--data ROOT``) the demo runs the training recipe's routes side by side
+(:mod:`toolkit.demo_routes`): every model from scratch on the real fold only, on synthetic scenes
+only, and synthetic then real (pre-trained once on ``--synth-scenes`` generated scenes, or on
+``--synth-data ROOT``, and shared by all folds); ``--fold all`` trains and tests every fold of
+the object-wise split (``--fold K``: that fold only). ``--routes none`` keeps the single
+from-scratch training of the synthetic default. The route table (mean ± std over folds, training
+minutes per route) is appended to ``report/summary.md`` and stored under ``routes`` in
+``report/metrics.json``.
 """
 
 from __future__ import annotations
@@ -19,7 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from toolkit.config import add_config_args, resolve
+from toolkit.config import add_config_args, num, resolve
 from toolkit.errors import UserError
 
 HELP = "run the toolkit end to end (synthetic scenes by default) and write the evaluation report"
@@ -38,6 +47,13 @@ class DemoOptions:
     epochs: int = 0  # 0: the training configs' own value
     split: str = ""  # a split file; default: an object-wise split of `folds` folds
     fold: int = 0  # the fold the models train on (and are scored on)
+    all_folds: bool = False  # --fold all: train and score every fold (route comparison)
+    routes: str = "auto"  # all | none | a list of real, synth, synth-real; auto: all with --data, else none
+    models: str = "all"  # the route comparison's models: all or a list of edges, grasps, objects, grasp-network
+    synth_scenes: int = num(120, 1, 100000)  # synthetic pre-training scenes generated for the routes
+    synth_data: str = ""  # an existing synthetic root for the pre-training instead
+    pretrain_epochs: int = num(0, 0, 100000)  # 0: the pre-training configs' own value
+    imgsz: int = num(0, 0, 4096)  # 0: the recipe configs' own value (route comparison only)
 
 
 QUICK = {"scenes": 40, "folds": 3, "train": False}
@@ -55,7 +71,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, help="processes (default 2)")
     parser.add_argument("--no-train", dest="train", action="store_false", default=None, help="skip training")
     parser.add_argument("--split", help="split file (grasptk split) deciding which scenes train and test")
-    parser.add_argument("--fold", type=int, help="fold of the split the models train on (default 0)")
+    parser.add_argument("--fold", help="fold of the split the models train on (default 0), or 'all': "
+                                        "train and test every fold (route comparison)")
+    parser.add_argument("--routes", help="training routes on a given root: all (default with --data), none, or a "
+                                         "list of real, synth, synth-real")
+    parser.add_argument("--models", help="models the route comparison trains: all (default) or a list of edges, "
+                                         "grasps, objects, grasp-network")
+    parser.add_argument("--synth-scenes", dest="synth_scenes", type=int,
+                        help="synthetic scenes generated for pre-training (default 120)")
+    parser.add_argument("--synth-data", dest="synth_data", metavar="ROOT",
+                        help="pre-train on this synthetic root instead of generating one")
+    parser.add_argument("--epochs", type=int, help="training epochs (default: the training configs' own)")
+    parser.add_argument("--pretrain-epochs", dest="pretrain_epochs", type=int,
+                        help="synthetic pre-training epochs (default: the pre-training configs' own)")
+    parser.add_argument("--imgsz", type=int, help="training image size of the route comparison (default: the configs')")
     add_config_args(parser)
 
 
@@ -98,7 +127,17 @@ def _scenes(opts: DemoOptions, out: Path, steps: Steps) -> Path:
 def run(args: argparse.Namespace) -> int:
     base = dict(QUICK) if args.quick else {}
     fields = {k: getattr(args, k, None) for k in ("out", "cornell", "scenes", "seed", "workers", "train", "quick",
-                                                  "split", "fold")}
+                                                  "split", "routes", "models", "synth_scenes", "synth_data", "epochs",
+                                                  "pretrain_epochs", "imgsz")}
+    fold = getattr(args, "fold", None)
+    if fold is not None:
+        if str(fold).strip().lower() == "all":
+            fields["all_folds"] = True
+        else:
+            try:
+                fields["fold"] = int(fold)
+            except ValueError:
+                raise UserError(f"--fold {fold!r}: a fold number or 'all'") from None
     data = {**base, **{k: v for k, v in fields.items() if v is not None}}
     opts = resolve(DemoOptions, argparse.Namespace(config=args.config, overrides=args.overrides), data)
     out = Path(opts.out)
@@ -135,20 +174,33 @@ def run(args: argparse.Namespace) -> int:
         print("    " + line)
     steps.done(t0, str(out / "split.json"))
 
-    from toolkit.demo_steps import convert_and_train
+    routes = _routes(opts)
+    folds = list(range(len(split.folds)))
+    route_index, trained = {}, []
+    if routes:
+        from toolkit.demo_routes import route_specs, train_routes
 
-    model_specs = convert_and_train(root, out, split, opts, steps)
+        folds = folds if opts.all_folds else [opts.fold]
+        trained, failed = train_routes(root, out, split, out / "split.json", folds, routes, opts, steps)
+        steps.skipped += failed
+        model_specs, route_index = route_specs(trained, routes)
+    else:
+        from toolkit.demo_steps import convert_and_train
 
-    t0 = steps.start("planning and scoring all four planners on the held-out folds")
+        model_specs = convert_and_train(root, out, split, opts, steps)
+
+    t0 = steps.start(f"planning and scoring all four planners on the held-out folds {folds}")
     from toolkit.commands.bench import format_table
     from toolkit.evaluation import RunSpec, evaluate_planners
 
     specs = [RunSpec("features", "labeller"), RunSpec("sbconvnet", "geometric"),
              RunSpec("primitives"), RunSpec("cutting_plane")]
     specs += model_specs
-    metrics = evaluate_planners(root, specs, split, list(range(len(split.folds))), out / "report",
+    metrics = evaluate_planners(root, specs, split, folds, out / "report",
                                 protocols=("full",), iou_modes=("exact",), workers=opts.workers)
     steps.done(t0)
+    if routes:
+        _write_routes(out / "report", metrics, route_index, trained, folds, routes, opts, steps)
     for s in metrics["skipped"]:
         steps.skipped.append((s["run"], s["reason"]))
     print()
@@ -158,6 +210,46 @@ def run(args: argparse.Namespace) -> int:
         for what, why in steps.skipped:
             print(f"  {what}: {why}")
     total = time.perf_counter() - steps.t_start
+    if routes:
+        print("\n" + (out / "report" / "routes.md").read_text(encoding="utf-8"))
     print(f"\nreport: {(out / 'report' / 'report.html').resolve()}")
     print(f"summary: {(out / 'report' / 'summary.md').resolve()}  (demo took {total / 60:.1f} min)")
     return 0
+
+
+def _routes(opts: DemoOptions) -> tuple[str, ...]:
+    """The training routes to compare: none without training, ``auto`` = all with ``--data``."""
+    from toolkit.demo_routes import parse_routes
+
+    choice = opts.routes.strip().lower()
+    if not opts.train or choice == "none" or (choice == "auto" and not opts.cornell):
+        return ()
+    return parse_routes("all" if choice == "auto" else choice)
+
+
+def _write_routes(report: Path, metrics: dict, index: dict, trained: list, folds: list[int], routes, opts,
+                  steps: Steps) -> None:
+    """The route table into ``metrics.json`` (``routes``), ``summary.md`` and ``routes.md``."""
+    import resource
+
+    from toolkit.demo_routes import route_markdown, route_table
+    from toolkit.io import atomic_write_json, atomic_write_text
+
+    rows = route_table(metrics, index, trained, folds)
+    cpu_s = sum(getattr(resource.getrusage(w), f) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+                for f in ("ru_utime", "ru_stime"))
+    wall_s = time.perf_counter() - steps.t_start
+    epochs = (f"Epochs: pre-training {opts.pretrain_epochs or 'as its configs'}, real {opts.epochs or 'as its configs'}; "
+              f"imgsz {opts.imgsz or 'as the configs'}; {opts.synth_scenes if not opts.synth_data else opts.synth_data} "
+              f"synthetic scenes. Demo so far: {wall_s / 60:.1f} min wall, {cpu_s / 60:.1f} min CPU.")
+    metrics["routes"] = {"routes": list(routes), "folds": folds, "rows": rows,
+                         "trained": [{"kind": t.kind, "route": t.route, "fold": t.fold, "run_dir": str(t.run_dir),
+                                      "train_s": round(t.train_s, 1)} for t in trained],
+                         "epochs": {"pretrain": opts.pretrain_epochs or None, "real": opts.epochs or None},
+                         "imgsz": opts.imgsz or None, "synth_scenes": opts.synth_scenes, "synth_data": opts.synth_data,
+                         "wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1),
+                         "protocol": "full", "iou_mode": "exact", "split_kind": metrics.get("split_kind")}
+    md = route_markdown(rows, epochs)
+    atomic_write_json(report / "metrics.json", metrics)
+    atomic_write_text(report / "routes.md", md)
+    atomic_write_text(report / "summary.md", (report / "summary.md").read_text(encoding="utf-8") + md)

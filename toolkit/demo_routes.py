@@ -1,0 +1,388 @@
+"""The demo's route comparison on a real root (``grasptk demo --data ROOT``; see :mod:`toolkit.commands.demo`).
+
+Three training routes for every learned model (edge/corner OBBs, grasp OBBs, household detector,
+grasp network), side by side:
+
+* ``real``: from scratch on the real fold's train part only (the ``*-finetune.yaml`` recipe
+  configs without ``init``);
+* ``synth``: pre-trained on synthetic scenes only (``*-synth-pretrain.yaml``), never shown a real
+  scene;
+* ``synth-real``: the synthetic pre-training fine-tuned on the real fold (``*-finetune.yaml``
+  with ``init`` = the pre-training run).
+
+The synthetic pre-training runs once and is shared by every fold. Real label datasets are
+converted once (conversion is per scene, it does not depend on the split); each fold gets a
+``data.yaml`` whose ``train``/``val``/``test`` are lists of the converted images of that fold's
+parts, so the models of fold ``k`` never see its test scenes. Every model is scored only on the
+test part of the fold it was trained for (the synthetic-only models on every fold), and the
+training-free sources on the same folds; :func:`route_table` gives mean ± std over folds and the
+training time of each route.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from toolkit.demo_steps import TRAIN_CONFIGS
+from toolkit.io import atomic_write_text
+
+ROUTES = ("real", "synth", "synth-real")
+ROUTE_TEXT = {"real": "from scratch on real only", "synth": "synthetic only", "synth-real": "synthetic then real"}
+
+#: model kind -> (synthetic pre-training config, real fine-tuning config); ``objects`` and
+#: ``edges``/``grasps`` are converted label datasets, ``grasp-network`` trains on the root itself.
+RECIPE = {
+    "edges": ("edges-obb-synth-pretrain.yaml", "edges-obb-finetune.yaml"),
+    "grasps": ("grasps-obb-synth-pretrain.yaml", "grasps-obb-finetune.yaml"),
+    "objects": ("household-detect-synth-pretrain.yaml", "household-detect-finetune.yaml"),
+    "grasp-network": ("grasp-network-synth-pretrain.yaml", "grasp-network-finetune.yaml"),
+}
+LABEL_KINDS = ("edges", "objects", "grasps")
+
+#: the planner/model-source pairs the routes are compared on: (row name, planner, models used,
+#: training-free counterpart's source)
+ROLES = (
+    ("features + edge/corner model", "features", ("edges",), "labeller"),
+    ("sbconvnet + grasp OBBs + detector", "sbconvnet", ("grasps", "objects"), "geometric"),
+    ("sbconvnet + grasp network", "sbconvnet", ("grasp-network",), "geometric"),
+)
+
+
+@dataclass(frozen=True)
+class Trained:
+    """One trained and exported model: its kind, route, fold (None: shared by all folds)."""
+
+    kind: str
+    route: str
+    fold: int | None
+    run_dir: Path
+    bundle: Path
+    train_s: float
+
+
+def parse_routes(text: str) -> tuple[str, ...]:
+    """``"real,synth-real"`` -> the routes in canonical order; ``all`` -> every route.
+
+    Raises:
+        UserError: an unknown route name.
+    """
+    from toolkit.errors import UserError
+
+    names = [t.strip() for t in str(text).split(",") if t.strip()]
+    if names == ["all"]:
+        return ROUTES
+    bad = [n for n in names if n not in ROUTES]
+    if bad or not names:
+        raise UserError(f"--routes: unknown route {bad[0] if bad else text!r}; valid: all or a list of "
+                        f"{', '.join(ROUTES)}")
+    return tuple(r for r in ROUTES if r in names)
+
+
+def parse_models(text: str) -> tuple[str, ...]:
+    """``"edges,grasps,objects"`` -> the model kinds of :data:`RECIPE` to train; ``all`` -> every one.
+
+    Raises:
+        UserError: an unknown kind.
+    """
+    from toolkit.errors import UserError
+
+    names = [t.strip() for t in str(text).split(",") if t.strip()]
+    if names == ["all"]:
+        return tuple(RECIPE)
+    bad = [n for n in names if n not in RECIPE]
+    if bad or not names:
+        raise UserError(f"--models: unknown model {bad[0] if bad else text!r}; valid: all or a list of "
+                        f"{', '.join(RECIPE)}")
+    return tuple(k for k in RECIPE if k in names)
+
+
+def fold_dataset(converted: Path, split, fold: int, dest: Path) -> Path:
+    """A ``data.yaml`` for one fold over a dataset converted with ``--part all``.
+
+    Args:
+        converted: the converted folder (``images/train/<id>.png``, ``labels/train/<id>.txt``,
+            ``data.yaml`` with ``names``).
+        split: the split (:class:`toolkit.cornell.splits.Split`).
+        fold: its fold.
+        dest: folder for ``data.yaml`` and the ``{train,val,test}.txt`` image lists.
+
+    Returns:
+        The fold's ``data.yaml``. Scenes the conversion skipped are left out of every part.
+    """
+    names = yaml.safe_load((converted / "data.yaml").read_text(encoding="utf-8"))["names"]
+    images = converted.resolve() / "images" / "train"
+    doc: dict[str, Any] = {"path": str(dest.resolve())}
+    for part in ("train", "val", "test"):
+        paths = [images / f"{i}.png" for i in split.part(fold, part)]
+        atomic_write_text(dest / f"{part}.txt", "".join(f"{p}\n" for p in paths if p.is_file()))
+        doc[part] = f"{part}.txt"
+    doc["names"] = names
+    return atomic_write_text(dest / "data.yaml", yaml.safe_dump(doc, sort_keys=False))
+
+
+def _train_label_model(kind: str, config_name: str, data_yaml: Path, project: Path, name: str, init: Path | None,
+                       overrides: dict, steps) -> tuple[Path, Path, float]:
+    """Train one Ultralytics recipe model and export it: ``(run_dir, bundle, training seconds)``."""
+    from toolkit.config import load_yaml
+    from toolkit.export import export_run
+    from toolkit.train import train
+
+    raw = dict(load_yaml(TRAIN_CONFIGS / config_name))
+    raw.update({"data": str(data_yaml), "project": str(project), "name": name, "init": str(init) if init else None})
+    raw.update(overrides)
+    what = f"training {name} ({kind}, {raw['epochs']} epochs, imgsz {raw['imgsz']}"
+    t0 = steps.start(what + (f", init {init.name}" if init else ", from scratch") + ")")
+    result = train(raw, where=str(TRAIN_CONFIGS / config_name), default_name=name)
+    seconds = time.perf_counter() - t0
+    steps.done(t0, f"mAP50 (val) {result.metrics.get('map50') or 0.0:.3f} -> {result.run_dir}")
+    t1 = steps.start(f"exporting {result.run_dir.name} to ONNX")
+    bundle = export_run(result.run_dir, "onnx")
+    steps.done(t1, str(bundle))
+    return result.run_dir, bundle, seconds
+
+
+def _train_grasp_network(config_name: str, root: Path, split_path: Path, fold: int, project: Path, name: str,
+                         init: Path | None, overrides: dict, steps) -> tuple[Path, Path, float]:
+    """Train the grasp network with a recipe config and export it: ``(run_dir, bundle, seconds)``."""
+    from toolkit.config import load_yaml
+    from toolkit.models.grasp_network import export_bundle, train_run
+
+    raw = dict(load_yaml(TRAIN_CONFIGS / config_name))
+    raw.update({"data": str(root), "split": str(split_path), "fold": fold, "project": str(project), "name": name,
+                "init": str(init) if init else None})
+    raw.update(overrides)
+    run_dir = project / name
+    t0 = steps.start(f"training {name} (grasp network, {raw['protocol']} image, {raw['epochs']} epochs, imgsz "
+                     f"{raw['imgsz']}" + (f", init {init.name})" if init else ", from scratch)"))
+    m = train_run(raw, run_dir)
+    seconds = time.perf_counter() - t0
+    steps.done(t0, f"val Cornell accuracy {m['best_val_accuracy']:.3f} (epoch {m['best_epoch']}) -> {run_dir}")
+    t1 = steps.start(f"exporting {name} to ONNX")
+    bundle = export_bundle(run_dir)
+    steps.done(t1, str(bundle))
+    return run_dir, bundle, seconds
+
+
+def _overrides(kind: str, epochs: int, imgsz: int) -> dict:
+    """The demo's ``--epochs``/``--imgsz`` (0: the recipe config's own value)."""
+    out: dict[str, Any] = {}
+    if epochs:
+        out["epochs"] = epochs
+    if imgsz:
+        out["imgsz"] = imgsz
+    if kind != "grasp-network":
+        out["workers"] = 0
+    return out
+
+
+def _train_one(kind: str, config_name: str, route: str, fold: int | None, data: Path, root: Path, split_path: Path,
+               project: Path, init: Path | None, overrides: dict, steps, failed: list) -> Trained | None:
+    """Train one model; a failure is recorded in ``failed`` (and the demo goes on without it)."""
+    base = Path(config_name).stem.replace("-finetune", "").replace("-synth-pretrain", "")
+    name = f"{base}-{route}" + ("" if fold is None else f"-f{fold}")
+    t0 = time.perf_counter()
+    try:
+        if kind == "grasp-network":
+            run_dir, bundle, seconds = _train_grasp_network(config_name, data, split_path, 0 if fold is None else fold,
+                                                            project, name, init, overrides, steps)
+        else:
+            run_dir, bundle, seconds = _train_label_model(kind, config_name, data, project, name, init, overrides,
+                                                          steps)
+    except Exception as exc:  # reported; the comparison goes on without this model
+        failed.append((f"training {name}", f"{type(exc).__name__}: {exc} (after {time.perf_counter() - t0:.0f} s)"))
+        steps.skip(f"training {name}", f"{type(exc).__name__}: {exc}")
+        return None
+    return Trained(kind, route, fold, run_dir, bundle, seconds)
+
+
+def synthetic_root(out: Path, n_scenes: int, seed: int, workers: int, steps, given: str = "") -> Path:
+    """The synthetic pre-training scenes: ``given`` (a root) or ``n_scenes`` generated ones."""
+    if given:
+        from toolkit.errors import UserError
+
+        if not Path(given).is_dir():
+            raise UserError(f"--synth-data {given}: no such folder")
+        return Path(given)
+    from toolkit.synth import generate_dataset
+
+    root = out / "synth" / "scenes"
+    t0 = steps.start(f"generating {n_scenes} synthetic scenes for pre-training (seed {seed})")
+    generate_dataset(root, n_scenes=n_scenes, seed=seed, workers=workers)
+    steps.done(t0, str(root))
+    return root
+
+
+def pretrain(synth: Path, out: Path, opts, steps, failed: list) -> dict[str, Trained]:
+    """Convert the synthetic scenes and pre-train every model once (image-wise fold 0 train/val)."""
+    from toolkit.cornell.splits import make_image_split, save_split
+    from toolkit.data import open_dataset
+    from toolkit.labels.dataset import run_conversion
+
+    base = out / "synth"
+    split = make_image_split(open_dataset(synth), folds=5, seed=opts.seed, val_fraction=0.1)
+    split_path = base / "split.json"
+    save_split(split, split_path)
+    made: dict[str, Trained] = {}
+    for kind in parse_models(opts.models):
+        data = synth
+        if kind != "grasp-network":
+            t0 = steps.start(f"converting synthetic {kind} labels")
+            dest = base / "datasets" / kind
+            try:
+                run_conversion(kind, synth, dest, split=str(split_path), fold=0, part="split", workers=opts.workers)
+            except Exception as exc:  # reported; no pre-training for this kind
+                failed.append((f"converting synthetic {kind}", f"{type(exc).__name__}: {exc}"))
+                steps.skip(f"converting synthetic {kind}", str(exc))
+                continue
+            steps.done(t0, str(dest))
+            data = dest / "data.yaml"
+        t = _train_one(kind, RECIPE[kind][0], "synth", None, data, synth, split_path, base / "training", None,
+                       _overrides(kind, opts.pretrain_epochs, opts.imgsz), steps, failed)
+        if t is not None:
+            made[kind] = t
+    return made
+
+
+def convert_real(root: Path, out: Path, workers: int, steps, kinds=LABEL_KINDS) -> dict[str, Path]:
+    """Every real scene converted once per label kind (``--part all``); kind -> folder."""
+    from toolkit.labels.dataset import run_conversion
+
+    made = {}
+    for kind in kinds:
+        t0 = steps.start(f"converting real {kind} labels (all scenes; folds select from them)")
+        dest = out / "datasets" / "all" / kind
+        manifest = run_conversion(kind, root, dest, part="all", workers=workers)
+        steps.done(t0, f"{manifest.get('n_scenes', 0)} scenes, {len(manifest.get('skipped', []))} skipped -> {dest}")
+        made[kind] = dest
+    return made
+
+
+def train_routes(root: Path, out: Path, split, split_path: Path, folds: list[int], routes: tuple[str, ...], opts,
+                 steps) -> tuple[list[Trained], list]:
+    """Pre-train once (when a synthetic route is asked for), then train every real route per fold.
+
+    Returns:
+        ``(trained models, failed steps as (what, reason))``.
+    """
+    failed: list = []
+    trained: list[Trained] = []
+    pre: dict[str, Trained] = {}
+    if "synth" in routes or "synth-real" in routes:
+        synth = synthetic_root(out, opts.synth_scenes, opts.seed + 1000, opts.workers, steps, opts.synth_data)
+        pre = pretrain(synth, out, opts, steps, failed)
+        trained += list(pre.values())  # planned only when "synth" is a route; timed for synth-real anyway
+    real_routes = [r for r in routes if r != "synth"]
+    if not real_routes:
+        return trained, failed
+    kinds = parse_models(opts.models)
+    converted = convert_real(root, out, opts.workers, steps, [k for k in LABEL_KINDS if k in kinds])
+    for k in folds:
+        data: dict[str, Path] = {kind: fold_dataset(converted[kind], split, k, out / "datasets" / f"fold{k}" / kind)
+                                 for kind in converted}
+        data["grasp-network"] = root
+        for route in real_routes:
+            for kind in kinds:
+                init = None
+                if route == "synth-real":
+                    if kind not in pre:
+                        failed.append((f"{kind} {route} fold {k}", "no synthetic pre-training to start from"))
+                        continue
+                    init = pre[kind].run_dir
+                t = _train_one(kind, RECIPE[kind][1], route, k, data[kind], root, split_path, out / "training", init,
+                               _overrides(kind, opts.epochs, opts.imgsz), steps, failed)
+                if t is not None:
+                    trained.append(t)
+    return trained, failed
+
+
+def route_specs(trained: list[Trained], routes: tuple[str, ...] = ROUTES
+                ) -> tuple[list, dict[str, tuple[str, str, tuple[int, ...] | None]]]:
+    """RunSpecs for the trained models of ``routes`` and, per run label, ``(role name, route, folds or None)``.
+
+    A fold's models are planned on that fold only; the synthetic-only models on every fold.
+    """
+    from toolkit.evaluation import RunSpec
+
+    by = {(t.kind, t.route, t.fold): t for t in trained}
+    specs, index = [], {}
+    keys = sorted({(t.route, t.fold) for t in trained if t.route in routes}, key=lambda rf: (ROUTES.index(rf[0]), -1 if rf[1] is None else rf[1]))
+    for route, fold in keys:
+        folds = None if fold is None else (fold,)
+        for role, planner, kinds, _ in ROLES:
+            main = by.get((kinds[0], route, fold))
+            if main is None:
+                continue
+            extra: tuple[str, ...] = ()
+            if kinds[0] == "grasp-network":
+                extra = ("conf=0",)  # the top-1 peak is scored however low its quality after a few CPU epochs
+            elif len(kinds) > 1:
+                det = by.get((kinds[1], route, fold))
+                if det is None:
+                    continue  # the role needs both models of its route
+                extra = (f"detector={det.bundle / 'model.onnx'}",)
+            spec = RunSpec(planner, f"model:{main.bundle / 'model.onnx'}", extra=extra, folds=folds)
+            specs.append(spec)
+            index[spec.label] = (role, route, folds)
+    return specs, index
+
+
+def _fold_accuracies(run: dict, folds: list[int]) -> dict[int, dict]:
+    mode = run["modes"]["full/exact"] if "full/exact" in run["modes"] else next(iter(run["modes"].values()))
+    return {int(k): v for k, v in mode["folds"].items() if int(k) in folds}
+
+
+def route_table(metrics: dict, index: dict, trained: list[Trained], folds: list[int]) -> list[dict]:
+    """One row per (role, route) plus the training-free counterparts, all on ``folds``.
+
+    Returns:
+        Rows ``{"role", "route", "source", "accuracy_mean", "accuracy_std", "folds", "images",
+        "per_fold", "train_s"}`` (``train_s``: seconds of training behind the row's models over
+        all folds, the shared pre-training counted once; 0 for training-free sources).
+    """
+    from toolkit.evaluation import mean_std
+
+    runs = {r["run"]: r for r in metrics["runs"]}
+    rows = []
+
+    def row(role, route, source, per_fold, train_s):
+        m, s = mean_std([v["accuracy"] for v in per_fold.values()])
+        rows.append({"role": role, "route": route, "source": source, "accuracy_mean": m, "accuracy_std": s,
+                     "folds": len(per_fold), "images": sum(v["n_images"] for v in per_fold.values()),
+                     "per_fold": {str(k): v["accuracy"] for k, v in sorted(per_fold.items())},
+                     "train_s": round(train_s, 1)})
+
+    for role, planner, kinds, free in ROLES:
+        base = runs.get(f"{planner}/{free}")
+        if base is not None and not any(r["source"] == free and r["role"].startswith(planner) for r in rows):
+            row(f"{planner} (training-free)", "none", free, _fold_accuracies(base, folds), 0.0)
+        for route in ROUTES:
+            per_fold: dict[int, dict] = {}
+            for label, (r_role, r_route, _) in index.items():
+                if r_role == role and r_route == route and label in runs:
+                    per_fold.update(_fold_accuracies(runs[label], folds))
+            if not per_fold:
+                continue
+            train_s = sum(t.train_s for t in trained if t.kind in kinds and (
+                t.route == route or (route == "synth-real" and t.route == "synth")) and (t.fold is None or t.fold in folds))
+            row(role, route, "model", per_fold, train_s)
+    return rows
+
+
+def route_markdown(rows: list[dict], epochs_note: str) -> str:
+    """The route comparison as a Markdown section (for summary.md)."""
+    lines = ["", "## Training routes (object-wise folds, full image, exact IoU, top-1)", "",
+             "| planner + source | route | accuracy (mean ± std over folds) | folds | images | training min |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        route = ROUTE_TEXT.get(r["route"], "training-free")
+        src = r["role"] if r["route"] != "none" else f"{r['role']}: {r['source']}"
+        lines.append(f"| {src} | {route} | {100 * r['accuracy_mean']:.1f} % ± {100 * r['accuracy_std']:.1f} | "
+                     f"{r['folds']} | {r['images']} | {r['train_s'] / 60:.1f} |")
+    lines += ["", "Training minutes: every model behind the row, all folds; the synthetic pre-training (shared by "
+              "every fold) is counted once, in both synthetic rows. " + epochs_note]
+    return "\n".join(lines) + "\n"
