@@ -1,0 +1,201 @@
+"""The demo's training routes on a given root (toolkit.demo_routes, `grasptk demo --data ROOT`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+
+from toolkit.demo_routes import (
+    RECIPE,
+    ROUTES,
+    Trained,
+    fold_dataset,
+    parse_models,
+    parse_routes,
+    route_markdown,
+    route_specs,
+    route_table,
+)
+from toolkit.errors import UserError
+
+
+def test_parse_routes_and_models():
+    assert parse_routes("all") == ROUTES
+    assert parse_routes("synth-real, real") == ("real", "synth-real")  # canonical order
+    assert parse_models("all") == tuple(RECIPE)
+    assert parse_models("objects,edges") == ("edges", "objects")
+    with pytest.raises(UserError, match="synthetic"):
+        parse_routes("synthetic")
+    with pytest.raises(UserError, match="valid: all or a list of edges"):
+        parse_models("edge")
+
+
+def _converted(root: Path, ids: list[str], missing: str) -> Path:
+    """A ``--part all`` conversion: every image in images/train (but ``missing``), one OBB line each."""
+    import cv2
+
+    for i in ids:
+        if i == missing:
+            continue
+        (root / "images" / "train").mkdir(parents=True, exist_ok=True)
+        (root / "labels" / "train").mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(root / "images" / "train" / f"{i}.png"), np.full((32, 40, 3), 120, np.uint8))
+        (root / "labels" / "train" / f"{i}.txt").write_text("0 0.2 0.2 0.6 0.2 0.6 0.5 0.2 0.5\n")
+    (root / "data.yaml").write_text(yaml.safe_dump({"path": str(root), "train": "images/train",
+                                                    "val": "images/train", "names": {0: "edge", 1: "corner"}}))
+    return root
+
+
+def test_fold_dataset_lists_exactly_the_fold_parts(tmp_path):
+    from toolkit.cornell.splits import make_image_split
+    from toolkit.train import validate_dataset
+
+    ids = [f"pcd{100 + i:04d}" for i in range(12)]
+    split = make_image_split(ids, folds=3, seed=1, val_fraction=0.25)
+    missing = split.part(1, "train")[0]  # a scene the conversion skipped
+    conv = _converted(tmp_path / "conv", ids, missing)
+    for k in range(3):
+        data_yaml = fold_dataset(conv, split, k, tmp_path / f"fold{k}")
+        info = validate_dataset(data_yaml, "obb")
+        got = {p: sorted(q.stem for q in info.images[p]) for p in ("train", "val", "test")}
+        want = {p: sorted(i for i in split.part(k, p) if i != missing) for p in ("train", "val", "test")}
+        assert got == want
+        assert not set(got["train"]) & set(got["test"]) and not set(got["val"]) & set(got["test"])
+        assert info.names == ["edge", "corner"]
+
+
+def _run(label: str, accs: dict[int, float], n: int = 6) -> dict:
+    folds = {str(k): {"accuracy": a, "n_images": n} for k, a in accs.items()}
+    planner, source = label.split("/", 1)
+    return {"run": label, "planner": planner, "source": source, "modes": {"full/exact": {"folds": folds}}}
+
+
+def _trained(kind, route, fold, seconds, tmp_path) -> Trained:
+    name = {"edges": "edges-obb", "grasps": "grasps-obb", "objects": "household-detect"}[kind]
+    run = tmp_path / f"{name}-{route}" if fold is None else tmp_path / f"{name}-{route}-f{fold}"
+    return Trained(kind, route, fold, run, run / "export", seconds)
+
+
+def test_route_specs_and_table_know_the_answer(tmp_path):
+    trained = [_trained("edges", "synth", None, 100.0, tmp_path), _trained("grasps", "synth", None, 50.0, tmp_path),
+               _trained("objects", "synth", None, 30.0, tmp_path)]
+    for k in (0, 1):
+        for kind, s in (("edges", 10.0), ("grasps", 20.0), ("objects", 5.0)):
+            trained += [_trained(kind, "real", k, s, tmp_path), _trained(kind, "synth-real", k, s + 1, tmp_path)]
+    specs, index = route_specs(trained)
+    labels = {s.label: s for s in specs}
+    assert labels["features/model:edges-obb-real-f1"].folds == (1,)
+    assert labels["features/model:edges-obb-synth"].folds is None  # the shared model: every fold
+    det = labels["sbconvnet/model:grasps-obb-synth-real-f0"].extra
+    assert det == (f"detector={tmp_path / 'household-detect-synth-real-f0' / 'export' / 'model.onnx'}",)
+    assert index["sbconvnet/model:grasps-obb-real-f0"] == ("sbconvnet + grasp OBBs + detector", "real", (0,))
+    assert len(specs) == 2 + 2 * 2 * 2  # synth: 2 roles; real and synth-real: 2 roles x 2 folds
+    only_real, _ = route_specs(trained, ("real",))
+    assert {s.label.rsplit("-", 1)[-1] for s in only_real} == {"f0", "f1"}
+
+    runs = [_run("features/labeller", {0: 0.5, 1: 1.0, 2: 0.0}),
+            _run("features/model:edges-obb-real-f0", {0: 0.25}), _run("features/model:edges-obb-real-f1", {1: 0.75}),
+            _run("features/model:edges-obb-synth", {0: 1.0, 1: 1.0}),
+            _run("features/model:edges-obb-synth-real-f0", {0: 0.5}),
+            _run("features/model:edges-obb-synth-real-f1", {1: 0.5})]
+    rows = {(r["role"], r["route"]): r for r in route_table({"runs": runs}, index, trained, [0, 1])}
+    free = rows[("features (training-free)", "none")]
+    assert free["per_fold"] == {"0": 0.5, "1": 1.0} and free["accuracy_mean"] == 0.75  # fold 2 not compared
+    real = rows[("features + edge/corner model", "real")]
+    assert real["accuracy_mean"] == 0.5 and real["accuracy_std"] == pytest.approx(np.std([0.25, 0.75], ddof=1))
+    assert real["train_s"] == 20.0 and real["images"] == 12
+    assert rows[("features + edge/corner model", "synth")]["train_s"] == 100.0
+    assert rows[("features + edge/corner model", "synth-real")]["train_s"] == 100.0 + 2 * 11.0  # pre-training once
+    assert ("sbconvnet + grasp OBBs + detector", "real") not in rows  # no run scored
+    md = route_markdown(list(rows.values()), "Epochs: test.")
+    assert "| features + edge/corner model | synthetic then real | 50.0 % ± 0.0 | 2 | 12 | 2.0 |" in md
+
+
+def _opts(**kw):
+    base = {"seed": 0, "workers": 1, "models": "grasp-network", "synth_scenes": 10, "synth_data": "", "epochs": 1,
+            "pretrain_epochs": 1, "imgsz": 32}
+    return SimpleNamespace(**{**base, **kw})
+
+
+class _Steps:
+    def __init__(self):
+        self.skipped = []
+
+    def start(self, what):
+        import time
+
+        return time.perf_counter()
+
+    def done(self, t0, note=""):
+        pass
+
+    def skip(self, what, why):
+        self.skipped.append((what, why))
+
+
+def test_grasp_network_routes_pretrain_once_and_fine_tune_from_it(synth_root, tmp_path):
+    """The grasp network through the routes: one pre-training, per fold from scratch and from it."""
+    pytest.importorskip("torch")
+    pytest.importorskip("onnxruntime")
+    from toolkit.cornell.splits import make_object_split, save_split
+    from toolkit.data import open_dataset
+    from toolkit.demo_routes import train_routes
+
+    split = make_object_split(open_dataset(synth_root), folds=3, seed=0)
+    save_split(split, tmp_path / "split.json")
+    steps = _Steps()
+    trained, failed = train_routes(synth_root, tmp_path, split, tmp_path / "split.json", [0, 2], ROUTES,
+                                   _opts(synth_scenes=6), steps)
+    assert failed == [] and steps.skipped == []
+    got = sorted((t.route, t.fold) for t in trained)
+    assert got == [("real", 0), ("real", 2), ("synth", None), ("synth-real", 0), ("synth-real", 2)]
+    by = {(t.route, t.fold): t for t in trained}
+    pre = by[("synth", None)].run_dir
+    assert pre == tmp_path / "synth" / "training" / "grasp-network-synth"
+    ft = yaml.safe_load((by[("synth-real", 2)].run_dir / "config.yaml").read_text())
+    assert ft["init"] == str((pre / "weights" / "best.pt").resolve()) and len(ft["init_sha256"]) == 64
+    assert ft["fold"] == 2 and ft["split"] == str(tmp_path / "split.json") and ft["epochs"] == 1
+    scratch = yaml.safe_load((by[("real", 0)].run_dir / "config.yaml").read_text())
+    assert scratch["init"] is None and "init_sha256" not in scratch
+    meta = json.loads((by[("synth-real", 0)].bundle / "model.json").read_text())
+    assert meta["init"]["sha256"] == yaml.safe_load((by[("synth-real", 0)].run_dir / "config.yaml").read_text())[
+        "init_sha256"]
+    assert all(t.train_s > 0 for t in trained)
+
+
+@pytest.mark.slow
+def test_demo_route_comparison_end_to_end(synth_root, tmp_path, capsys):
+    """`grasptk demo --data ROOT --fold all`: a few synthetic scenes stand in for the real root."""
+    from toolkit.cli import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--data", str(synth_root), "--out", str(out), "--fold", "all", "--set", "folds=2",
+                 "--synth-scenes", "6", "--epochs", "1", "--pretrain-epochs", "1", "--imgsz", "64",
+                 "--models", "edges,grasps,objects", "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    m = json.loads((out / "report" / "metrics.json").read_text())
+    r = m["routes"]
+    assert r["folds"] == [0, 1] and r["routes"] == list(ROUTES)
+    rows = {(x["role"], x["route"]): x for x in r["rows"]}
+    for role in ("features + edge/corner model", "sbconvnet + grasp OBBs + detector"):
+        for route in ROUTES:
+            assert set(rows[(role, route)]["per_fold"]) == {"0", "1"}, (role, route)
+            assert rows[(role, route)]["train_s"] > 0
+            assert 0.0 <= rows[(role, route)]["accuracy_mean"] <= 1.0
+    assert set(rows[("features (training-free)", "none")]["per_fold"]) == {"0", "1"}
+    summary = (out / "report" / "summary.md").read_text()
+    assert "## Training routes" in summary and "synthetic then real" in summary and "Training routes" in printed
+    # each fold's models never saw its test scenes; the fine-tuning started from the shared pre-training
+    split = json.loads((out / "split.json").read_text())
+    for k in (0, 1):
+        lists = {p: {Path(line).stem for line in (out / "datasets" / f"fold{k}" / "edges" / f"{p}.txt").read_text().split()}
+                 for p in ("train", "val", "test")}
+        assert lists["test"] and not lists["test"] & (lists["train"] | lists["val"])
+        assert lists["test"] == set(split["folds"][k]["test"])
+        cfg = yaml.safe_load((out / "training" / f"edges-obb-synth-real-f{k}" / "config.yaml").read_text())
+        assert cfg["init"] == str((out / "synth" / "training" / "edges-obb-synth" / "weights" / "best.pt").resolve())
