@@ -20,6 +20,7 @@ from toolkit.demo_routes import (
     route_markdown,
     route_specs,
     route_table,
+    training_note,
 )
 from toolkit.errors import UserError
 
@@ -112,6 +113,10 @@ def test_route_specs_and_table_know_the_answer(tmp_path):
     assert rows[("features + edge/corner model", "synth")]["train_s"] == 100.0
     assert rows[("features + edge/corner model", "synth-real")]["train_s"] == 100.0 + 2 * 11.0  # pre-training once
     assert ("sbconvnet + grasp OBBs + detector", "real") not in rows  # no run scored
+    note = training_note([Trained("edges", "synth", None, tmp_path, tmp_path, 1.0, 4, 256),
+                          Trained("edges", "real", 0, tmp_path, tmp_path, 1.0, 5, 256),
+                          Trained("edges", "synth-real", 0, tmp_path, tmp_path, 1.0, 5, 256)])
+    assert note == "synthetic pre-training: edges 4 epochs at 256 px; real: edges 5 epochs at 256 px"
     md = route_markdown(list(rows.values()), "Epochs: test.")
     assert "| features + edge/corner model | synthetic then real | 50.0 % ± 0.0 | 2 | 12 | 2.0 |" in md
 
@@ -181,6 +186,7 @@ def test_demo_route_comparison_end_to_end(synth_root, tmp_path, capsys):
     m = json.loads((out / "report" / "metrics.json").read_text())
     r = m["routes"]
     assert r["folds"] == [0, 1] and r["routes"] == list(ROUTES)
+    assert {(t["route"], t["epochs"], t["imgsz"]) for t in r["trained"]} == {(x, 1, 64) for x in ROUTES}
     rows = {(x["role"], x["route"]): x for x in r["rows"]}
     for role in ("features + edge/corner model", "sbconvnet + grasp OBBs + detector"):
         for route in ROUTES:

@@ -63,6 +63,8 @@ class Trained:
     run_dir: Path
     bundle: Path
     train_s: float
+    epochs: int = 0
+    imgsz: int = 0
 
 
 def parse_routes(text: str) -> tuple[str, ...]:
@@ -126,8 +128,8 @@ def fold_dataset(converted: Path, split, fold: int, dest: Path) -> Path:
 
 
 def _train_label_model(kind: str, config_name: str, data_yaml: Path, project: Path, name: str, init: Path | None,
-                       overrides: dict, steps) -> tuple[Path, Path, float]:
-    """Train one Ultralytics recipe model and export it: ``(run_dir, bundle, training seconds)``."""
+                       overrides: dict, steps) -> tuple[Path, Path, float, dict]:
+    """Train one Ultralytics recipe model and export it: ``(run_dir, bundle, training seconds, config)``."""
     from toolkit.config import load_yaml
     from toolkit.export import export_run
     from toolkit.train import train
@@ -143,12 +145,12 @@ def _train_label_model(kind: str, config_name: str, data_yaml: Path, project: Pa
     t1 = steps.start(f"exporting {result.run_dir.name} to ONNX")
     bundle = export_run(result.run_dir, "onnx")
     steps.done(t1, str(bundle))
-    return result.run_dir, bundle, seconds
+    return result.run_dir, bundle, seconds, raw
 
 
 def _train_grasp_network(config_name: str, root: Path, split_path: Path, fold: int, project: Path, name: str,
-                         init: Path | None, overrides: dict, steps) -> tuple[Path, Path, float]:
-    """Train the grasp network with a recipe config and export it: ``(run_dir, bundle, seconds)``."""
+                         init: Path | None, overrides: dict, steps) -> tuple[Path, Path, float, dict]:
+    """Train the grasp network with a recipe config and export it: ``(run_dir, bundle, seconds, config)``."""
     from toolkit.config import load_yaml
     from toolkit.models.grasp_network import export_bundle, train_run
 
@@ -165,7 +167,7 @@ def _train_grasp_network(config_name: str, root: Path, split_path: Path, fold: i
     t1 = steps.start(f"exporting {name} to ONNX")
     bundle = export_bundle(run_dir)
     steps.done(t1, str(bundle))
-    return run_dir, bundle, seconds
+    return run_dir, bundle, seconds, raw
 
 
 def _overrides(kind: str, epochs: int, imgsz: int) -> dict:
@@ -188,16 +190,16 @@ def _train_one(kind: str, config_name: str, route: str, fold: int | None, data: 
     t0 = time.perf_counter()
     try:
         if kind == "grasp-network":
-            run_dir, bundle, seconds = _train_grasp_network(config_name, data, split_path, 0 if fold is None else fold,
+            run_dir, bundle, seconds, raw = _train_grasp_network(config_name, data, split_path, 0 if fold is None else fold,
                                                             project, name, init, overrides, steps)
         else:
-            run_dir, bundle, seconds = _train_label_model(kind, config_name, data, project, name, init, overrides,
+            run_dir, bundle, seconds, raw = _train_label_model(kind, config_name, data, project, name, init, overrides,
                                                           steps)
     except Exception as exc:  # reported; the comparison goes on without this model
         failed.append((f"training {name}", f"{type(exc).__name__}: {exc} (after {time.perf_counter() - t0:.0f} s)"))
         steps.skip(f"training {name}", f"{type(exc).__name__}: {exc}")
         return None
-    return Trained(kind, route, fold, run_dir, bundle, seconds)
+    return Trained(kind, route, fold, run_dir, bundle, seconds, int(raw["epochs"]), int(raw["imgsz"]))
 
 
 def synthetic_root(out: Path, n_scenes: int, seed: int, workers: int, steps, given: str = "") -> Path:
@@ -371,6 +373,16 @@ def route_table(metrics: dict, index: dict, trained: list[Trained], folds: list[
                 t.route == route or (route == "synth-real" and t.route == "synth")) and (t.fold is None or t.fold in folds))
             row(role, route, "model", per_fold, train_s)
     return rows
+
+
+def training_note(trained: list[Trained]) -> str:
+    """``"pre-training: edges 4 epochs at 256 px, ...; real: ..."``: what the routes trained with."""
+    parts = []
+    for what, pick in (("synthetic pre-training", lambda t: t.route == "synth"), ("real", lambda t: t.route != "synth")):
+        seen = sorted({(t.kind, t.epochs, t.imgsz) for t in trained if pick(t)})
+        if seen:
+            parts.append(f"{what}: " + ", ".join(f"{k} {e} epochs at {s} px" for k, e, s in seen))
+    return "; ".join(parts)
 
 
 def route_markdown(rows: list[dict], epochs_note: str) -> str:

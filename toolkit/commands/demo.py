@@ -232,21 +232,21 @@ def _write_routes(report: Path, metrics: dict, index: dict, trained: list, folds
     """The route table into ``metrics.json`` (``routes``), ``summary.md`` and ``routes.md``."""
     import resource
 
-    from toolkit.demo_routes import route_markdown, route_table
+    from toolkit.demo_routes import route_markdown, route_table, training_note
     from toolkit.io import atomic_write_json, atomic_write_text
 
     rows = route_table(metrics, index, trained, folds)
     cpu_s = sum(getattr(resource.getrusage(w), f) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
                 for f in ("ru_utime", "ru_stime"))
     wall_s = time.perf_counter() - steps.t_start
-    epochs = (f"Epochs: pre-training {opts.pretrain_epochs or 'as its configs'}, real {opts.epochs or 'as its configs'}; "
-              f"imgsz {opts.imgsz or 'as the configs'}; {opts.synth_scenes if not opts.synth_data else opts.synth_data} "
-              f"synthetic scenes. Demo so far: {wall_s / 60:.1f} min wall, {cpu_s / 60:.1f} min CPU.")
+    synth = opts.synth_data or f"{opts.synth_scenes} generated"
+    epochs = (f"Trained with {training_note(trained)}; synthetic scenes: {synth}. "
+              f"Demo so far: {wall_s / 60:.1f} min wall, {cpu_s / 60:.1f} min CPU (user + system, all processes).")
     metrics["routes"] = {"routes": list(routes), "folds": folds, "rows": rows,
                          "trained": [{"kind": t.kind, "route": t.route, "fold": t.fold, "run_dir": str(t.run_dir),
-                                      "train_s": round(t.train_s, 1)} for t in trained],
-                         "epochs": {"pretrain": opts.pretrain_epochs or None, "real": opts.epochs or None},
-                         "imgsz": opts.imgsz or None, "synth_scenes": opts.synth_scenes, "synth_data": opts.synth_data,
+                                      "train_s": round(t.train_s, 1), "epochs": t.epochs, "imgsz": t.imgsz}
+                                     for t in trained],
+                         "synth_scenes": None if opts.synth_data else opts.synth_scenes, "synth_data": opts.synth_data,
                          "wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1),
                          "protocol": "full", "iou_mode": "exact", "split_kind": metrics.get("split_kind")}
     md = route_markdown(rows, epochs)
