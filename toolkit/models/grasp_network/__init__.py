@@ -45,7 +45,10 @@ affine map, then the Albumentations transforms listed in ``albumentations`` on t
 accuracy; ties keep the lower validation loss), ``weights/last.pt`` (with optimizer state, for
 ``resume``), ``config.yaml`` (resolved), ``metrics.json`` (per-epoch losses and validation
 accuracy, best epoch, protocol, split; after training the best weights are scored once on the
-test part, reported and never used for selection), ``results.png``.
+test part, reported and never used for selection), ``results.png``. ``init: RUN_DIR|file.pt``
+starts a run from another run's weights (resolved by :func:`toolkit.train.resolve_init`, the
+Ultralytics runs' rule; the layers must match); ``config.yaml`` and the checkpoints record the
+path and its ``init_sha256``, and the export bundle's ``model.json`` an ``init`` entry.
 
 Entry points: :func:`train_run`, :func:`export_bundle`, :func:`load_bundle`,
 :func:`evaluate_predictor`. ``torch`` is imported inside functions; the ONNX predictor never
