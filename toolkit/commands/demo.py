@@ -50,7 +50,7 @@ class DemoOptions:
     all_folds: bool = False  # --fold all: train and score every fold (route comparison)
     routes: str = "auto"  # all | none | a list of real, synth, synth-real; auto: all with --data, else none
     models: str = "all"  # the route comparison's models: all or a list of edges, grasps, objects, grasp-network
-    synth_scenes: int = num(160, 1, 100000)  # synthetic pre-training scenes generated for the routes
+    synth_scenes: int = num(120, 1, 100000)  # synthetic pre-training scenes generated for the routes
     synth_data: str = ""  # an existing synthetic root for the pre-training instead
     pretrain_epochs: int = num(0, 0, 100000)  # 0: the pre-training configs' own value
     imgsz: int = num(0, 0, 4096)  # 0: the recipe configs' own value (route comparison only)
@@ -78,7 +78,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models", help="models the route comparison trains: all (default) or a list of edges, "
                                          "grasps, objects, grasp-network")
     parser.add_argument("--synth-scenes", dest="synth_scenes", type=int,
-                        help="synthetic scenes generated for pre-training (default 160)")
+                        help="synthetic scenes generated for pre-training (default 120)")
     parser.add_argument("--synth-data", dest="synth_data", metavar="ROOT",
                         help="pre-train on this synthetic root instead of generating one")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the training configs' own)")

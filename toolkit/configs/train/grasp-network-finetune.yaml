@@ -26,7 +26,7 @@ init: training/grasp-network-synth-pretrain   # run folder or .pt; null = from s
 model: null
 name: grasp-network-finetune
 project: training
-epochs: 20                            # the CPU recipe's value (README: recipe timings)
+epochs: 8                             # the CPU recipe's value (README: recipe timings)
 time: null
 patience: 0
 batch: 8

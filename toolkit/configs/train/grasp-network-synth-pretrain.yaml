@@ -1,7 +1,7 @@
 # Recipe step 1 of 2 for the grasp network (sbconvnet's model source): pre-train on synthetic scenes,
 # full-image protocol (a planner has no ground truth to centre a crop on), RGB-D. Step 2:
 # grasp-network-finetune.yaml. Trained directly on the Cornell-layout root (no label conversion).
-#   grasptk synth --out datasets/synth/scenes --scenes 160
+#   grasptk synth --out datasets/synth/scenes --scenes 120
 #   grasptk train train/grasp-network-synth-pretrain    # -> training/grasp-network-synth-pretrain/
 # GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=320 --set channels=32.
 task: grasp-network
@@ -26,7 +26,7 @@ init: null
 model: null
 name: grasp-network-synth-pretrain
 project: training
-epochs: 12                            # the CPU recipe's value (README: recipe timings)
+epochs: 10                            # the CPU recipe's value (README: recipe timings)
 time: null
 patience: 0
 batch: 8

@@ -2,7 +2,7 @@
 # Synthetic scenes are free (grasptk synth), so this runs once and every real fine-tuning starts
 # from it (step 2: grasps-obb-finetune.yaml). Strong augmentation: the synthetic renderer's colours,
 # textures and noise are not the camera's, so the model must not lean on them.
-#   grasptk synth --out datasets/synth/scenes --scenes 160
+#   grasptk synth --out datasets/synth/scenes --scenes 120
 #   grasptk convert grasps --cornell datasets/synth/scenes --out datasets/synth/grasps
 #   grasptk train train/grasps-obb-synth-pretrain        # -> training/grasps-obb-synth-pretrain/
 # GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=640 (and 2000+ synthetic scenes).
@@ -11,7 +11,7 @@ data: datasets/synth/grasps/data.yaml
 model: yolo11n-obb.yaml          # from scratch (nothing is downloaded)
 name: grasps-obb-synth-pretrain
 project: training
-epochs: 12                       # the CPU recipe's value (README: recipe timings)
+epochs: 10                       # the CPU recipe's value (README: recipe timings)
 imgsz: 256
 batch: 8
 nbs: 16

@@ -11,7 +11,7 @@ model: yolo11n.yaml          # the architecture; the weights come from init
 init: training/household-detect-synth-pretrain   # a run folder (weights/best.pt) or a .pt; null = from scratch
 name: household-detect-finetune
 project: training
-epochs: 20                       # the CPU recipe's value (README: recipe timings)
+epochs: 8                        # the CPU recipe's value (README: recipe timings)
 imgsz: 256
 batch: 8
 nbs: 16

@@ -3,7 +3,7 @@
 # Synthetic scenes are free (grasptk synth), so this runs once and every real fine-tuning starts
 # from it (step 2: household-detect-finetune.yaml). Strong augmentation: the synthetic renderer's colours,
 # textures and noise are not the camera's, so the model must not lean on them.
-#   grasptk synth --out datasets/synth/scenes --scenes 160
+#   grasptk synth --out datasets/synth/scenes --scenes 120
 #   grasptk convert objects --cornell datasets/synth/scenes --out datasets/synth/objects
 #   grasptk train train/household-detect-synth-pretrain        # -> training/household-detect-synth-pretrain/
 # GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=640 (and 2000+ synthetic scenes).
@@ -12,7 +12,7 @@ data: datasets/synth/objects/data.yaml
 model: yolo11n.yaml          # from scratch (nothing is downloaded)
 name: household-detect-synth-pretrain
 project: training
-epochs: 12                       # the CPU recipe's value (README: recipe timings)
+epochs: 10                       # the CPU recipe's value (README: recipe timings)
 imgsz: 256
 batch: 8
 nbs: 16
