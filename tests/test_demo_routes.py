@@ -70,10 +70,12 @@ def test_fold_dataset_lists_exactly_the_fold_parts(tmp_path):
         assert info.names == ["edge", "corner"]
 
 
-def _run(label: str, accs: dict[int, float], n: int = 6) -> dict:
+def _run(label: str, accs: dict[int, float], n: int = 6, branches: dict | None = None) -> dict:
     folds = {str(k): {"accuracy": a, "n_images": n} for k, a in accs.items()}
     planner, source = label.split("/", 1)
-    return {"run": label, "planner": planner, "source": source, "modes": {"full/exact": {"folds": folds}}}
+    per_branch = {b: {"images": c, "accuracy": 0.5} for b, c in (branches or {}).items()}
+    return {"run": label, "planner": planner, "source": source,
+            "modes": {"full/exact": {"folds": folds, "per_branch": per_branch}}}
 
 
 def _trained(kind, route, fold, seconds, tmp_path) -> Trained:
@@ -99,8 +101,9 @@ def test_route_specs_and_table_know_the_answer(tmp_path):
     only_real, _ = route_specs(trained, ("real",))
     assert {s.label.rsplit("-", 1)[-1] for s in only_real} == {"f0", "f1"}
 
-    runs = [_run("features/labeller", {0: 0.5, 1: 1.0, 2: 0.0}),
-            _run("features/model:edges-obb-real-f0", {0: 0.25}), _run("features/model:edges-obb-real-f1", {1: 0.75}),
+    runs = [_run("features/labeller", {0: 0.5, 1: 1.0, 2: 0.0}, branches={"parallel_edges": 7, "rotational_search": 2}),
+            _run("features/model:edges-obb-real-f0", {0: 0.25}, branches={"rotational_search": 6}),
+            _run("features/model:edges-obb-real-f1", {1: 0.75}, branches={"single_edge": 2, "rotational_search": 4}),
             _run("features/model:edges-obb-synth", {0: 1.0, 1: 1.0}),
             _run("features/model:edges-obb-synth-real-f0", {0: 0.5}),
             _run("features/model:edges-obb-synth-real-f1", {1: 0.5})]
@@ -110,6 +113,7 @@ def test_route_specs_and_table_know_the_answer(tmp_path):
     real = rows[("features + edge/corner model", "real")]
     assert real["accuracy_mean"] == 0.5 and real["accuracy_std"] == pytest.approx(np.std([0.25, 0.75], ddof=1))
     assert real["train_s"] == 20.0 and real["images"] == 12
+    assert real["source_scenes"] == 2 and free["source_scenes"] == 7  # the rotational search owes nothing to them
     assert rows[("features + edge/corner model", "synth")]["train_s"] == 100.0
     assert rows[("features + edge/corner model", "synth-real")]["train_s"] == 100.0 + 2 * 11.0  # pre-training once
     assert ("sbconvnet + grasp OBBs + detector", "real") not in rows  # no run scored
@@ -118,7 +122,7 @@ def test_route_specs_and_table_know_the_answer(tmp_path):
                           Trained("edges", "synth-real", 0, tmp_path, tmp_path, 1.0, 5, 256)])
     assert note == "synthetic pre-training: edges 4 epochs at 256 px; real: edges 5 epochs at 256 px"
     md = route_markdown(list(rows.values()), "Epochs: test.")
-    assert "| features + edge/corner model | synthetic then real | 50.0 % ± 0.0 | 2 | 12 | 2.0 |" in md
+    assert "| features + edge/corner model | synthetic then real | 50.0 % ± 0.0 | 2 | 12 | 0 | 2.0 |" in md
 
 
 def _opts(**kw):

@@ -44,6 +44,10 @@ RECIPE = {
 }
 LABEL_KINDS = ("edges", "objects", "grasps")
 
+#: planner -> the branches of its top-1 grasp that use no feature source at all (the features
+#: planner's mask-only rotational search): a scene planned there owes nothing to the model
+SOURCE_FREE_BRANCHES = {"features": ("rotational_search",)}
+
 #: the planner/model-source pairs the routes are compared on: (row name, planner, models used,
 #: training-free counterpart's source)
 ROLES = (
@@ -333,9 +337,18 @@ def route_specs(trained: list[Trained], routes: tuple[str, ...] = ROUTES
     return specs, index
 
 
+def _mode(run: dict) -> dict:
+    return run["modes"]["full/exact"] if "full/exact" in run["modes"] else next(iter(run["modes"].values()))
+
+
 def _fold_accuracies(run: dict, folds: list[int]) -> dict[int, dict]:
-    mode = run["modes"]["full/exact"] if "full/exact" in run["modes"] else next(iter(run["modes"].values()))
-    return {int(k): v for k, v in mode["folds"].items() if int(k) in folds}
+    return {int(k): v for k, v in _mode(run)["folds"].items() if int(k) in folds}
+
+
+def _source_scenes(run: dict) -> int:
+    """Scenes whose top-1 grasp came from the run's source: planned, and not on a source-free branch."""
+    free = SOURCE_FREE_BRANCHES.get(run["planner"], ())
+    return sum(v["images"] for b, v in _mode(run).get("per_branch", {}).items() if b not in free)
 
 
 def route_table(metrics: dict, index: dict, trained: list[Trained], folds: list[int]) -> list[dict]:
@@ -343,35 +356,39 @@ def route_table(metrics: dict, index: dict, trained: list[Trained], folds: list[
 
     Returns:
         Rows ``{"role", "route", "source", "accuracy_mean", "accuracy_std", "folds", "images",
-        "per_fold", "train_s"}`` (``train_s``: seconds of training behind the row's models over
-        all folds, the shared pre-training counted once; 0 for training-free sources).
+        "per_fold", "train_s", "source_scenes"}`` (``train_s``: seconds of training behind the row's
+        models over all folds, the shared pre-training counted once, 0 for training-free sources;
+        ``source_scenes``: scenes whose top-1 grasp came from the source, i.e. planned and not by
+        a source-free fallback such as the features planner's rotational search).
     """
     from toolkit.evaluation import mean_std
 
     runs = {r["run"]: r for r in metrics["runs"]}
     rows = []
 
-    def row(role, route, source, per_fold, train_s):
+    def row(role, route, source, per_fold, train_s, source_scenes):
         m, s = mean_std([v["accuracy"] for v in per_fold.values()])
         rows.append({"role": role, "route": route, "source": source, "accuracy_mean": m, "accuracy_std": s,
                      "folds": len(per_fold), "images": sum(v["n_images"] for v in per_fold.values()),
                      "per_fold": {str(k): v["accuracy"] for k, v in sorted(per_fold.items())},
-                     "train_s": round(train_s, 1)})
+                     "train_s": round(train_s, 1), "source_scenes": source_scenes})
 
     for role, planner, kinds, free in ROLES:
         base = runs.get(f"{planner}/{free}")
         if base is not None and not any(r["source"] == free and r["role"].startswith(planner) for r in rows):
-            row(f"{planner} (training-free)", "none", free, _fold_accuracies(base, folds), 0.0)
+            row(f"{planner} (training-free)", "none", free, _fold_accuracies(base, folds), 0.0, _source_scenes(base))
         for route in ROUTES:
             per_fold: dict[int, dict] = {}
+            from_source = 0
             for label, (r_role, r_route, _) in index.items():
                 if r_role == role and r_route == route and label in runs:
                     per_fold.update(_fold_accuracies(runs[label], folds))
+                    from_source += _source_scenes(runs[label])
             if not per_fold:
                 continue
             train_s = sum(t.train_s for t in trained if t.kind in kinds and (
                 t.route == route or (route == "synth-real" and t.route == "synth")) and (t.fold is None or t.fold in folds))
-            row(role, route, "model", per_fold, train_s)
+            row(role, route, "model", per_fold, train_s, from_source)
     return rows
 
 
@@ -388,13 +405,16 @@ def training_note(trained: list[Trained]) -> str:
 def route_markdown(rows: list[dict], epochs_note: str) -> str:
     """The route comparison as a Markdown section (for summary.md)."""
     lines = ["", "## Training routes (object-wise folds, full image, exact IoU, top-1)", "",
-             "| planner + source | route | accuracy (mean ± std over folds) | folds | images | training min |",
-             "|---|---|---|---|---|---|"]
+             "| planner + source | route | accuracy (mean ± std over folds) | folds | images | top-1 from the source "
+             "| training min |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         route = ROUTE_TEXT.get(r["route"], "training-free")
         src = r["role"] if r["route"] != "none" else f"{r['role']}: {r['source']}"
         lines.append(f"| {src} | {route} | {100 * r['accuracy_mean']:.1f} % ± {100 * r['accuracy_std']:.1f} | "
-                     f"{r['folds']} | {r['images']} | {r['train_s'] / 60:.1f} |")
-    lines += ["", "Training minutes: every model behind the row, all folds; the synthetic pre-training (shared by "
-              "every fold) is counted once, in both synthetic rows. " + epochs_note]
+                     f"{r['folds']} | {r['images']} | {r['source_scenes']} | {r['train_s'] / 60:.1f} |")
+    lines += ["", "Top-1 from the source: scenes whose top-1 grasp the source produced (planned, and not by a "
+              "source-free fallback: the features planner's rotational search on the mask alone). Training minutes: "
+              "every model behind the row, all folds; the synthetic pre-training (shared by every fold) is counted "
+              "once, in both synthetic rows. " + epochs_note]
     return "\n".join(lines) + "\n"
