@@ -174,15 +174,13 @@ def _train_grasp_network(config_name: str, root: Path, split_path: Path, fold: i
     return run_dir, bundle, seconds, raw
 
 
-def _overrides(kind: str, epochs: int, imgsz: int) -> dict:
+def _overrides(epochs: int, imgsz: int) -> dict:
     """The demo's ``--epochs``/``--imgsz`` (0: the recipe config's own value)."""
     out: dict[str, Any] = {}
     if epochs:
         out["epochs"] = epochs
     if imgsz:
         out["imgsz"] = imgsz
-    if kind != "grasp-network":
-        out["workers"] = 0
     return out
 
 
@@ -248,7 +246,7 @@ def pretrain(synth: Path, out: Path, opts, steps, failed: list) -> dict[str, Tra
             steps.done(t0, str(dest))
             data = dest / "data.yaml"
         t = _train_one(kind, RECIPE[kind][0], "synth", None, data, synth, split_path, base / "training", None,
-                       _overrides(kind, opts.pretrain_epochs, opts.imgsz), steps, failed)
+                       _overrides(opts.pretrain_epochs, opts.imgsz), steps, failed)
         if t is not None:
             made[kind] = t
     return made
@@ -300,7 +298,7 @@ def train_routes(root: Path, out: Path, split, split_path: Path, folds: list[int
                         continue
                     init = pre[kind].run_dir
                 t = _train_one(kind, RECIPE[kind][1], route, k, data[kind], root, split_path, out / "training", init,
-                               _overrides(kind, opts.epochs, opts.imgsz), steps, failed)
+                               _overrides(opts.epochs, opts.imgsz), steps, failed)
                 if t is not None:
                     trained.append(t)
     return trained, failed
