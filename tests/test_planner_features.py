@@ -20,11 +20,14 @@ from toolkit.planners.features import (
     abstract_shape,
     d_max_px,
     detect_features,
+    gripper_px,
     plan_features,
     pose_cm,
 )
 
 H, W = 480, 640
+# the default gripper in pixels at Cornell's assumed camera (580 px at 640 wide) and 0.7 m
+MARGIN_PX = gripper_px(FeaturesConfig(), 580.0, 0.70)["margin_px"]
 
 
 def edge(p, q, thickness=4.0):
@@ -100,7 +103,7 @@ def test_long_box_is_grasped_across_its_narrow_width_not_its_length():
     assert r.extras[0]["branch"] == "parallel_edges"
     g = r.grasps[0]
     assert angle_diff(g.angle_rad, math.pi / 2) < 1e-6  # closing along y, across the 60 px side
-    assert g.width == pytest.approx(60 + FeaturesConfig().margin_px, abs=1e-6)
+    assert g.width == pytest.approx(60 + MARGIN_PX, abs=1e-6)
     assert (g.x, g.y) == pytest.approx((320, 240), abs=1e-6)
     # the 200 px pair is beyond reach, so no ranked grasp closes along x
     assert all(angle_diff(x.angle_rad, 0.0) > math.radians(45) for x in r.grasps)
@@ -112,7 +115,7 @@ def test_box_wider_than_reach_in_both_directions_gets_the_shortest_chord_flagged
     assert len(r.grasps) == 1 and r.info["exceeds_reach"] is True
     assert r.extras[0]["exceeds_reach"] is True and r.extras[0]["branch"] == "rotational_search"
     g = r.grasps[0]
-    assert g.width == pytest.approx(150 + FeaturesConfig().margin_px, abs=1.5)  # a side, not a diagonal
+    assert g.width == pytest.approx(150 + MARGIN_PX, abs=1.5)  # a side, not a diagonal
     assert g.score < 0.05  # ranked below any feasible grasp (score 1 / (1 + rank) >= 0.2)
 
 
@@ -125,7 +128,7 @@ def test_disc_wider_than_reach_gets_its_diameter_flagged_exceeds_reach():
     assert len(r.grasps) == 1 and r.extras[0]["exceeds_reach"]
     g = r.grasps[0]
     assert (g.x, g.y) == pytest.approx((320.5, 240.5), abs=1.0)
-    assert g.width - FeaturesConfig().margin_px == pytest.approx(121, abs=2.0)
+    assert g.width - MARGIN_PX == pytest.approx(121, abs=2.0)
     small = np.zeros((480, 640), np.uint8)
     cv2.circle(small, (320, 240), 30, 1, -1)  # fits: an ordinary grasp, not flagged
     r2 = plan_features(small.astype(bool), [], FeaturesConfig())
@@ -196,8 +199,9 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     feats = polygon_features(pts, with_corners=False)
     # edges only: the hull of the three edge midpoints is a quarter of the triangle, a poor
     # representation; "edges" keeps the edge branches first regardless
+    # the paper's contacts (square_max_deg 0: not turned square to the leg)
     cfg = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=500.0,
-                         camera_distance_m=1.0, unrepresentative="edges")  # d_max 50 px
+                         camera_distance_m=1.0, unrepresentative="edges", square_max_deg=0.0)  # d_max 50 px
     r = plan_features(poly_mask(pts), feats, cfg)
     assert r.extras[0]["branch"] == "longest_edge_projection"
     c = np.array(r.extras[0]["contacts"])
@@ -205,7 +209,7 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     np.testing.assert_allclose(c[0], o + (30, 40), atol=1e-9)
     assert np.linalg.norm(c[1] - c[0]) == pytest.approx(37.5, abs=1.5)
     tight = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=330.0,
-                           camera_distance_m=1.0)  # d_max 33: hypotenuse fails, 80 px leg next
+                           camera_distance_m=1.0, square_max_deg=0.0)  # d_max 33: hypotenuse fails, 80 px leg next
     r2 = plan_features(poly_mask(pts), feats, tight)
     c2 = np.array(r2.extras[0]["contacts"])
     np.testing.assert_allclose(c2[0], o + (0, 40), atol=1e-9)
@@ -422,3 +426,86 @@ def test_features_taken_from_the_mask_itself_keep_the_edge_branches():
     r = plan_features(poly_mask(pts), far, FeaturesConfig(), features_from_mask=True)
     assert r.info["shape"]["features_representative"] is False
     assert r.extras[0]["branch"] == "parallel_edges"
+
+
+# --------------------------------------------------------------------------------------------
+# issue 14: contacts square to the sides; the gripper in metres at the object's distance
+
+
+def test_square_to_sides_turns_an_oblique_pair_across_the_bar():
+    # a bar 30 px across (y), 200 long (x); a pair 20 degrees off the bar's normal
+    shape = common.mask_shape(poly_mask(box_points(320, 240, 200, 30)))
+    t = math.radians(20.0)
+    p0 = np.array([320.0, 240.0]) - 16.0 * np.array([math.sin(t), math.cos(t)])
+    p1 = np.array([320.0, 240.0]) + 16.0 * np.array([math.sin(t), math.cos(t)])
+    q0, q1, turn = common.square_to_sides(shape, p0, p1, math.radians(30.0))
+    d = q1 - q0
+    assert abs(turn) > math.radians(15.0)
+    assert angle_diff(math.atan2(d[1], d[0]), math.pi / 2) <= math.radians(3.0)  # across the bar
+    assert np.linalg.norm(d) == pytest.approx(30.0, abs=1.0)
+    # a turn limit below the error leaves the pair; a square pair stays as it was
+    _, _, small = common.square_to_sides(shape, p0, p1, math.radians(9.0))
+    assert abs(small) <= math.radians(9.0) + 1e-9
+    s0, s1 = np.array([320.0, 225.0]), np.array([320.0, 255.0])
+    r0, r1, none = common.square_to_sides(shape, s0, s1, math.radians(30.0))
+    assert none == 0.0 and np.array_equal(r0, s0) and np.array_equal(r1, s1)
+
+
+def test_features_turns_a_pair_from_a_skewed_edge_square_to_the_bar():
+    # a bar 40 px across; its lower side detected 15 degrees off (a noisy edge): the parallel
+    # pair qualifies at 15 degrees, the paper's contacts close obliquely, the squared ones across
+    mask = poly_mask(box_points(320, 240, 200, 40))
+    t = math.radians(15.0)
+    half = 40.0 * np.array([math.cos(t), math.sin(t)])
+    feats = [edge((240, 220), (400, 220)), edge(np.array([320.0, 260.0]) - half, np.array([320.0, 260.0]) + half)]
+    paper = plan_features(mask, feats, FeaturesConfig(square_max_deg=0.0))
+    squared = plan_features(mask, feats, FeaturesConfig())
+    assert paper.extras[0]["branch"] == squared.extras[0]["branch"] == "parallel_edges"
+    assert angle_diff(paper.grasps[0].angle_rad, math.pi / 2) > math.radians(10.0)
+    assert angle_diff(squared.grasps[0].angle_rad, math.pi / 2) <= math.radians(3.0)
+    assert squared.grasps[0].width - MARGIN_PX == pytest.approx(40.0, abs=1.5)
+
+
+def test_gripper_in_pixels_follows_the_object_distance():
+    cfg = FeaturesConfig(focal_px=580.0)
+    near = gripper_px(cfg, 580.0, 0.5)
+    assert near["d_max_px"] == pytest.approx(0.10 * 580 / 0.5)
+    assert near["jaw_px"] == pytest.approx(cfg.jaw_m * 580 / 0.5)
+    assert near["margin_px"] == pytest.approx(cfg.margin_m * 580 / 0.5)
+    assert gripper_px(FeaturesConfig(jaw_px=12.0, margin_px=3.0), 580.0, 0.5) == pytest.approx(
+        {"d_max_px": 116.0, "jaw_px": 12.0, "margin_px": 3.0})
+    r = plan_features(poly_mask(box_points(320, 240, 200, 60)), polygon_features(box_points(320, 240, 200, 60)),
+                      cfg, distance_m=0.5)
+    assert r.info["d_max_px"] == pytest.approx(116.0) and r.grasps[0].height == pytest.approx(near["jaw_px"])
+    assert r.grasps[0].width == pytest.approx(60.0 + near["margin_px"], abs=1e-6)
+
+
+def test_plan_scene_measures_d_at_the_object_top_from_the_depth():
+    # a 90 px box (with margin over the 82.9 px reach at the table, 0.7 m) 0.1 m high: at its
+    # top (0.6 m) the reach is 96.7 px and the parallel sides 90 px apart are graspable
+    pts = box_points(320, 240, 90, 90)
+    mask = poly_mask(pts)
+    depth = np.where(mask, 0.60, 0.70)
+    rgb = np.full((H, W, 3), 225, np.uint8)
+
+    class Scene:
+        def rgb(self):
+            return rgb
+
+        def depth(self):
+            return depth
+
+    import toolkit.planners.common as cm
+
+    orig = cm.planner_object_mask
+    cm.planner_object_mask = lambda scene, config=None: (mask, "fake", {})
+    try:
+        r = FeaturesPlanner().plan_scene(Scene(), FeaturesConfig(top_face=False))
+        flat = FeaturesPlanner().plan_scene(Scene(), FeaturesConfig(top_face=False, distance_from_depth=False))
+    finally:
+        cm.planner_object_mask = orig
+    assert r.info["distance_m"] == pytest.approx(0.60, abs=0.005)
+    assert r.info["d_max_px"] == pytest.approx(0.10 * 580 / 0.60, rel=0.01)
+    assert not r.info.get("exceeds_reach") and r.grasps[0].width - r.info["margin_px"] == pytest.approx(90, abs=2)
+    assert flat.info["distance_m"] == 0.70 and flat.info["d_max_px"] == pytest.approx(0.10 * 580 / 0.70)
+    assert flat.info.get("exceeds_reach")

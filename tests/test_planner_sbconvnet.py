@@ -21,6 +21,7 @@ from toolkit.planners.sbconvnet import (
     hand_fingers,
     object_distance_m,
     plan_sbconvnet,
+    reach_px,
 )
 
 H, W = 480, 640
@@ -388,3 +389,29 @@ def test_a_rounded_top_is_not_cut_to_a_strip():
     height = np.where(mask, r_m + r_m * np.sqrt(1 - x * x), 0.0)
     face, info = common.top_face_mask(0.9 - height, mask)
     assert info["tall"] and not info["flat_top"] and np.array_equal(face, mask)
+
+
+def test_reach_follows_the_scene_camera_at_the_object_distance(monkeypatch):
+    # 0.10 m at f = 580 px: 82.9 px at the table (0.7 m), 96.7 px at the top of a 0.1 m object
+    cfg = SBConvNetConfig()
+    assert reach_px(cfg, 580.0) == pytest.approx(0.10 * 580 / 0.70)
+    assert reach_px(cfg, 580.0, 0.60) == pytest.approx(0.10 * 580 / 0.60)
+    assert reach_px(SBConvNetConfig(max_opening_px=85.0), 580.0, 0.60) == 85.0
+    # a square 80 px across (90 px with the margin): beyond the reach at the table, within it
+    # at its top; through plan_scene the depth gives the distance and the scene its camera
+    disc = rect_mask(280, 200, 360, 280)
+    assert common.local_width_grasp(common.mask_shape(disc), reach_px(cfg, 580.0), 20.0, 10.0)[2]["rule"] == "minor_axis"
+    assert common.local_width_grasp(common.mask_shape(disc), reach_px(cfg, 580.0, 0.60), 20.0, 10.0)[2]["rule"] == "local_width"
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[disc] = (40, 60, 160)
+    seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(
+        mask=disc, source="fake", info={}))
+    monkeypatch.setitem(sys.modules, "toolkit.segment", seg)
+    r = SBConvNetPlanner().plan_scene(_FakeScene(rgb, np.where(disc, 0.60, 0.70)), SBConvNetConfig(top_face=False))
+    assert r.info["reach_px"] == pytest.approx(0.10 * 580 / 0.60, rel=0.01)
+    wide = _FakeScene(rgb, np.where(disc, 0.60, 0.70))
+    wide.camera = types.SimpleNamespace(fx=1160.0)  # twice the focal length: twice the pixels
+    assert SBConvNetPlanner().plan_scene(wide, SBConvNetConfig(top_face=False)).info["reach_px"] == pytest.approx(
+        0.10 * 1160 / 0.60, rel=0.01)
+    assert SBConvNetPlanner().plan_scene(_FakeScene(rgb), SBConvNetConfig()).info["reach_px"] == pytest.approx(
+        0.10 * 580 / 0.70)

@@ -31,8 +31,11 @@ __all__ = [
     "segments_hit_boxes",
     "minor_axis_grasp",
     "local_width_grasp",
+    "square_to_sides",
     "line_runs",
     "object_height_m",
+    "metres_to_px",
+    "object_distance_m",
     "height_map_m",
     "top_face_mask",
     "planner_object_mask",
@@ -367,6 +370,62 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     return out
 
 
+def square_to_sides(shape: MaskShape, p0, p1, max_turn_rad: float, jaw_px: float = 20.0,
+                    step_rad: float = math.radians(3.0), reach_px: float | None = None):
+    """Turn a contact pair square to the sides it meets, by at most ``max_turn_rad``.
+
+    A parallel jaw closing obliquely on two sides slides until its jaws lie square to them:
+    the grasp it ends in closes along the part's local width. The chords are the unbroken run
+    of object through the pair's midpoint (the part the grasp is on) along directions within
+    ``+-max_turn_rad`` of ``p1 - p0`` every ``step_rad``; the shortest (ties within half a
+    pixel: the least turn) is then set square to the outline where its jaws meet it (the normal
+    of both sides' outline over ``jaw_px``, as in :func:`local_width_grasp`). The new contacts
+    are that chord's ends, its midpoint the new centre.
+
+    Args:
+        shape: the mask's :class:`MaskShape`.
+        p0, p1: ``(2,)`` contact points (x, y).
+        max_turn_rad: largest turn of the closing direction (0 keeps the pair).
+        jaw_px: the jaw's size along the sides (the outline stretch fitted).
+        step_rad: angular step of the chord search.
+        reach_px: half-length of the sampled chords (default: across the bounding box).
+
+    Returns:
+        ``(q0 (2,), q1 (2,), turn_rad)``; the input pair (turn 0) when it is square already
+        (within half a degree), the midpoint is off the mask, the pair is degenerate or
+        ``max_turn_rad`` is 0.
+    """
+    a = np.asarray(p0, dtype=np.float64)
+    b = np.asarray(p1, dtype=np.float64)
+    d = b - a
+    if max_turn_rad <= 0 or float(np.hypot(d[0], d[1])) <= 0:
+        return a, b, 0.0
+    centre = (a + b) / 2.0
+    a0 = math.atan2(d[1], d[0])
+    k = int(math.floor(max_turn_rad / step_rad + 1e-9))
+    turns = np.arange(-k, k + 1) * step_rad
+    u = np.column_stack([np.cos(a0 + turns), np.sin(a0 + turns)])
+    reach = _reach_px(shape, centre) if reach_px is None else float(reach_px)
+    ext = line_runs(shape, np.repeat(centre[None], len(turns), axis=0), u, reach)
+    width = ext[:, 1] - ext[:, 0]
+    if not np.isfinite(width).any():
+        return a, b, 0.0
+    w = np.where(np.isfinite(width), width, np.inf)
+    cand = np.flatnonzero(w <= w.min() + 0.5)
+    j = int(cand[np.argmin(np.abs(turns[cand]))])
+    mid = centre + u[j] * (ext[j, 0] + ext[j, 1]) / 2.0
+    uk = _across_sides(shape, mid, u[j], float(width[j]), jaw_px)
+    turn = math.remainder(math.atan2(uk[1], uk[0]) - a0, math.pi)
+    if abs(turn) > max_turn_rad + 1e-9:
+        uk, turn = u[j], float(turns[j])
+    ek = line_runs(shape, mid[None], uk[None], reach)[0]
+    if not np.all(np.isfinite(ek)):
+        uk, ek, turn, mid = u[j], ext[j] - (ext[j, 0] + ext[j, 1]) / 2.0, float(turns[j]), mid
+    if abs(turn) < math.radians(0.5):  # square already: the pair as it was
+        return a, b, 0.0
+    return mid + ek[0] * uk, mid + ek[1] * uk, float(turn)
+
+
 def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float) -> np.ndarray:
     """The closing direction ``(2,)`` perpendicular to the outline where the jaws meet it.
 
@@ -528,6 +587,27 @@ def local_width_grasp(shape: MaskShape, reach_px: float, jaw_px: float, margin_p
             return g, np.stack([p0, p1]), info
     g, contacts = minor_axis_grasp(shape, jaw_px, margin_px, score)
     return g, contacts, info
+
+
+def metres_to_px(length_m: float, focal_px: float, distance_m: float) -> float:
+    """A length of ``length_m`` metres facing the camera at ``distance_m``, in pixels (eq. 9 of
+    the features paper: ``d_max = m f / d``; the pinhole scale ``f / Z``)."""
+    if distance_m <= 0 or focal_px <= 0:
+        raise ValueError(f"need focal_px > 0 and distance_m > 0, got {focal_px}, {distance_m}")
+    return float(length_m) * float(focal_px) / float(distance_m)
+
+
+def object_distance_m(table_distance_m: float, height_m: float | None) -> float:
+    """The camera's distance to the object's top, in metres: the camera-to-table distance less
+    the object's height above the table (at least a tenth of the table distance).
+
+    The height comes from the depth *relative* to the table around the object
+    (:func:`object_height_m`), so it holds for a range image (Cornell's ``d.tiff``: distances
+    from the cloud's origin, not along the optical axis) as well as for a z image; the range
+    values themselves are never used as a distance.
+    """
+    h = float(height_m) if height_m is not None else 0.0
+    return max(float(table_distance_m) - h, 0.1 * float(table_distance_m))
 
 
 def height_map_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 15):

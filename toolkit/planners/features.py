@@ -51,12 +51,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from toolkit.config import num
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D, OrientedBox, angle_diff
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
-__all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape", "d_max_px",
+__all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape", "d_max_px", "gripper_px",
            "pose_cm"]
 
 BRANCHES = ("parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
@@ -84,8 +85,19 @@ class FeaturesConfig:
         rotation_step_deg: angular step of the rotational search.
         rotational_fallback: run the rotational search when every edge branch failed.
         concave_ratio: shapely ``concave_hull`` ratio (0 = most concave, 1 = convex hull).
-        margin_px: added to the contact distance to give the opening.
-        jaw_px: jaw size (grasp rectangle height) in pixels.
+        jaw_m / margin_m: the gripper's jaw (finger) width, the grasp rectangle's height, and
+            the clearance added to the contact distance to give the opening, in metres; in
+            pixels at the object's distance like ``d_max`` (:func:`gripper_px`).
+        margin_px / jaw_px: the same in pixels, overriding the metres when set (null).
+        distance_from_depth: d of eqs. 9 and 15 is the camera's distance to the object's top
+            (``camera_distance_m`` less the object's height from the depth,
+            :func:`toolkit.planners.common.object_distance_m`); without depth, or when False,
+            ``camera_distance_m``.
+        square_max_deg: an edge branch's contacts are turned, by up to this angle, to the
+            shortest chord through their midpoint (:func:`toolkit.planners.common.square_to_sides`):
+            a parallel jaw closing obliquely on two sides slides until it lies square to them,
+            so the grasp closes along the part's local width. 0 keeps the paper's contacts.
+        square_rotational: apply the same to the rotational search's chords.
         max_grasps: ranked candidates kept per scene.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
@@ -132,8 +144,8 @@ class FeaturesConfig:
     rotation_step_deg: float = 5.0
     rotational_fallback: bool = True
     concave_ratio: float = 0.3
-    margin_px: float = 10.0
-    jaw_px: float = 20.0
+    margin_px: float | None = None
+    jaw_px: float | None = None
     max_grasps: int = 5
     min_mask_area_px: float = 50.0
     area_ratio_ok: tuple[float, float] = (0.4, 1.2)
@@ -143,6 +155,11 @@ class FeaturesConfig:
     top_face: bool = True
     tall_min_m: float = 0.05
     top_band_frac: float = 0.1
+    square_max_deg: float = num(30.0, 0.0, 90.0)
+    square_rotational: bool = False
+    jaw_m: float = num(0.024, 0.001, 0.2)
+    margin_m: float = num(0.012, 0.0, 0.2)
+    distance_from_depth: bool = True
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):
@@ -171,11 +188,22 @@ def focal_length_px(config: FeaturesConfig, image_wh: tuple[int, int]) -> float:
     return config.focal_px if config.focal_px is not None else assumed_camera(image_wh).fx
 
 
-def d_max_px(config: FeaturesConfig, focal_px: float | None = None) -> float:
+def d_max_px(config: FeaturesConfig, focal_px: float | None = None, distance_m: float | None = None) -> float:
     """Eq. 9: the gripper's maximum opening in pixels, ``m * f / d`` (``f`` from
-    :func:`focal_length_px` at 640 x 480 unless given)."""
+    :func:`focal_length_px` at 640 x 480 unless given, ``d`` the camera's distance to the object,
+    ``config.camera_distance_m`` unless given)."""
     f = focal_px if focal_px is not None else focal_length_px(config, (640, 480))
-    return config.gripper_max_opening_m * f / config.camera_distance_m
+    d = config.camera_distance_m if distance_m is None else distance_m
+    return common.metres_to_px(config.gripper_max_opening_m, f, d)
+
+
+def gripper_px(config: FeaturesConfig, focal_px: float, distance_m: float) -> dict[str, float]:
+    """The gripper in pixels at the object's distance: ``d_max_px`` (eq. 9), ``jaw_px`` and
+    ``margin_px`` (``jaw_m`` / ``margin_m`` scaled the same way, unless set in pixels)."""
+    jaw = config.jaw_px if config.jaw_px is not None else common.metres_to_px(config.jaw_m, focal_px, distance_m)
+    margin = (config.margin_px if config.margin_px is not None
+              else common.metres_to_px(config.margin_m, focal_px, distance_m))
+    return {"d_max_px": d_max_px(config, focal_px, distance_m), "jaw_px": float(jaw), "margin_px": float(margin)}
 
 
 def pose_cm(p1, p2, image_wh: tuple[int, int], focal_px: float, distance_m: float) -> dict:
@@ -391,6 +419,18 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     return [(a[k], b[k]) for k in idx], info
 
 
+def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px: float) -> tuple:
+    """The pair turned square to the sides it meets (:func:`common.square_to_sides`), kept as it
+    was when the turned chord exceeds ``d_max``."""
+    if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not cfg.square_rotational):
+        return pair
+    q0, q1, _ = common.square_to_sides(shape, pair[0], pair[1], math.radians(cfg.square_max_deg),
+                                       jaw_px, reach_px=2.0 * d_max)
+    if float(np.linalg.norm(q1 - q0)) > d_max + 1e-9:
+        return pair
+    return q0, q1
+
+
 # --------------------------------------------------------------------------------------------
 # the core
 
@@ -398,7 +438,7 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
 def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                   config: FeaturesConfig | None = None,
                   image_wh: tuple[int, int] | None = None, focal_px: float | None = None,
-                  features_from_mask: bool = False) -> PlanResult:
+                  features_from_mask: bool = False, distance_m: float | None = None) -> PlanResult:
     """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
 
     Args:
@@ -410,6 +450,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         features_from_mask: the features were extracted from ``mask`` itself (the ``labeller``
             source), so the representativeness test cannot find poor detections: it is recorded
             and not acted on (a low area ratio only says the outline has few straight edges).
+        distance_m: d of eqs. 9 and 15, the camera's distance to the object in metres (default
+            ``config.camera_distance_m``).
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -420,8 +462,10 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         image_wh = (int(mask.shape[1]), int(mask.shape[0])) if mask is not None else (640, 480)
     edges, corners = _split_features(features, cfg)
     focal = focal_px if focal_px is not None else focal_length_px(cfg, image_wh)
-    dmax = d_max_px(cfg, focal)
-    info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "d_max_px": dmax}
+    dist = cfg.camera_distance_m if distance_m is None else float(distance_m)
+    gpx = gripper_px(cfg, focal, dist)
+    dmax = gpx["d_max_px"]
+    info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "distance_m": dist, **gpx}
 
     # Alg. 1: abstract shape vs segmented shape
     shape = common.mask_shape(mask, cfg.min_mask_area_px) if mask is not None else None
@@ -497,14 +541,15 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     elif rinfo is not None:
         rinfo.pop("shortest_chord", None)
 
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"])) for br, pair in ranked]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):
         score = 1.0 / (1.0 + rank) * (cfg.exceeds_reach_score if exceeds else 1.0)
-        g = Grasp2D.from_contacts(p1, p2, height=cfg.jaw_px, margin_px=cfg.margin_px, score=score)
+        g = Grasp2D.from_contacts(p1, p2, height=gpx["jaw_px"], margin_px=gpx["margin_px"], score=score)
         grasps.append(g)
         extras.append({"contacts": [[float(p1[0]), float(p1[1])], [float(p2[0]), float(p2[1])]],
                        "branch": br, "exceeds_reach": exceeds,
-                       "pose_cm": pose_cm(p1, p2, image_wh, focal, cfg.camera_distance_m)})
+                       "pose_cm": pose_cm(p1, p2, image_wh, focal, dist)})
     info["branch"] = ranked[0][0]
     return PlanResult(grasps, extras, info=info)
 
@@ -544,11 +589,15 @@ class FeaturesPlanner:
         t0 = time.perf_counter()
         rgb = scene.rgb()
         mask, seg_source, seg_info = common.planner_object_mask(scene)
-        top_info = None
-        if cfg.top_face and mask is not None and mask.any():
+        top_info, height_m = None, None
+        if (cfg.top_face or cfg.distance_from_depth) and mask is not None and mask.any():
             depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
             depth = depth_fn() if callable(depth_fn) else None
-            mask, top_info = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
+            if cfg.top_face:
+                mask, top_info = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
+                height_m = top_info.get("height_m")
+            else:
+                height_m = common.object_height_m(depth, mask)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
@@ -558,8 +607,10 @@ class FeaturesPlanner:
 
         camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
         focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
+        distance = (common.object_distance_m(cfg.camera_distance_m, height_m) if cfg.distance_from_depth
+                    else cfg.camera_distance_m)
         result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]), focal_px=focal,
-                               features_from_mask=cfg.source == "labeller")
+                               features_from_mask=cfg.source == "labeller", distance_m=distance)
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source,
                     focal_px=focal, focal_source="config" if cfg.focal_px is not None else cam_source)

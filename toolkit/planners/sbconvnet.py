@@ -51,6 +51,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from toolkit.config import num
 from toolkit.geometry import Grasp2D
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
@@ -69,8 +70,11 @@ class SBConvNetConfig:
         source: ``geometric`` or ``model:PATH`` (grasp model) for the base rectangle.
         base: the geometric base: ``local_width`` (narrowest graspable part near the centre) or
             ``minor_axis`` (minor axis through the centroid).
-        max_opening_px: the hand's largest opening in pixels for the local-width base (about
-            0.10 m at Cornell's 0.7 m and 585 px focal length).
+        max_opening_m: the hand's largest opening in metres; the local-width base's reach is
+            that in pixels at the object's distance (the scene camera's focal length, the
+            camera-to-table distance less the object's height from the depth:
+            :func:`reach_px`).
+        max_opening_px: the reach in pixels, overriding ``max_opening_m`` when set (null).
         min_width_px / min_width_frac / width_weight / parallel_tol: the local-width base's
             narrowest part (in pixels, and as a share of the object's thickest part: straps and
             cords are no grasp), the weight of narrowness against nearness to the centre, and
@@ -107,14 +111,14 @@ class SBConvNetConfig:
     ``minor_axis``, ``min_width_frac`` 0.25 over 0.15 / 0.35, ``segmentation`` ``auto`` over
     ``grabcut`` for the geometric base. ``min_width_px``, ``parallel_tol``, ``tall_min_m`` and
     ``top_band_frac`` were not varied (set from the object sizes they separate);
-    ``max_opening_px`` is 0.10 m at Cornell's assumed camera. ``margin_px`` / ``jaw_px`` come from
+    ``max_opening_m`` is the features paper's 10 cm gripper. ``margin_px`` / ``jaw_px`` come from
     neither paper and were set on the Cornell sample when the planner was written; Table I and
     eq. 1 values are the paper's.
     """
 
     source: str = "geometric"
     base: str = "local_width"
-    max_opening_px: float = 85.0
+    max_opening_px: float | None = None
     min_width_px: float = 6.0
     min_width_frac: float = 0.25
     width_weight: float = 2.0
@@ -145,6 +149,7 @@ class SBConvNetConfig:
     power_threshold_px: float = 100.0
     power_height_m: float = 0.10
     min_mask_area_px: float = 50.0
+    max_opening_m: float = num(0.10, 0.005, 1.0)
 
     def __post_init__(self) -> None:
         if not (self.source == "geometric" or self.source.startswith("model:")):
@@ -273,15 +278,7 @@ def _tune_centre(shape: common.MaskShape, centre, u, v, room_px: float, max_shif
 # the core
 
 
-def object_distance_m(table_distance_m: float, height_m: float | None) -> float:
-    """Z_c of eq. 1: the camera's distance to the object's top, in metres.
-
-    The camera-to-table distance less the object's height above the table. The height comes
-    from the depth *relative* to the table around the object, so it holds for a range image
-    (Cornell's ``d.tiff``: distances from the cloud's origin, not along the optical axis) as
-    well as for a z image; the range values themselves are never used as Z_c.
-    """
-    return float(table_distance_m) - (float(height_m) if height_m is not None else 0.0)
+object_distance_m = common.object_distance_m  # Z_c of eq. 1 (the camera's distance to the object's top)
 
 
 def _grasp_type(width_px: float, height_m: float | None, across_px: float,
@@ -383,14 +380,30 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
 # base rectangles and segmentation
 
 
-def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig) -> Grasp2D | None:
+def reach_px(config: SBConvNetConfig, focal_px: float, distance_m: float | None = None) -> float:
+    """The hand's largest opening in pixels: ``max_opening_px`` when set, else ``max_opening_m``
+    at ``distance_m`` (default ``config.camera_distance_m``) with focal length ``focal_px``."""
+    if config.max_opening_px is not None:
+        return float(config.max_opening_px)
+    d = config.camera_distance_m if distance_m is None else distance_m
+    return common.metres_to_px(config.max_opening_m, focal_px, d)
+
+
+def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig,
+                   reach_px_: float | None = None) -> Grasp2D | None:
     """Training-free base: across the narrowest graspable part near the centre
-    (``base: local_width``) or along the minor axis through the centroid (``minor_axis``)."""
+    (``base: local_width``, within ``reach_px_``, default :func:`reach_px` at Cornell's assumed
+    camera and ``camera_distance_m``) or along the minor axis through the centroid
+    (``minor_axis``)."""
     shape = common.mask_shape(mask, config.min_mask_area_px) if mask is not None else None
     if shape is None:
         return None
     if config.base == "local_width":
-        g, _, _ = common.local_width_grasp(shape, config.max_opening_px, config.jaw_px,
+        if reach_px_ is None:
+            from toolkit.data import assumed_camera
+
+            reach_px_ = reach_px(config, assumed_camera(mask.shape[::-1]).fx)
+        g, _, _ = common.local_width_grasp(shape, reach_px_, config.jaw_px,
                                            config.margin_px, config.min_width_px,
                                            config.width_weight, config.parallel_tol,
                                            min_width_frac=config.min_width_frac)
@@ -499,6 +512,7 @@ class SBConvNetPlanner:
         if seg_mode == "auto":
             seg_mode = "grabcut" if (model_path is not None or cfg.detector) else "scene"
         info["segmentation"] = seg_mode
+        height_m = None
         if model_path is None or seg_mode == "scene":
             scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
             info["scene_segmentation"] = seg_source
@@ -507,6 +521,9 @@ class SBConvNetPlanner:
             if cfg.top_face and scene_mask is not None and scene_mask.any():
                 scene_mask, info["top_face"] = common.top_face_mask(depth, scene_mask, cfg.tall_min_m,
                                                                     cfg.top_band_frac)
+                height_m = info["top_face"].get("height_m")
+            elif scene_mask is not None and scene_mask.any():
+                height_m = common.object_height_m(depth, scene_mask)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
         # detection: base rectangles (and the detector box)
@@ -514,7 +531,12 @@ class SBConvNetPlanner:
             bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf, scene_mask)
             bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
         else:
-            g = geometric_base(scene_mask, cfg)
+            from toolkit.data import scene_camera
+
+            focal = scene_camera(scene, image_wh)[0].fx
+            reach = reach_px(cfg, focal, object_distance_m(cfg.camera_distance_m, height_m))
+            info.update(reach_px=reach, focal_px=focal)
+            g = geometric_base(scene_mask, cfg, reach)
             bases = [] if g is None else [g]
         det_box = None
         if cfg.detector:

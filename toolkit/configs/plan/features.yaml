@@ -25,7 +25,12 @@ exceeds_reach_score: 0.01   # no chord fits: Alg. 3's shortest chord, flagged ex
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
 top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
-margin_px: 10.0             # opening = contact distance + margin
-jaw_px: 20.0                # jaw size (rectangle height)
+margin_px: null             # opening = contact distance + margin, px (null: margin_m at the object's distance)
+jaw_px: null                # jaw size (rectangle height), px (null: jaw_m at the object's distance)
 max_grasps: 5
 min_mask_area_px: 50.0
+square_max_deg: 30.0        # edge branches: contacts turned (<= this) to the shortest chord through their midpoint
+square_rotational: false    # ... and the rotational search's chords
+jaw_m: 0.024                # gripper jaw (finger) width, metres -> px at the object's distance
+margin_m: 0.012             # clearance added to the contact distance, metres -> px likewise
+distance_from_depth: true   # d (eqs. 9, 15) = camera_distance_m - object height from depth

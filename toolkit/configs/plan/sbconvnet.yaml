@@ -2,7 +2,7 @@
 # grasptk plan --planner sbconvnet --cornell ROOT --config configs/plan/sbconvnet.yaml --out p.jsonl
 source: geometric           # geometric (training free, below) | model:PATH (the paper's route)
 base: local_width           # geometric base: local_width (narrowest graspable part near the centre) | minor_axis
-max_opening_px: 85.0        # hand's largest opening (~0.10 m at 0.7 m, f 585 px)
+max_opening_px: null         # reach in px (null: max_opening_m at the object's distance, scene camera)
 min_width_px: 6.0           # local-width base: narrower chords are not graspable
 min_width_frac: 0.25        # ... nor chords under this share of the thickest part (straps, cords)
 width_weight: 2.0           # narrowness vs nearness to the centre (object-wise CV: chosen on 5 of 5 folds)
@@ -33,3 +33,4 @@ lateral_threshold_px: 50.0  # Table I
 power_threshold_px: 100.0   # no-depth rule: extent across the grasp axis > this -> power
 power_height_m: 0.10        # with depth: object height > this -> power
 min_mask_area_px: 50.0
+max_opening_m: 0.10          # hand's largest opening (the features paper's 10 cm gripper), metres -> px at the object's distance
