@@ -509,3 +509,25 @@ def test_plan_scene_measures_d_at_the_object_top_from_the_depth():
     assert not r.info.get("exceeds_reach") and r.grasps[0].width - r.info["margin_px"] == pytest.approx(90, abs=2)
     assert flat.info["distance_m"] == 0.70 and flat.info["d_max_px"] == pytest.approx(0.10 * 580 / 0.70)
     assert flat.info.get("exceeds_reach")
+
+
+def test_a_holed_object_is_grasped_on_one_piece_not_across_its_loop():
+    # a ring (wall 12 px, outer radius 60) around a table-coloured hole: the jaws close across
+    # the wall, at the middle of the piece nearest the centroid, never across the hole
+    ring = np.zeros((H, W), np.uint8)
+    cv2.circle(ring, (320, 240), 54, 1, 12)
+    mask = ring.astype(bool)
+    r = plan_features(mask, [], FeaturesConfig())
+    g = r.grasps[0]
+    assert r.info["rotational"]["holed"] and r.info["branch"] == "rotational_search"
+    assert g.width - MARGIN_PX == pytest.approx(13.0, abs=2.0)  # the wall (cv2: 13 px), not the diameter
+    radius = math.hypot(g.x - 320, g.y - 240)
+    assert radius == pytest.approx(54.0, abs=2.0)  # on the wall's middle
+    radial = math.atan2(g.y - 240, g.x - 320)
+    assert angle_diff(g.angle_rad, radial) <= math.radians(10.0)  # closing across the wall
+    assert not common.crosses_hole(common.mask_shape(mask), *np.array(r.extras[0]["contacts"]))
+    # filled (no hole), the paper's rotational search spans the disc
+    solid = plan_features(poly_mask(cv2.ellipse2Poly((320, 240), (60, 60), 0, 0, 360, 5)), [], FeaturesConfig(
+        gripper_max_opening_m=0.2))
+    assert solid.grasps[0].width - MARGIN_PX > 100.0
+    assert common.crosses_hole(common.mask_shape(mask), (266, 240), (374, 240))

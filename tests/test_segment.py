@@ -238,3 +238,34 @@ def test_background_difference_is_joined_by_the_depth_of_a_clear_glass():
     assert only_bg.source == "background" and iou(only_bg.mask, truth) < 0.5
     seg = segment_image_mask(FakeScene(rgb, flat_range(truth, height_m=0.09), bg))
     assert seg.info["cue"] == "background+depth" and iou(seg.mask, truth) > 0.9
+
+
+def goggles_masks():
+    """Goggles lying flat: two lenses joined by a bridge, their strap a ring 8 px wide round a
+    loop of table (radius 70); returns (object, loop) masks."""
+    obj = np.zeros((H, W), np.uint8)
+    cv2.circle(obj, (320, 240), 70, 1, 8)  # the strap
+    cv2.ellipse(obj, (285, 240), (30, 22), 0, 0, 360, 1, -1)  # lenses
+    cv2.ellipse(obj, (355, 240), (30, 22), 0, 0, 360, 1, -1)
+    cv2.rectangle(obj, (310, 234), (330, 246), 1, -1)  # bridge
+    filled = np.zeros((H, W), np.uint8)
+    cv2.circle(filled, (320, 240), 74, 1, -1)
+    return obj.astype(bool), filled.astype(bool) & ~obj.astype(bool)
+
+
+def test_a_strap_loop_showing_the_table_in_colour_and_depth_stays_a_hole():
+    obj, loop = goggles_masks()
+    rgb = with_object(table_rgb(), obj)
+    height = np.where(obj, 0.008, 0.0)  # a strap and frames lying flat, 8 mm high
+    seg = segment_image_mask(FakeScene(rgb, flat_range(height > 0, height_m=0.008)))
+    assert seg.info["table_holes_px"] > 0.8 * loop.sum()
+    assert iou(seg.mask, obj) > 0.85 and seg.mask[loop].mean() < 0.1
+    # off: every hole filled (the old behaviour)
+    filled = segment_image_mask(FakeScene(rgb, flat_range(height > 0, height_m=0.008)),
+                                SegmentConfig(table_hole_min_px=0))
+    assert filled.mask[loop].mean() > 0.9
+    # the same ring 9 cm tall (a glass's rim) keeps its opening filled: grasped across the rim
+    tall = segment_image_mask(FakeScene(rgb, flat_range(obj, height_m=0.09)))
+    assert "table_holes_px" not in tall.info and tall.mask[loop].mean() > 0.9
+    # without depth colour alone never opens a hole (a clear lens looks like the table)
+    assert segment_image_mask(FakeScene(rgb)).mask[loop].mean() > 0.9

@@ -50,6 +50,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from toolkit.config import num
+
 __all__ = [
     "SegmentConfig",
     "Segmentation",
@@ -63,6 +65,7 @@ __all__ = [
     "segment_rgb",
     "largest_object_component",
     "fill_holes",
+    "table_holes",
     "fit_smooth_surface",
 ]
 
@@ -122,6 +125,16 @@ class SegmentConfig:
         fuse_rgb: with a depth/cloud mask, also add the RGB candidates that touch it (thin
             parts such as glasses' arms or a pen lying flat are below depth resolution, and
             pale objects are hard in colour; the union of both is kept, source stays ``depth``).
+        table_hole_min_px: a region inside the filled mask where both cues show the table (its
+            colour within ``rgb_weak_thresh`` of the table's and, on valid depth, its height
+            below the weak threshold), enclosed by the object and at least this large, is a
+            hole again (a goggles' strap loop, a roll of tape's opening): :func:`table_holes`.
+            0 keeps every hole filled. Only with depth: colour alone cannot tell a clear lens
+            from the table seen through a loop.
+        table_hole_rim_max_m: ... and only where the object around it is low (the median
+            height of a 4 px rim at most this): a strap or a frame lying flat is grasped on one
+            piece, while a glass's or a cup's opening, within a tall rigid rim, stays filled
+            (the hand closes across the rim).
         sure_height_m: in that GrabCut, depth seeds are *probable* foreground, so table-coloured
             depth noise near the height threshold can still be removed by the colour model; only
             pixels at least this high above the table (clearly raised, far above the noise) are
@@ -167,6 +180,8 @@ class SegmentConfig:
     grabcut_fused: bool = True
     sure_height_m: float = 0.010
     max_hole_px: int = -1
+    table_hole_min_px: int = num(150, 0, None)
+    table_hole_rim_max_m: float = num(0.02, 0.0, None)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.sources if s not in SOURCES]
@@ -222,6 +237,54 @@ def fill_holes(mask: np.ndarray, max_hole_px: int | None = None) -> np.ndarray:
     small = (~border) & (stats[:, cv2.CC_STAT_AREA] <= max_hole_px)
     small[0] = False  # label 0 is the object itself
     return mask.astype(bool) | (small[labels] & (m == 0))
+
+
+def table_holes(mask: np.ndarray, colour_dist: np.ndarray, height_m: np.ndarray, valid: np.ndarray,
+                weak_m: float, config: SegmentConfig | None = None) -> np.ndarray:
+    """Regions inside an object mask that show the table on every cue: ``(H, W)`` bool.
+
+    A pixel shows the table when its colour is within ``rgb_weak_thresh`` of the table's and
+    its depth is valid and less than ``weak_m`` above the table. Such pixels inside ``mask``
+    (after an opening of ``open_px``) form a hole when their 4-connected component has at least
+    ``table_hole_min_px`` pixels, is enclosed by the object (its one-pixel ring lies on the
+    mask) and its rim is low (median height of the object within 4 px of it at most
+    ``table_hole_rim_max_m``): the table seen through a strap loop, which the hole filling
+    closed.
+
+    Args:
+        mask: ``(H, W)`` bool object mask (holes filled).
+        colour_dist: ``(H, W)`` Lab distance to the table colour (:func:`rgb_distance`).
+        height_m: ``(H, W)`` height above the table (:func:`height_above_table`).
+        valid: ``(H, W)`` bool, where the depth has data.
+        weak_m: the scene's weak height threshold (``info["weak_m"]``).
+
+    Returns:
+        ``(H, W)`` bool hole pixels (all False when ``table_hole_min_px`` is 0).
+    """
+    cfg = config or SegmentConfig()
+    m = np.asarray(mask, dtype=bool)
+    out = np.zeros_like(m)
+    if cfg.table_hole_min_px <= 0 or not m.any():
+        return out
+    table = m & valid & (height_m < weak_m) & (colour_dist < cfg.rgb_weak_thresh)
+    table = _clean(table, cfg.open_px)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(table.astype(np.uint8), connectivity=4)
+    if n <= 1:
+        return out
+    ring_out = cv2.dilate((~m).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    touching = np.unique(labels[ring_out & table])
+    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= cfg.table_hole_min_px)
+    keep = [k for k in big if k != 0 and k not in set(touching.tolist())]
+    rims = []
+    for k in keep:  # a low rim (a strap); a tall one (a glass's, a cup's) is grasped across
+        x, y, w, h = (int(v) for v in stats[k, :4])
+        sl = np.s_[max(y - 6, 0):y + h + 6, max(x - 6, 0):x + w + 6]
+        hole = labels[sl] == k
+        rim = cv2.dilate(hole.astype(np.uint8), _disk(4)).astype(bool) & ~hole & m[sl] & valid[sl]
+        vals = height_m[sl][rim]
+        if vals.size and float(np.median(vals)) <= cfg.table_hole_rim_max_m:
+            rims.append(k)
+    return np.isin(labels, rims) if rims else out
 
 
 def _quadratic_terms(un: np.ndarray, vn: np.ndarray) -> list[np.ndarray]:
@@ -791,6 +854,14 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
                 cue = f"{src}+rgb"
         else:
             mask = segment_rgb(rgb, cfg, colour_cue()[1])
+        if cfg.table_hole_min_px > 0 and mask.any() and ("depth" in cfg.sources or "cloud" in cfg.sources):
+            depth = depth_cue("depth")[0]
+            if depth is not None:
+                height_m, finfo, _ = depth_object(depth)
+                holes = table_holes(mask, colour_cue()[0], height_m, depth > 0, finfo["weak_m"], cfg)
+                if holes.any():
+                    mask = mask & ~holes
+                    extra["table_holes_px"] = int(holes.sum())
         area = int(mask.sum())
         if area >= cfg.min_area_px:
             tried[source] = "used"

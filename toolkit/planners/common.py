@@ -27,11 +27,15 @@ __all__ = [
     "inside",
     "line_extents",
     "nearest_inside",
+    "piece_middle",
     "ray_first_exit",
     "segments_hit_boxes",
     "minor_axis_grasp",
     "local_width_grasp",
     "square_to_sides",
+    "boundary_points",
+    "hole_area_px",
+    "crosses_hole",
     "line_runs",
     "object_height_m",
     "metres_to_px",
@@ -244,6 +248,23 @@ def nearest_inside(shape: MaskShape, point) -> np.ndarray:
     return pix[int(np.argmin(np.sum((pix - p) ** 2, axis=1)))]
 
 
+def piece_middle(shape: MaskShape, point) -> np.ndarray:
+    """The middle of the piece of object nearest ``point`` ``(2,)``: ``point`` itself when it
+    lies on the mask, else the nearest object pixel moved, along the line from ``point``
+    through it, to the middle of the object's run there (a ring's wall, a strap, a bridge)."""
+    p = np.asarray(point, dtype=np.float64)
+    q = nearest_inside(shape, p)
+    d = q - p
+    n = float(np.hypot(d[0], d[1]))
+    if n == 0.0:
+        return q
+    u = d / n
+    ext = line_runs(shape, q[None], u[None], _reach_px(shape, q))[0]
+    if not np.all(np.isfinite(ext)):
+        return q
+    return q + u * (ext[0] + ext[1]) / 2.0
+
+
 def ray_first_exit(shape: MaskShape, start, direction, max_len_px: float | None = None):
     """Where a ray from ``start`` first leaves the mask after having entered it.
 
@@ -370,6 +391,40 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     return out
 
 
+def hole_area_px(shape: MaskShape) -> float:
+    """Pixels inside the mask's outer contour that are not on the mask (its holes)."""
+    import cv2
+
+    x0, y0, x1, y1 = (int(v) for v in shape.bbox_xyxy)
+    crop = np.ascontiguousarray(shape.mask[y0:y1 + 1, x0:x1 + 1], dtype=np.uint8)
+    contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    filled = np.zeros_like(crop)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    return float(filled.sum() - crop.sum())
+
+
+def crosses_hole(shape: MaskShape, p0, p1, min_gap_px: float = 3.0) -> bool:
+    """Whether the segment ``p0 -> p1`` leaves the mask for at least ``min_gap_px`` between its
+    ends (a grasp closing across a hole or a gap, not on one piece).
+
+    The segment is sampled every pixel, a pixel in from each end (the contacts lie on the
+    outline); a run of off-mask samples at least ``min_gap_px`` long is a gap.
+    """
+    a = np.asarray(p0, dtype=np.float64)
+    b = np.asarray(p1, dtype=np.float64)
+    length = float(np.linalg.norm(b - a))
+    if length <= 2.0 + min_gap_px:
+        return False
+    t = np.arange(1.0, length - 1.0 + 1e-9, _SAMPLE_STEP_PX) / length
+    off = ~inside(shape.mask, a[None] + t[:, None] * (b - a)[None])
+    if not off.any():
+        return False
+    # longest run of consecutive off-mask samples
+    d = np.diff(np.concatenate([[0], off.astype(np.int8), [0]]))
+    runs = np.flatnonzero(d == -1) - np.flatnonzero(d == 1)
+    return bool(runs.max() * _SAMPLE_STEP_PX >= min_gap_px)
+
+
 def square_to_sides(shape: MaskShape, p0, p1, max_turn_rad: float, jaw_px: float = 20.0,
                     step_rad: float = math.radians(3.0), reach_px: float | None = None):
     """Turn a contact pair square to the sides it meets, by at most ``max_turn_rad``.
@@ -414,7 +469,8 @@ def square_to_sides(shape: MaskShape, p0, p1, max_turn_rad: float, jaw_px: float
     cand = np.flatnonzero(w <= w.min() + 0.5)
     j = int(cand[np.argmin(np.abs(turns[cand]))])
     mid = centre + u[j] * (ext[j, 0] + ext[j, 1]) / 2.0
-    uk = _across_sides(shape, mid, u[j], float(width[j]), jaw_px)
+    outline = boundary_points(shape, mid, float(width[j]) / 2.0 + jaw_px + 4.0)
+    uk = _across_sides(shape, mid, u[j], float(width[j]), jaw_px, outline)
     turn = math.remainder(math.atan2(uk[1], uk[0]) - a0, math.pi)
     if abs(turn) > max_turn_rad + 1e-9:
         uk, turn = u[j], float(turns[j])
@@ -426,15 +482,33 @@ def square_to_sides(shape: MaskShape, p0, p1, max_turn_rad: float, jaw_px: float
     return mid + ek[0] * uk, mid + ek[1] * uk, float(turn)
 
 
-def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float) -> np.ndarray:
+def boundary_points(shape: MaskShape, centre, radius_px: float) -> np.ndarray:
+    """``(N, 2)`` centres of the mask's boundary pixels (outer and holes' outlines: a mask pixel
+    with a 4-neighbour off the mask) within a square of half-side ``radius_px`` about ``centre``."""
+    h, w = shape.mask.shape
+    cx, cy = float(centre[0]), float(centre[1])
+    x0, x1 = max(int(cx - radius_px) - 1, 0), min(int(cx + radius_px) + 2, w)
+    y0, y1 = max(int(cy - radius_px) - 1, 0), min(int(cy + radius_px) + 2, h)
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 2))
+    pad = np.pad(shape.mask[y0:y1, x0:x1], 1)
+    core = pad[1:-1, 1:-1]
+    inner = core & pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
+    ys, xs = np.nonzero(core & ~inner)
+    return np.column_stack([xs + x0 + 0.5, ys + y0 + 0.5]).astype(np.float64)
+
+
+def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float,
+                  outline: np.ndarray | None = None) -> np.ndarray:
     """The closing direction ``(2,)`` perpendicular to the outline where the jaws meet it.
 
     The outline points within ``jaw_px / 2`` along the part of each contact (``centre -+ u
     width / 2``) are fitted with one direction (PCA of both sides, each centred on its own
     mean); the closing direction is its normal, signed like ``u``. Keeps ``u`` when a side has
-    fewer than 3 outline points.
+    fewer than 3 outline points. ``outline``: ``(N, 2)`` points to use instead of the outer
+    contour (:func:`boundary_points`, which has the holes' outlines too).
     """
-    c = shape.contour
+    c = shape.contour if outline is None else outline
     v = np.array([-u[1], u[0]])
     half = max(jaw_px / 2.0, 2.0)
     sides = []

@@ -98,6 +98,11 @@ class FeaturesConfig:
             a parallel jaw closing obliquely on two sides slides until it lies square to them,
             so the grasp closes along the part's local width. 0 keeps the paper's contacts.
         square_rotational: apply the same to the rotational search's chords.
+        hole_min_px: a mask with holes of at least this many pixels in all (the table seen
+            through a strap loop, kept by the segmentation: ``segment.table_hole_min_px``) is
+            grasped on one piece: edge pairs whose contact line crosses a hole are dropped, and
+            the rotational search turns about the middle of the piece nearest the centroid
+            (:func:`toolkit.planners.common.piece_middle`) with chords along that piece.
         max_grasps: ranked candidates kept per scene.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
@@ -160,6 +165,7 @@ class FeaturesConfig:
     jaw_m: float = num(0.024, 0.001, 0.2)
     margin_m: float = num(0.012, 0.0, 0.2)
     distance_from_depth: bool = True
+    hole_min_px: float = num(150.0, 1.0, None)
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):
@@ -393,12 +399,15 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     step = math.radians(config.rotation_step_deg)
     theta = np.arange(0.0, math.pi - 1e-9, step)
     u = np.column_stack([np.cos(theta), np.sin(theta)])
-    ext = common.line_extents(shape, centroid, u)
+    holed = common.hole_area_px(shape) >= config.hole_min_px
+    if holed:  # the jaws close on one piece of a holed object: runs through its middle
+        centroid = common.piece_middle(shape, centroid)
+    ext = common.line_extents(shape, centroid, u, run=holed)
     valid = np.all(np.isfinite(ext), axis=1)
     a = centroid[None] + ext[:, :1] * u
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
-    info: dict[str, Any] = {"n_lines": int(len(theta))}
+    info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
     if corners:
         boxes = np.stack([c.corners() for c in corners])
         crosses = common.segments_hit_boxes(a, b, boxes).any(axis=1)
@@ -419,10 +428,12 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     return [(a[k], b[k]) for k in idx], info
 
 
-def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px: float) -> tuple:
+def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px: float,
+            holed: bool = False) -> tuple:
     """The pair turned square to the sides it meets (:func:`common.square_to_sides`), kept as it
-    was when the turned chord exceeds ``d_max``."""
-    if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not cfg.square_rotational):
+    was when the turned chord exceeds ``d_max``. The rotational search's chords are turned with
+    ``square_rotational`` or on a holed object (a piece's chord, not Alg. 3's outer one)."""
+    if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not (cfg.square_rotational or holed)):
         return pair
     q0, q1, _ = common.square_to_sides(shape, pair[0], pair[1], math.radians(cfg.square_max_deg),
                                        jaw_px, reach_px=2.0 * d_max)
@@ -541,7 +552,23 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     elif rinfo is not None:
         rinfo.pop("shortest_chord", None)
 
-    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"])) for br, pair in ranked]
+    holed = common.hole_area_px(shape) >= cfg.hole_min_px
+    if ranked and holed:
+        # a holed object (a strap loop): the jaws close on one piece, not across the hole
+        one_piece = [(br, p) for br, p in ranked if not common.crosses_hole(shape, p[0], p[1])]
+        info["pairs_across_hole"] = len(ranked) - len(one_piece)
+        ranked = one_piece
+        if not ranked:
+            pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+            info["rotational"] = rinfo
+            ranked = [("rotational_search", p) for p in pairs]
+            if not ranked:
+                chord = rinfo.pop("shortest_chord", None)
+                if chord is None:
+                    return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
+                ranked, exceeds = [("rotational_search", chord)], True
+                info["exceeds_reach"] = True
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed)) for br, pair in ranked]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):
         score = 1.0 / (1.0 + rank) * (cfg.exceeds_reach_score if exceeds else 1.0)
