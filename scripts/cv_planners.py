@@ -1,8 +1,10 @@
 """Object-wise cross-validation of the 2D planners' tunable rules (issue 14's tuning discipline).
 
-For each planner a small grid of candidate settings is scored per scene (top-1, full image,
-exact IoU) on the Cornell sample and on seeded synthetic sets: the default classes and the hard
-classes (``configs/synth-hard.yaml``: tall boxes, low-contrast, straps and handles). Then, for
+For each planner (and for the scene segmentation both use: ``segment``, scored by the mean of
+both planners) the shipped defaults and one-at-a-time variations of each tuned value
+(``VARIATIONS``) are scored per scene (top-1, full image, exact IoU) on the Cornell sample and
+on seeded synthetic sets: the default classes and the hard classes
+(``configs/synth-hard.yaml``: tall boxes, low-contrast, straps and handles). Then, for
 each of the 5 object-wise folds of the sample, the setting with the best mean of (sample
 training-fold accuracy, synthetic tuning accuracy) is chosen and scored on the held-out fold;
 the held-out accuracies give mean +- std. The synthetic tuning seed (0) is never a reported
@@ -11,13 +13,13 @@ figure: the synthetic figures use seed 1234, per hard class.
 Usage::
 
     PYTHONPATH=. python scripts/cv_planners.py [--cornell ROOT] [--out eval/cv_planners.json]
-        [--planner features|sbconvnet|both] [--per-class 8] [--synth-dir DIR] [--defaults-only]
+        [--planner features|sbconvnet|segment|both|all] [--per-class 8] [--synth-dir DIR]
+        [--defaults-only]
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import statistics
 import sys
 import tempfile
@@ -26,27 +28,33 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-GRIDS = {
-    # unrepresentative: rotational-first vs edges was CV-chosen for the labeller (edges, README);
-    # the labeller now records the test only, so it is no longer a free setting for it
-    "features": {"tall_min_m": [0.05, 0.07]},
-    "sbconvnet": {"base": ["local_width"], "width_weight": [1.0, 2.0, 4.0], "min_width_frac": [0.25],
-                  "segmentation": ["auto"]},
-}
-# settings outside the product grid (the old routes and single-parameter variations)
-EXTRA = {
-    "features": [],
-    "sbconvnet": [{"base": "local_width", "width_weight": 1.0, "min_width_frac": f, "segmentation": "auto"}
-                  for f in (0.15, 0.35)]
-                 + [{"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "auto"},
-                    {"base": "minor_axis", "width_weight": 1.0, "min_width_frac": 0.25, "segmentation": "grabcut"}],
+# one-at-a-time variations around the shipped defaults (each setting changes one value; the
+# default is always a candidate and wins ties). ``segment.KEY`` values go to the scene
+# segmentation (toolkit.segment.SegmentConfig), which both planners use; the ``segment`` entry
+# scores a setting by the mean of both planners' correctness per scene.
+VARIATIONS = {
+    "features": {"square_max_deg": [0.0, 15.0, 30.0, 45.0], "jaw_m": [0.020, 0.024, 0.028],
+                 "margin_m": [0.008, 0.012, 0.016], "tall_min_m": [0.05, 0.07],
+                 "hole_min_px": [150.0, 1e9]},
+    "sbconvnet": {"base": ["local_width", "minor_axis"], "width_weight": [1.0, 2.0, 4.0],
+                  "min_width_frac": [0.15, 0.25, 0.35]},
+    "segment": {"segment.table_hole_min_px": [0, 150, 600, 1500],
+                "segment.table_hole_rim_max_m": [0.01, 0.02, 0.04],
+                "segment.low_height_m": [0.002, 0.0025, 0.004],
+                "segment.min_height_m": [0.005, 0.006, 0.008],
+                "segment.sure_height_m": [0.008, 0.010, 0.014],
+                "segment.rgb_thresh": [18.0, 22.0, 26.0]},
 }
 TUNE_SEED, REPORT_SEED = 0, 1234
 
 
 def _settings(planner: str) -> list[dict]:
-    grid = GRIDS[planner]
-    return [dict(zip(grid.keys(), values)) for values in itertools.product(*grid.values())] + EXTRA[planner]
+    """The default (``{}``) first, then each single-value variation that differs from it."""
+    default = _settings_default(planner)
+    out: list[dict] = [{}]
+    for key, values in VARIATIONS[planner].items():
+        out += [{key: v} for v in values if v != default[key]]
+    return out
 
 
 def _generate(root: Path, seed: int, weights: dict | None, n: int) -> Path:
@@ -72,21 +80,37 @@ def _synthetic_sets(tmp: Path, seed: int, per_class: int) -> dict[str, Path]:
     return sets
 
 
-def _correct(planner: str, settings: dict, root: Path) -> dict[str, bool]:
-    """Top-1 correctness per scene id."""
+def _correct(planner: str, settings: dict, root: Path) -> dict[str, float]:
+    """Top-1 correctness per scene id (1.0 / 0.0; for ``segment`` the mean over both planners)."""
+    import functools
+
     from toolkit.cornell import CornellDataset
     from toolkit.metrics import MetricConfig, evaluate
+    from toolkit.planners import common
     from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
     from toolkit.planners.sbconvnet import SBConvNetConfig, SBConvNetPlanner
+    from toolkit.segment import SegmentConfig
 
-    P, C = (FeaturesPlanner, FeaturesConfig) if planner == "features" else (SBConvNetPlanner, SBConvNetConfig)
-    p, cfg = P(), C(**settings)
-    ds = CornellDataset(root)
-    out = {}
-    for i in ds.ids:
-        sc = ds.scene(i)
-        r = p.plan_scene(sc, cfg)
-        out[i] = evaluate({i: r.grasps}, {i: sc.positive_corners()}, MetricConfig(top_k=1)).accuracy >= 1.0
+    seg = {k.split(".", 1)[1]: v for k, v in settings.items() if k.startswith("segment.")}
+    own = {k: v for k, v in settings.items() if not k.startswith("segment.")}
+    runs = [(FeaturesPlanner(), FeaturesConfig), (SBConvNetPlanner(), SBConvNetConfig)]
+    if planner != "segment":
+        runs = [runs[0]] if planner == "features" else [runs[1]]
+    orig = common.planner_object_mask
+    if seg:
+        common.planner_object_mask = functools.partial(orig, config=SegmentConfig(**seg))
+    try:
+        ds = CornellDataset(root)
+        out = {}
+        for i in ds.ids:
+            sc = ds.scene(i)
+            ok = []
+            for p, C in runs:
+                r = p.plan_scene(sc, C(**own))
+                ok.append(float(evaluate({i: r.grasps}, {i: sc.positive_corners()}, MetricConfig(top_k=1)).accuracy >= 1.0))
+            out[i] = sum(ok) / len(ok)
+    finally:
+        common.planner_object_mask = orig
     return out
 
 
@@ -114,7 +138,7 @@ def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: 
         best = max(table, key=lambda t: (0.5 * _acc(t["sample"], train) + 0.5 * t["synth_tune"]))
         folds.append({"fold": k, "chosen": best["settings"], "test_ids": test,
                       "test_accuracy": _acc(best["sample"], test)})
-    default = _settings_default(planner)
+    default: dict = {}
     dflt = next((t for t in table if t["settings"] == default), None)
     dflt_folds = [_acc(dflt["sample"], f.test) for f in split.folds] if dflt else []
     rep = {k: _acc(_correct(planner, default, r)) for k, r in report_sets.items()}
@@ -148,15 +172,21 @@ def defaults_figures(planner: str, sample: Path, report_sets: dict[str, Path]) -
 def _settings_default(planner: str) -> dict:
     from toolkit.planners.features import FeaturesConfig
     from toolkit.planners.sbconvnet import SBConvNetConfig
+    from toolkit.segment import SegmentConfig
 
-    cfg = FeaturesConfig() if planner == "features" else SBConvNetConfig()
-    return {k: getattr(cfg, k) for k in GRIDS[planner]}
+    out = {}
+    for key in VARIATIONS[planner]:
+        if key.startswith("segment."):
+            out[key] = getattr(SegmentConfig(), key.split(".", 1)[1])
+        else:
+            out[key] = getattr(FeaturesConfig() if planner == "features" else SBConvNetConfig(), key)
+    return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cornell", default=str(REPO.parent / "shared" / "data" / "cornell-sample"))
-    ap.add_argument("--planner", default="both", choices=["features", "sbconvnet", "both"])
+    ap.add_argument("--planner", default="both", choices=["features", "sbconvnet", "segment", "both", "all"])
     ap.add_argument("--per-class", type=int, default=8, help="synthetic scenes per hard class")
     ap.add_argument("--out", default=str(REPO / "eval" / "cv_planners.json"))
     ap.add_argument("--synth-dir", default=None, help="keep the generated synthetic sets here (reused)")
@@ -165,7 +195,10 @@ def main() -> int:
     args = ap.parse_args()
     from toolkit.io import atomic_write_json
 
-    planners = ["features", "sbconvnet"] if args.planner == "both" else [args.planner]
+    planners = {"both": ["features", "sbconvnet"], "all": ["segment", "features", "sbconvnet"]}.get(
+        args.planner, [args.planner])
+    if args.defaults_only and "segment" in planners:
+        planners.remove("segment")
     with tempfile.TemporaryDirectory(prefix="grasptk-cv-") as tmp:
         tmp = args.synth_dir or tmp
         report = _synthetic_sets(Path(tmp) / "report", REPORT_SEED, args.per_class)

@@ -148,12 +148,22 @@ class SegmentConfig:
     the synthetic hard classes of seed 0 (``scripts/cv_planners.py``, which tunes the planners'
     rules by object-wise CV); ``sure_height_m`` was lowered from 12 to 10 mm on the synthetic
     toothbrushes (8-11 mm tall, table-coloured: 34 / 45 grasp centres inside the mask at 12 mm,
-    43 / 45 at 8-10 mm; the Cornell sample is unchanged at all three). The older values (``min_height_m``, ``rgb_thresh``,
-    ``max_hole_px``, ...) were set on the Cornell sample alone and are kept as they were.
+    43 / 45 at 8-10 mm; the Cornell sample is unchanged at all three).
+
+    Object-wise CV (issue 14, ``scripts/cv_planners.py --planner segment``: per fold of the
+    Cornell sample, the value with the best mean of the training folds' and synthetic seed 0's
+    accuracy, default and hard classes, the score being the mean top-1 correctness of both 2D
+    planners; one value varied at a time, two rounds): ``min_height_m`` 5 mm (chosen on 4 of 5
+    folds over 6 / 8 mm), ``table_hole_min_px`` 600 (4 of 5 over 0 / 150 / 1500: the sample's
+    largest table-coloured lens region is about 590 px, the synthetic strap loops 1570 px and
+    more), and kept: ``table_hole_rim_max_m`` 2 cm (over 1 / 4 cm), ``low_height_m`` 2.5 mm
+    (over 2 / 4 mm), ``sure_height_m`` 10 mm (over 8 / 14 mm), ``rgb_thresh`` 22 (over 18 / 26).
+    ``max_hole_px``, ``background_thresh`` and the component-choice values were set on the
+    Cornell sample alone and are kept as they were.
     """
 
     sources: tuple[str, ...] = ("background", "depth", "cloud", "rgb")
-    min_height_m: float = 0.006
+    min_height_m: float = 0.005
     low_height_m: float = 0.0025
     noise_k: float = 3.0
     max_height_m: float = 0.5
@@ -180,7 +190,7 @@ class SegmentConfig:
     grabcut_fused: bool = True
     sure_height_m: float = 0.010
     max_hole_px: int = -1
-    table_hole_min_px: int = num(150, 0, None)
+    table_hole_min_px: int = num(600, 0, None)
     table_hole_rim_max_m: float = num(0.02, 0.0, None)
 
     def __post_init__(self) -> None:

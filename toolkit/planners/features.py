@@ -35,8 +35,15 @@ Algorithm (:func:`plan_features`), in the paper's order:
    the shortest wins. Used when there are no edges (and, with ``rotational_fallback``, when
    every edge branch failed).
 
-Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + ``margin_px``, jaw
-``jaw_px``) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
+Each candidate's contacts are then turned square to the sides they meet (by at most
+``square_max_deg``: a parallel jaw closing obliquely slides until it lies square), and a mask
+with holes (a strap loop the segmentation kept open) is grasped on one piece (no pair across
+a hole). The gripper is in metres (``gripper_max_opening_m``, ``jaw_m``, ``margin_m``) and in
+pixels at the object's distance d (the camera-to-table distance less the object's height from
+the depth) with the scene camera's f, as eq. 9 scales ``m``.
+
+Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + the margin, jaw
+height the jaw, both in pixels at d) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
 ``theta_obj = arctan((x2 - x1) / (y2 - y1))`` moved to the gripper frame at the image centre,
 y up, then scaled by ``d / f`` to centimetres). Candidates are ranked: the paper's choice first,
 then the next suitable ones of the same branch in search order.
@@ -129,8 +136,13 @@ class FeaturesConfig:
     synthetic seed 0 together): for the labeller, acting on the representativeness test
     (``rotational``) lost to recording it (chosen on 4 of 5 folds: sample 80.0 vs 76.7 %,
     synthetic 67.5 vs 76.5 %), so the labeller records it; ``tall_min_m`` 0.05 over 0.07 (5 of 5
-    folds). ``centroid_offset_ok`` keeps the value the planner had; ``jaw_px`` / ``margin_px``
-    come from neither paper (set on the Cornell sample when the planner was written).
+    folds). Issue 14 (same protocol, one value varied at a time, two rounds): ``margin_m`` 8 mm
+    (chosen on 4 of 5 folds over 12 / 16 mm in the first round, kept in the second over 12 /
+    16 mm), ``jaw_m`` 24 mm kept (over 20 / 28 mm; 20 px at 0.7 m and 580 px, the value the
+    planner had in pixels), ``square_max_deg`` 30 kept (over 0 / 15 / 45; 0, the paper's
+    contacts, lost 3 sample scenes), ``hole_min_px`` 150 kept (over off). Neither paper gives
+    the jaw or the margin: they are the gripper's, in metres, scaled like eq. 9.
+    ``centroid_offset_ok`` keeps the value the planner had.
     """
 
     source: str = "labeller"
@@ -163,7 +175,7 @@ class FeaturesConfig:
     square_max_deg: float = num(30.0, 0.0, 90.0)
     square_rotational: bool = False
     jaw_m: float = num(0.024, 0.001, 0.2)
-    margin_m: float = num(0.012, 0.0, 0.2)
+    margin_m: float = num(0.008, 0.0, 0.2)
     distance_from_depth: bool = True
     hole_min_px: float = num(150.0, 1.0, None)
 

@@ -107,7 +107,8 @@ class SBConvNetConfig:
 
     Tuning (object-wise 5-fold CV, ``scripts/cv_planners.py``: per fold the setting with the
     best mean of the sample's training folds and synthetic seed 0, default and hard classes):
-    ``width_weight`` 2.0 (chosen on 5 of 5 folds over 0.5 / 1 / 2), ``base`` ``local_width`` over
+    ``width_weight`` 1.0 (issue 14, once the reach follows the camera: chosen on 5 of 5 folds
+    over 2 / 4, kept in a second round; before, 2.0 on 5 of 5 over 0.5 / 1 / 2), ``base`` ``local_width`` over
     ``minor_axis``, ``min_width_frac`` 0.25 over 0.15 / 0.35, ``segmentation`` ``auto`` over
     ``grabcut`` for the geometric base. ``min_width_px``, ``parallel_tol``, ``tall_min_m`` and
     ``top_band_frac`` were not varied (set from the object sizes they separate);
@@ -121,7 +122,7 @@ class SBConvNetConfig:
     max_opening_px: float | None = None
     min_width_px: float = 6.0
     min_width_frac: float = 0.25
-    width_weight: float = 2.0
+    width_weight: float = 1.0
     parallel_tol: float = 0.25
     top_face: bool = True
     tall_min_m: float = 0.05

@@ -2,7 +2,7 @@
 # Precedence: dataclass defaults < this file (or --config) < --set key.sub=value.
 segment:                    # toolkit.segment.SegmentConfig
   sources: [background, depth, cloud, rgb]   # tried in this order; absent ones are skipped
-  min_height_m: 0.006       # above the fitted table surface by at least this -> object
+  min_height_m: 0.005       # above the fitted table surface by at least this -> object (object-wise CV, sample + synthetic)
   low_height_m: 0.0025      # weak depth evidence: object where the colour also differs weakly
   noise_k: 3.0              # height thresholds >= noise_k * robust sigma of the table fit
   max_height_m: 0.5
@@ -26,7 +26,7 @@ segment:                    # toolkit.segment.SegmentConfig
   open_px: 1
   close_px: 2
   max_hole_px: -1           # -1 fills every hole; N fills holes up to N px (keeps tape-roll openings)
-  table_hole_min_px: 150    # a filled region this large showing the table in colour and depth is a hole again (strap loops)
+  table_hole_min_px: 600    # a filled region this large showing the table in colour and depth is a hole again (strap loops; object-wise CV)
   table_hole_rim_max_m: 0.02  # ... within a low rim only (a strap); a glass's or cup's tall rim keeps its opening filled
   fuse_rgb: true            # depth mask + touching colour candidates (thin parts, pale objects)
   grabcut_fused: true       # snap the fused mask to colour edges with GrabCut

@@ -5,7 +5,7 @@ base: local_width           # geometric base: local_width (narrowest graspable p
 max_opening_px: null         # reach in px (null: max_opening_m at the object's distance, scene camera)
 min_width_px: 6.0           # local-width base: narrower chords are not graspable
 min_width_frac: 0.25        # ... nor chords under this share of the thickest part (straps, cords)
-width_weight: 2.0           # narrowness vs nearness to the centre (object-wise CV: chosen on 5 of 5 folds)
+width_weight: 1.0           # narrowness vs nearness to the centre (object-wise CV: chosen on 5 of 5 folds)
 parallel_tol: 0.25          # width change allowed over the jaw
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
