@@ -157,7 +157,7 @@ def test_rotated_box_closing_direction_follows_the_box():
     g = r.grasps[0]
     assert r.extras[0]["branch"] == "parallel_edges"
     assert math.degrees(angle_diff(g.angle_rad, math.radians(120))) < 1.0
-    assert g.width == pytest.approx(50 + 10, abs=1.0)
+    assert g.width == pytest.approx(50 + MARGIN_PX, abs=1.0)
 
 
 def test_shape_without_parallel_edges_is_grasped_after_the_threshold_loosens():
@@ -226,7 +226,7 @@ def test_stick_with_one_edge_uses_single_edge():
     g = r.grasps[0]
     assert math.degrees(angle_diff(g.angle_rad, stick_dir + math.pi / 2)) < 1e-6
     assert np.linalg.norm(np.array([g.x, g.y]) - (320, 240)) < 1.5  # centred on the stick
-    assert g.width == pytest.approx(10 + 10, abs=2.0)
+    assert g.width == pytest.approx(10 + MARGIN_PX, abs=2.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -240,7 +240,7 @@ def test_disc_is_grasped_through_its_centre():
     assert r.extras[0]["branch"] == "rotational_search"
     g = r.grasps[0]
     assert np.linalg.norm(np.array([g.x, g.y]) - (300.5, 200.5)) < 1.0  # pixel centres
-    assert g.width == pytest.approx(71 + 10, abs=3.0)  # diameter 71 px, +-1 px per end on the grid
+    assert g.width == pytest.approx(71 + MARGIN_PX, abs=3.0)  # diameter 71 px, +-1 px per end on the grid
 
 
 def _mug():

@@ -402,7 +402,8 @@ def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
     return c - half * n, c + half * n
 
 
-def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float):
+def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float,
+                       holed: bool | None = None):
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
 
     Returns:
@@ -411,7 +412,8 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     step = math.radians(config.rotation_step_deg)
     theta = np.arange(0.0, math.pi - 1e-9, step)
     u = np.column_stack([np.cos(theta), np.sin(theta)])
-    holed = common.hole_area_px(shape) >= config.hole_min_px
+    if holed is None:
+        holed = common.hole_area_px(shape) >= config.hole_min_px
     if holed:  # the jaws close on one piece of a holed object: runs through its middle
         centroid = common.piece_middle(shape, centroid)
     ext = common.line_extents(shape, centroid, u, run=holed)
@@ -447,8 +449,10 @@ def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px:
     ``square_rotational`` or on a holed object (a piece's chord, not Alg. 3's outer one)."""
     if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not (cfg.square_rotational or holed)):
         return pair
+    # chords over d_max are not kept, so the runs need reach only d_max / 2 each way (+ slack);
+    # (the outline fit then refines the 3-degree search)
     q0, q1, _ = common.square_to_sides(shape, pair[0], pair[1], math.radians(cfg.square_max_deg),
-                                       jaw_px, reach_px=2.0 * d_max)
+                                       jaw_px, step_rad=math.radians(3.0), reach_px=0.5 * d_max + 2.0)
     if float(np.linalg.norm(q1 - q0)) > d_max + 1e-9:
         return pair
     return q0, q1
@@ -522,6 +526,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     if shape is None:
         return PlanResult([], [], reason="no object area", info=info)
     info["area_px"] = shape.area_px
+    holed = common.hole_area_px(shape) >= cfg.hole_min_px
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
 
@@ -531,7 +536,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                         and not features_from_mask)
     rinfo: dict[str, Any] | None = None
     if rotational_first:
-        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
         ranked += [("rotational_search", p) for p in pairs]
         info["rotational"] = rinfo
     branch, pairs = None, []
@@ -548,11 +553,11 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     # rotational first: its best chord leads, the edge branches' grasps follow, then its others
     ranked[1:1] = [(branch, p) for p in pairs]
     if not ranked and (not edges or cfg.rotational_fallback):
-        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
         info["rotational"] = rinfo
         ranked += [("rotational_search", p) for p in pairs]
     if not ranked and rinfo is None:
-        rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)[1]
+        rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)[1]
     exceeds = not ranked
     if exceeds:
         chord = (rinfo or {}).pop("shortest_chord", None)
@@ -564,14 +569,13 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     elif rinfo is not None:
         rinfo.pop("shortest_chord", None)
 
-    holed = common.hole_area_px(shape) >= cfg.hole_min_px
     if ranked and holed:
         # a holed object (a strap loop): the jaws close on one piece, not across the hole
         one_piece = [(br, p) for br, p in ranked if not common.crosses_hole(shape, p[0], p[1])]
         info["pairs_across_hole"] = len(ranked) - len(one_piece)
         ranked = one_piece
         if not ranked:
-            pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+            pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
             info["rotational"] = rinfo
             ranked = [("rotational_search", p) for p in pairs]
             if not ranked:
@@ -580,7 +584,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                     return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
                 ranked, exceeds = [("rotational_search", chord)], True
                 info["exceeds_reach"] = True
-    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed)) for br, pair in ranked]
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed))
+              for br, pair in ranked[: cfg.max_grasps]]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):
         score = 1.0 / (1.0 + rank) * (cfg.exceeds_reach_score if exceeds else 1.0)
