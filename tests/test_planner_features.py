@@ -443,9 +443,12 @@ def test_square_to_sides_turns_an_oblique_pair_across_the_bar():
     assert abs(turn) > math.radians(15.0)
     assert angle_diff(math.atan2(d[1], d[0]), math.pi / 2) <= math.radians(3.0)  # across the bar
     assert np.linalg.norm(d) == pytest.approx(30.0, abs=1.0)
-    # a turn limit below the error leaves the pair; a square pair stays as it was
-    _, _, small = common.square_to_sides(shape, p0, p1, math.radians(9.0))
+    # a turn limit below the error: at most 9 degrees of turn, so still over 10 degrees off
+    s0, s1, small = common.square_to_sides(shape, p0, p1, math.radians(9.0))
+    e = s1 - s0
     assert abs(small) <= math.radians(9.0) + 1e-9
+    assert angle_diff(math.atan2(e[1], e[0]), math.pi / 2) >= math.radians(10.0)
+    # a square pair stays as it was
     s0, s1 = np.array([320.0, 225.0]), np.array([320.0, 255.0])
     r0, r1, none = common.square_to_sides(shape, s0, s1, math.radians(30.0))
     assert none == 0.0 and np.array_equal(r0, s0) and np.array_equal(r1, s1)
