@@ -35,8 +35,15 @@ Algorithm (:func:`plan_features`), in the paper's order:
    the shortest wins. Used when there are no edges (and, with ``rotational_fallback``, when
    every edge branch failed).
 
-Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + ``margin_px``, jaw
-``jaw_px``) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
+Each candidate's contacts are then turned square to the sides they meet (by at most
+``square_max_deg``: a parallel jaw closing obliquely slides until it lies square), and a mask
+with holes (a strap loop the segmentation kept open) is grasped on one piece (no pair across
+a hole). The gripper is in metres (``gripper_max_opening_m``, ``jaw_m``, ``margin_m``) and in
+pixels at the object's distance d (the camera-to-table distance less the object's height from
+the depth) with the scene camera's f, as eq. 9 scales ``m``.
+
+Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + the margin, jaw
+height the jaw, both in pixels at d) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
 ``theta_obj = arctan((x2 - x1) / (y2 - y1))`` moved to the gripper frame at the image centre,
 y up, then scaled by ``d / f`` to centimetres). Candidates are ranked: the paper's choice first,
 then the next suitable ones of the same branch in search order.
@@ -57,7 +64,7 @@ from toolkit.geometry import Grasp2D, OrientedBox, angle_diff
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
-__all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape", "d_max_px",
+__all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape", "d_max_px", "gripper_px",
            "pose_cm"]
 
 BRANCHES = ("parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
@@ -85,8 +92,24 @@ class FeaturesConfig:
         rotation_step_deg: angular step of the rotational search.
         rotational_fallback: run the rotational search when every edge branch failed.
         concave_ratio: shapely ``concave_hull`` ratio (0 = most concave, 1 = convex hull).
-        margin_px: added to the contact distance to give the opening.
-        jaw_px: jaw size (grasp rectangle height) in pixels.
+        jaw_m / margin_m: the gripper's jaw (finger) width, the grasp rectangle's height, and
+            the clearance added to the contact distance to give the opening, in metres; in
+            pixels at the object's distance like ``d_max`` (:func:`gripper_px`).
+        margin_px / jaw_px: the same in pixels, overriding the metres when set (null).
+        distance_from_depth: d of eqs. 9 and 15 is the camera's distance to the object's top
+            (``camera_distance_m`` less the object's height from the depth,
+            :func:`toolkit.planners.common.object_distance_m`); without depth, or when False,
+            ``camera_distance_m``.
+        square_max_deg: an edge branch's contacts are turned, by up to this angle, to the
+            shortest chord through their midpoint (:func:`toolkit.planners.common.square_to_sides`):
+            a parallel jaw closing obliquely on two sides slides until it lies square to them,
+            so the grasp closes along the part's local width. 0 keeps the paper's contacts.
+        square_rotational: apply the same to the rotational search's chords.
+        hole_min_px: a mask with holes of at least this many pixels in all (the table seen
+            through a strap loop, kept by the segmentation: ``segment.table_hole_min_px``) is
+            grasped on one piece: edge pairs whose contact line crosses a hole are dropped, and
+            the rotational search turns about the middle of the piece nearest the centroid
+            (:func:`toolkit.planners.common.piece_middle`) with chords along that piece.
         max_grasps: ranked candidates kept per scene.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
@@ -113,8 +136,13 @@ class FeaturesConfig:
     synthetic seed 0 together): for the labeller, acting on the representativeness test
     (``rotational``) lost to recording it (chosen on 4 of 5 folds: sample 80.0 vs 76.7 %,
     synthetic 67.5 vs 76.5 %), so the labeller records it; ``tall_min_m`` 0.05 over 0.07 (5 of 5
-    folds). ``centroid_offset_ok`` keeps the value the planner had; ``jaw_px`` / ``margin_px``
-    come from neither paper (set on the Cornell sample when the planner was written).
+    folds). Issue 14 (same protocol, one value varied at a time, two rounds): ``margin_m`` 8 mm
+    (chosen on 4 of 5 folds over 12 / 16 mm in the first round, kept in the second over 12 /
+    16 mm), ``jaw_m`` 24 mm kept (over 20 / 28 mm; 20 px at 0.7 m and 580 px, the value the
+    planner had in pixels), ``square_max_deg`` 30 kept (over 0 / 15 / 45; 0, the paper's
+    contacts, lost 3 sample scenes), ``hole_min_px`` 150 kept (over off). Neither paper gives
+    the jaw or the margin: they are the gripper's, in metres, scaled like eq. 9.
+    ``centroid_offset_ok`` keeps the value the planner had.
     """
 
     source: str = "labeller"
@@ -133,8 +161,8 @@ class FeaturesConfig:
     rotation_step_deg: float = num(5.0, 0.1, 180.0)
     rotational_fallback: bool = True
     concave_ratio: float = num(0.3, 0.0, 1.0)
-    margin_px: float = num(10.0, 0.0, 1e5)
-    jaw_px: float = num(20.0, 1.0, 1e5)
+    margin_px: float | None = num(None, 0.0, 1e5)
+    jaw_px: float | None = num(None, 1.0, 1e5)
     max_grasps: int = num(5, 1, 1000)
     min_mask_area_px: float = num(50.0, 0.0, 1e10)
     area_ratio_ok: tuple[float, float] = num((0.4, 1.2), 0.0, 100.0, pair=True)
@@ -144,6 +172,12 @@ class FeaturesConfig:
     top_face: bool = True
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
+    square_max_deg: float = num(30.0, 0.0, 90.0)
+    square_rotational: bool = False
+    jaw_m: float = num(0.024, 0.001, 0.2)
+    margin_m: float = num(0.008, 0.0, 0.2)
+    distance_from_depth: bool = True
+    hole_min_px: float = num(150.0, 1.0, None)
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):
@@ -172,11 +206,22 @@ def focal_length_px(config: FeaturesConfig, image_wh: tuple[int, int]) -> float:
     return config.focal_px if config.focal_px is not None else assumed_camera(image_wh).fx
 
 
-def d_max_px(config: FeaturesConfig, focal_px: float | None = None) -> float:
+def d_max_px(config: FeaturesConfig, focal_px: float | None = None, distance_m: float | None = None) -> float:
     """Eq. 9: the gripper's maximum opening in pixels, ``m * f / d`` (``f`` from
-    :func:`focal_length_px` at 640 x 480 unless given)."""
+    :func:`focal_length_px` at 640 x 480 unless given, ``d`` the camera's distance to the object,
+    ``config.camera_distance_m`` unless given)."""
     f = focal_px if focal_px is not None else focal_length_px(config, (640, 480))
-    return config.gripper_max_opening_m * f / config.camera_distance_m
+    d = config.camera_distance_m if distance_m is None else distance_m
+    return common.metres_to_px(config.gripper_max_opening_m, f, d)
+
+
+def gripper_px(config: FeaturesConfig, focal_px: float, distance_m: float) -> dict[str, float]:
+    """The gripper in pixels at the object's distance: ``d_max_px`` (eq. 9), ``jaw_px`` and
+    ``margin_px`` (``jaw_m`` / ``margin_m`` scaled the same way, unless set in pixels)."""
+    jaw = config.jaw_px if config.jaw_px is not None else common.metres_to_px(config.jaw_m, focal_px, distance_m)
+    margin = (config.margin_px if config.margin_px is not None
+              else common.metres_to_px(config.margin_m, focal_px, distance_m))
+    return {"d_max_px": d_max_px(config, focal_px, distance_m), "jaw_px": float(jaw), "margin_px": float(margin)}
 
 
 def pose_cm(p1, p2, image_wh: tuple[int, int], focal_px: float, distance_m: float) -> dict:
@@ -357,7 +402,8 @@ def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
     return c - half * n, c + half * n
 
 
-def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float):
+def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float,
+                       holed: bool | None = None):
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
 
     Returns:
@@ -366,12 +412,16 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     step = math.radians(config.rotation_step_deg)
     theta = np.arange(0.0, math.pi - 1e-9, step)
     u = np.column_stack([np.cos(theta), np.sin(theta)])
-    ext = common.line_extents(shape, centroid, u)
+    if holed is None:
+        holed = common.hole_area_px(shape) >= config.hole_min_px
+    if holed:  # the jaws close on one piece of a holed object: runs through its middle
+        centroid = common.piece_middle(shape, centroid)
+    ext = common.line_extents(shape, centroid, u, run=holed)
     valid = np.all(np.isfinite(ext), axis=1)
     a = centroid[None] + ext[:, :1] * u
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
-    info: dict[str, Any] = {"n_lines": int(len(theta))}
+    info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
     if corners:
         boxes = np.stack([c.corners() for c in corners])
         crosses = common.segments_hit_boxes(a, b, boxes).any(axis=1)
@@ -392,6 +442,22 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     return [(a[k], b[k]) for k in idx], info
 
 
+def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px: float,
+            holed: bool = False) -> tuple:
+    """The pair turned square to the sides it meets (:func:`common.square_to_sides`), kept as it
+    was when the turned chord exceeds ``d_max``. The rotational search's chords are turned with
+    ``square_rotational`` or on a holed object (a piece's chord, not Alg. 3's outer one)."""
+    if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not (cfg.square_rotational or holed)):
+        return pair
+    # chords over d_max are not kept, so the runs need reach only d_max / 2 each way (+ slack);
+    # (the outline fit then refines the 3-degree search)
+    q0, q1, _ = common.square_to_sides(shape, pair[0], pair[1], math.radians(cfg.square_max_deg),
+                                       jaw_px, step_rad=math.radians(3.0), reach_px=0.5 * d_max + 2.0)
+    if float(np.linalg.norm(q1 - q0)) > d_max + 1e-9:
+        return pair
+    return q0, q1
+
+
 # --------------------------------------------------------------------------------------------
 # the core
 
@@ -399,7 +465,7 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
 def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                   config: FeaturesConfig | None = None,
                   image_wh: tuple[int, int] | None = None, focal_px: float | None = None,
-                  features_from_mask: bool = False) -> PlanResult:
+                  features_from_mask: bool = False, distance_m: float | None = None) -> PlanResult:
     """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
 
     Args:
@@ -411,6 +477,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         features_from_mask: the features were extracted from ``mask`` itself (the ``labeller``
             source), so the representativeness test cannot find poor detections: it is recorded
             and not acted on (a low area ratio only says the outline has few straight edges).
+        distance_m: d of eqs. 9 and 15, the camera's distance to the object in metres (default
+            ``config.camera_distance_m``).
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -421,8 +489,10 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         image_wh = (int(mask.shape[1]), int(mask.shape[0])) if mask is not None else (640, 480)
     edges, corners = _split_features(features, cfg)
     focal = focal_px if focal_px is not None else focal_length_px(cfg, image_wh)
-    dmax = d_max_px(cfg, focal)
-    info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "d_max_px": dmax}
+    dist = cfg.camera_distance_m if distance_m is None else float(distance_m)
+    gpx = gripper_px(cfg, focal, dist)
+    dmax = gpx["d_max_px"]
+    info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "distance_m": dist, **gpx}
 
     # Alg. 1: abstract shape vs segmented shape
     shape = common.mask_shape(mask, cfg.min_mask_area_px) if mask is not None else None
@@ -456,6 +526,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     if shape is None:
         return PlanResult([], [], reason="no object area", info=info)
     info["area_px"] = shape.area_px
+    holed = common.hole_area_px(shape) >= cfg.hole_min_px
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
 
@@ -465,7 +536,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                         and not features_from_mask)
     rinfo: dict[str, Any] | None = None
     if rotational_first:
-        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
         ranked += [("rotational_search", p) for p in pairs]
         info["rotational"] = rinfo
     branch, pairs = None, []
@@ -482,11 +553,11 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     # rotational first: its best chord leads, the edge branches' grasps follow, then its others
     ranked[1:1] = [(branch, p) for p in pairs]
     if not ranked and (not edges or cfg.rotational_fallback):
-        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)
+        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
         info["rotational"] = rinfo
         ranked += [("rotational_search", p) for p in pairs]
     if not ranked and rinfo is None:
-        rinfo = _rotational_search(shape, centroid, corners, cfg, dmax)[1]
+        rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)[1]
     exceeds = not ranked
     if exceeds:
         chord = (rinfo or {}).pop("shortest_chord", None)
@@ -498,14 +569,31 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     elif rinfo is not None:
         rinfo.pop("shortest_chord", None)
 
+    if ranked and holed:
+        # a holed object (a strap loop): the jaws close on one piece, not across the hole
+        one_piece = [(br, p) for br, p in ranked if not common.crosses_hole(shape, p[0], p[1])]
+        info["pairs_across_hole"] = len(ranked) - len(one_piece)
+        ranked = one_piece
+        if not ranked:
+            pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
+            info["rotational"] = rinfo
+            ranked = [("rotational_search", p) for p in pairs]
+            if not ranked:
+                chord = rinfo.pop("shortest_chord", None)
+                if chord is None:
+                    return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
+                ranked, exceeds = [("rotational_search", chord)], True
+                info["exceeds_reach"] = True
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed))
+              for br, pair in ranked[: cfg.max_grasps]]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):
         score = 1.0 / (1.0 + rank) * (cfg.exceeds_reach_score if exceeds else 1.0)
-        g = Grasp2D.from_contacts(p1, p2, height=cfg.jaw_px, margin_px=cfg.margin_px, score=score)
+        g = Grasp2D.from_contacts(p1, p2, height=gpx["jaw_px"], margin_px=gpx["margin_px"], score=score)
         grasps.append(g)
         extras.append({"contacts": [[float(p1[0]), float(p1[1])], [float(p2[0]), float(p2[1])]],
                        "branch": br, "exceeds_reach": exceeds,
-                       "pose_cm": pose_cm(p1, p2, image_wh, focal, cfg.camera_distance_m)})
+                       "pose_cm": pose_cm(p1, p2, image_wh, focal, dist)})
     info["branch"] = ranked[0][0]
     return PlanResult(grasps, extras, info=info)
 
@@ -545,11 +633,15 @@ class FeaturesPlanner:
         t0 = time.perf_counter()
         rgb = scene.rgb()
         mask, seg_source, seg_info = common.planner_object_mask(scene)
-        top_info = None
-        if cfg.top_face and mask is not None and mask.any():
+        top_info, height_m = None, None
+        if (cfg.top_face or cfg.distance_from_depth) and mask is not None and mask.any():
             depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
             depth = depth_fn() if callable(depth_fn) else None
-            mask, top_info = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
+            if cfg.top_face:
+                mask, top_info = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
+                height_m = top_info.get("height_m")
+            else:
+                height_m = common.object_height_m(depth, mask)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
@@ -559,8 +651,10 @@ class FeaturesPlanner:
 
         camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
         focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
+        distance = (common.object_distance_m(cfg.camera_distance_m, height_m) if cfg.distance_from_depth
+                    else cfg.camera_distance_m)
         result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]), focal_px=focal,
-                               features_from_mask=cfg.source == "labeller")
+                               features_from_mask=cfg.source == "labeller", distance_m=distance)
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source,
                     focal_px=focal, focal_source="config" if cfg.focal_px is not None else cam_source)
