@@ -116,6 +116,16 @@ def test_a_crashing_scene_becomes_an_empty_record(tiny_root, tmp_path, monkeypat
     assert len(recs) == 2 and all(r["grasps"] == [] and "broken image" in r["reason"] for r in recs)
 
 
+@pytest.mark.parametrize("planner", ["features", "sbconvnet"])
+def test_a_scene_without_its_colour_image_gets_that_reason(planner, tiny_root, tmp_path):
+    (tiny_root / "01" / "pcd0100r.png").unlink()
+    out = tmp_path / "p.jsonl"
+    assert main(["plan", "--planner", planner, "--cornell", str(tiny_root), "--out", str(out)]) == 0
+    rec = _records(out)[0]
+    assert rec["image"] == "pcd0100" and rec["grasps"] == []
+    assert "pcd0100: no colour image (r.png)" in rec["reason"]
+
+
 def test_overlay_draws_on_a_copy():
     rgb = np.zeros((100, 100, 3), np.uint8)
     rec = {"image": "x", "grasps": [{"x": 50, "y": 50, "angle_rad": 0.0, "width": 30, "height": 10,

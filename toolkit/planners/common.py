@@ -811,6 +811,19 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
 # bridges to segmentation and models (lazy, cached)
 
 
+def scene_rgb(scene) -> np.ndarray:
+    """The scene's ``(H, W, 3)`` uint8 RGB image, which the 2D planners need.
+
+    Raises:
+        UserError: the scene has no colour image (its ``r.png`` is missing); the batch records
+            this as the scene's reason.
+    """
+    rgb = scene.rgb()
+    if rgb is None:
+        raise UserError(f"{scene.id}: no colour image (r.png) for this scene")
+    return rgb
+
+
 def planner_object_mask(scene, config=None) -> tuple[np.ndarray | None, str, dict[str, Any]]:
     """Object mask of a Cornell scene via :func:`toolkit.segment.segment_image_mask`.
 

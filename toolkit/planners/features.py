@@ -631,7 +631,7 @@ class FeaturesPlanner:
         cfg = config or FeaturesConfig()
         timing: dict[str, float] = {}
         t0 = time.perf_counter()
-        rgb = scene.rgb()
+        rgb = common.scene_rgb(scene)
         mask, seg_source, seg_info = common.planner_object_mask(scene)
         top_info, height_m = None, None
         if (cfg.top_face or cfg.distance_from_depth) and mask is not None and mask.any():

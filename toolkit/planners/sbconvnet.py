@@ -502,7 +502,7 @@ class SBConvNetPlanner:
         cfg = config or SBConvNetConfig()
         timing: dict[str, float] = {"segmentation": 0.0}
         info: dict[str, Any] = {"source": cfg.source}
-        rgb = scene.rgb()
+        rgb = common.scene_rgb(scene)
         image_wh = (rgb.shape[1], rgb.shape[0])
         depth_fn = getattr(scene, "depth_or_derived", None) or scene.depth
         depth = depth_fn()
