@@ -19,7 +19,6 @@ from toolkit.planners.sbconvnet import (
     geometric_base,
     grabcut_mask,
     hand_fingers,
-    object_distance_m,
     plan_sbconvnet,
     reach_px,
 )
@@ -54,7 +53,7 @@ def test_zc_is_the_table_distance_less_the_object_height_not_a_range_value():
     depth = 1.3 + 0.0002 * (yy - 240) - np.where(mask, 0.04, 0.0)
     r = plan_sbconvnet(None, mask, Grasp2D(320, 230, 0.0, 50, 20), depth, SBConvNetConfig())
     assert r.info["camera_distance_m"] == pytest.approx(0.66, abs=0.003)
-    assert object_distance_m(0.70, None) == pytest.approx(0.70)
+    assert common.object_distance_m(0.70, None) == pytest.approx(0.70)
 
 
 def test_hand_layouts():

@@ -56,7 +56,7 @@ from toolkit.geometry import Grasp2D
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
-__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers", "object_distance_m",
+__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
            "grabcut_mask", "geometric_base", "fingertip_offset_px"]
 
 HANDS = ("parallel", "three_finger")
@@ -279,7 +279,6 @@ def _tune_centre(shape: common.MaskShape, centre, u, v, room_px: float, max_shif
 # the core
 
 
-object_distance_m = common.object_distance_m  # Z_c of eq. 1 (the camera's distance to the object's top)
 
 
 def _grasp_type(width_px: float, height_m: float | None, across_px: float,
@@ -303,7 +302,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
         base: the base rectangle (its angle is the closing direction).
         depth: ``(H, W)`` float metres, for the object height (grasp type), or None.
         config: options (defaults if None).
-        camera_distance_m: Z_c for eq. 1 (default: :func:`object_distance_m` of
+        camera_distance_m: Z_c for eq. 1 (default: :func:`toolkit.planners.common.object_distance_m` of
             ``config.camera_distance_m`` and the object's height from ``depth``).
 
     Returns:
@@ -319,7 +318,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
     v = np.array([-u[1], u[0]])
     height_m = common.object_height_m(depth, shape.mask) if depth is not None else None
     if camera_distance_m is None:
-        camera_distance_m = object_distance_m(cfg.camera_distance_m, height_m)
+        camera_distance_m = common.object_distance_m(cfg.camera_distance_m, height_m)
     k = fingertip_offset_px(cfg, camera_distance_m)
     room = k if cfg.finger_room_px is None else cfg.finger_room_px
     run = cfg.extent == "run"
@@ -535,7 +534,7 @@ class SBConvNetPlanner:
             from toolkit.data import scene_camera
 
             focal = scene_camera(scene, image_wh)[0].fx
-            reach = reach_px(cfg, focal, object_distance_m(cfg.camera_distance_m, height_m))
+            reach = reach_px(cfg, focal, common.object_distance_m(cfg.camera_distance_m, height_m))
             info.update(reach_px=reach, focal_px=focal)
             g = geometric_base(scene_mask, cfg, reach)
             bases = [] if g is None else [g]
