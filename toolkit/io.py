@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import os
 import tempfile
@@ -32,6 +33,13 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 def atomic_write_json(path: str | os.PathLike, obj, indent: int | None = 2) -> Path:
     """JSON with sorted keys off (insertion order kept), ``allow_nan=False`` (NaN is a bug)."""
     return atomic_write_text(path, json.dumps(obj, indent=indent, allow_nan=False) + "\n")
+
+
+def json_digest(obj) -> str:
+    """Short digest (16 hex digits of SHA-256) of ``obj`` as sorted-key JSON: what a resumed run
+    compares to decide that earlier outputs were made the same way."""
+    text = json.dumps(obj, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def atomic_write_image(path: str | os.PathLike, image) -> Path:

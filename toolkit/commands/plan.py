@@ -32,9 +32,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
-import os
 import statistics
 import sys
 from collections import Counter
@@ -47,7 +45,13 @@ from toolkit.config import add_config_args, to_dict
 from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
 from toolkit.executor import add_executor_args, executor_from_args
-from toolkit.io import atomic_write_image, atomic_write_json, remove_stray_temporaries_of
+from toolkit.io import (
+    atomic_write_image,
+    atomic_write_json,
+    atomic_write_text,
+    json_digest,
+    remove_stray_temporaries_of,
+)
 from toolkit.predictions import jsonable, write_predictions
 
 HELP = "run a grasp planner on Cornell scenes (predictions.jsonl) or on a point cloud (--cloud)"
@@ -145,10 +149,8 @@ def plan_key(planner: str, config, root: str, top_k: int | None, timing: bool = 
     """Digest of what determines a scene's record (a resumed run must match it)."""
     from toolkit import __version__
 
-    text = json.dumps({"planner": planner, "config": to_dict(config), "root": str(Path(root).resolve()),
-                       "top_k": top_k, "timing": timing, "toolkit_version": __version__},
-                      sort_keys=True, default=str)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+    return json_digest({"planner": planner, "config": to_dict(config), "root": str(Path(root).resolve()),
+                        "top_k": top_k, "timing": timing, "toolkit_version": __version__})
 
 
 def journal_path(out: Path) -> Path:
@@ -185,11 +187,7 @@ class _Journal:
 
     def __init__(self, out: Path, key: str, keep: list[dict]) -> None:
         self.path = journal_path(out)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")
-        tmp.write_text("".join(json.dumps(r, allow_nan=False) + "\n" for r in [{"plan_key": key}, *keep]),
-                       encoding="utf-8")
-        os.replace(tmp, self.path)
+        atomic_write_text(self.path, "".join(json.dumps(r, allow_nan=False) + "\n" for r in [{"plan_key": key}, *keep]))
         self.fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
 
     def add(self, record: dict) -> None:

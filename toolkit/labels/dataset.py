@@ -32,7 +32,6 @@ Ultralytics needs one).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
@@ -50,6 +49,7 @@ from toolkit.io import (
     atomic_write_bytes,
     atomic_write_json,
     atomic_write_text,
+    json_digest,
     remove_stray_temporaries,
 )
 from toolkit.labels.edges import FEATURE_CLASS_NAMES, EdgeConfig, extract_features
@@ -102,8 +102,7 @@ class ConvertConfig:
 
 def config_hash(kind: str, cfg: ConvertConfig, extra: dict | None = None) -> str:
     """Short digest of what determines a scene's labels (resume invalidates on change)."""
-    blob = json.dumps({"kind": kind, "config": to_dict(cfg), "extra": extra or {}}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+    return json_digest({"kind": kind, "config": to_dict(cfg), "extra": extra or {}})
 
 
 def class_names(kind: str, class_map: HouseholdMap | None = None) -> list[str]:

@@ -505,6 +505,26 @@ def _ms(t0: float) -> float:
     return round((time.perf_counter() - t0) * 1000.0, 3)
 
 
+def cornell_scene_segment() -> pc.CloudSegmentConfig:
+    """The cloud segmentation both point-cloud planners use on Cornell-layout scenes
+    (``scene_segment``) when ``scene_objects`` is ``"cloud"`` or the image mask fails (by
+    default the image mask picks the object: :func:`mask_object`).
+
+    A table is required; its derived depth bends the table a little (the ranges are measured from
+    the robot frame, not the camera; :mod:`toolkit.cornell.camera` removes most of it), hence the
+    quadric table; walls behind the table are larger than an object and dropped; a Cornell scene
+    shows one object, so touching objects are not split. ``min_height_m`` is the image
+    segmentation's object height (``toolkit.segment.SegmentConfig.min_height_m``, 5 mm, chosen by
+    object-wise CV over the Cornell sample and synthetic seed 0), so that this fallback keeps
+    the flat objects the mask path keeps.
+    """
+    from toolkit.segment import SegmentConfig
+
+    return pc.CloudSegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
+                                 min_height_m=SegmentConfig().min_height_m, ground_cell_m=0.02,
+                                 max_cluster_points=60000, split_tolerance_factor=0.0)
+
+
 class CloudPlannerBase:
     """Shared driver of the point-cloud planners; subclasses implement :meth:`plan_object`.
 

@@ -56,6 +56,7 @@ from toolkit.planners.common3d import (
     GripperLimits,
     ObjectGrasp,
     ObjectPlan,
+    cornell_scene_segment,
     grasp_from_contacts,
     unit,
 )
@@ -66,20 +67,6 @@ __all__ = ["CuttingPlanePlanner", "CuttingPlaneConfig", "rank_terms", "candidate
 def _barrett() -> GripperLimits:
     # the paper's hand (Sec. 2.1): Barrett BH, fingers F1 and F3 as a gripper
     return GripperLimits(min_width_m=0.025, max_width_m=0.335, clearance_m=0.0, jaw_size_m=0.025)
-
-
-def _default_scene_segment() -> pc.CloudSegmentConfig:
-    # Cornell scenes: a table is required; its derived depth bends the table a little (the
-    # ranges are measured from the robot frame, not the camera; toolkit.cornell.camera removes
-    # most of it), hence the quadric table; walls behind the table are larger than an object and
-    # dropped. Used when scene_objects is "cloud" or the image mask fails (by default the
-    # image mask picks the object: common3d.mask_object). min_height_m 5 mm (not 8): Cornell has
-    # many flat objects; chosen by object-wise nested CV on the 30-scene sample alone, before
-    # the mask (scripts/tune_cornell_drawing.py; 8 vs 5 mm), not re-chosen since. A Cornell
-    # scene shows one object: no splitting of touching objects
-    return pc.CloudSegmentConfig(table="require", table_model="quadric", plane_threshold_m=0.012,
-                            min_height_m=0.005, ground_cell_m=0.02, max_cluster_points=60000,
-                            split_tolerance_factor=0.0)
 
 
 @dataclass(frozen=True)
@@ -110,7 +97,7 @@ class CuttingPlaneConfig:
     """
 
     cloud_segment: pc.CloudSegmentConfig = field(default_factory=pc.CloudSegmentConfig)
-    scene_segment: pc.CloudSegmentConfig = field(default_factory=_default_scene_segment)
+    scene_segment: pc.CloudSegmentConfig = field(default_factory=cornell_scene_segment)
     scene_source: str = "cloud"
     scene_camera: str = "auto"
     # how grasps are drawn as Cornell rectangles (scales 1.0-2.5 x both jaws): chosen by

@@ -8,7 +8,6 @@ whichever worker renders it and in whatever order: ``workers > 1`` gives the sam
 from __future__ import annotations
 
 import colorsys
-import hashlib
 import io
 import json
 import math
@@ -20,7 +19,13 @@ import cv2
 import numpy as np
 
 from toolkit.cornell.pcd_text import format_pcd_ascii_bytes
-from toolkit.io import atomic_write_bytes, atomic_write_image, atomic_write_json, atomic_write_text
+from toolkit.io import (
+    atomic_write_bytes,
+    atomic_write_image,
+    atomic_write_json,
+    atomic_write_text,
+    json_digest,
+)
 from toolkit.synth import meshes as M
 from toolkit.synth import render as R
 from toolkit.synth.config import COLOUR_KEYS, SynthConfig
@@ -519,9 +524,7 @@ def plan_key(seed: int, n_scenes: int, cfg: SynthConfig) -> str:
     """Digest of what determines every byte of a set (a resumed run must match it)."""
     from toolkit.config import to_dict
 
-    text = json.dumps({"seed": seed, "n_scenes": n_scenes, "config": to_dict(cfg), "format_version": FORMAT_VERSION},
-                      sort_keys=True)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+    return json_digest({"seed": seed, "n_scenes": n_scenes, "config": to_dict(cfg), "format_version": FORMAT_VERSION})
 
 
 def _background_path(out: Path, seed: int, j: int, cfg: SynthConfig, session: R.Session | None = None) -> Path:
