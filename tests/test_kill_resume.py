@@ -107,9 +107,10 @@ def test_synth_killed_three_times_resumes_byte_identical(reference_set, tmp_path
     out = tmp_path / "killed"
     args = ["synth", "--out", str(out), "--scenes", str(N_SCENES), "--seed", str(SEED), "--workers", "2"]
     records = _count(out / ".synth-records", "*.json")
-    killed = [_kill_when(args, records, at) for at in (1, N_SCENES // 2, N_SCENES - 1)]
-    assert killed[0], "the first kill came too late to test anything"
+    assert _kill_when(args, records, 1), "the first kill came too late to test anything"
     assert 0 < records() < N_SCENES and not (out / "synth.json").exists()
+    for at in (N_SCENES // 2, N_SCENES - 1):  # later kills may come after the last scene: a race
+        _kill_when(args, records, at)
     done = _finish(args)
     assert "resuming" in done.stderr
     _no_temporaries(out)
@@ -125,8 +126,9 @@ def test_convert_killed_three_times_resumes_byte_identical(reference_set, tmp_pa
     _finish(common + ["--out", str(out)])
     out.rename(tmp_path / "reference")
     records = _count(out / ".records", "*.json")
-    killed = [_kill_when(common + ["--out", str(out)], records, at) for at in (1, N_SCENES // 2, N_SCENES - 1)]
-    assert killed[0]
+    assert _kill_when(common + ["--out", str(out)], records, 1)
+    for at in (N_SCENES // 2, N_SCENES - 1):
+        _kill_when(common + ["--out", str(out)], records, at)
     _finish(common + ["--out", str(out)])
     _no_temporaries(out)
     assert _tree(out, skip=("manifest.json",)) == _tree(tmp_path / "reference", skip=("manifest.json",))
@@ -147,11 +149,11 @@ def test_plan_killed_three_times_resumes_byte_identical(reference_set, tmp_path)
         except OSError:
             return 0
 
-    killed = [_kill_when(common + ["--out", str(out)], lines, at) for at in (1, N_SCENES // 2, N_SCENES - 1)]
-    assert killed[0]
+    assert _kill_when(common + ["--out", str(out)], lines, 1)
     assert not out.exists()  # nothing half-written: the predictions appear when every scene is done
+    last_killed = [_kill_when(common + ["--out", str(out)], lines, at) for at in (N_SCENES // 2, N_SCENES - 1)][-1]
     done = _finish(common + ["--out", str(out)])
-    assert "resuming" in done.stderr
+    assert "resuming" in done.stderr or not last_killed  # a kill that lands after the last scene leaves nothing to resume
     assert out.read_bytes() == (tmp_path / "ref" / "p.jsonl").read_bytes()
     assert out.with_name("p.config.json").read_bytes() == (tmp_path / "ref" / "p.config.json").read_bytes()
     assert not journal.exists()
