@@ -39,6 +39,8 @@ def test_bundle_files_and_metadata(run_dir):
     assert meta["nms"]["iou_kind"] == "probiou" and meta["nms"]["iou_threshold"] == 0.7
     assert meta["training_config"]["imgsz"] == TINY_IMGSZ
     assert meta["metrics"]["names"] == ["a", "b"]
+    run_metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert "conf_f1" in meta["metrics"] and meta["metrics"]["conf_f1"] == run_metrics["conf_f1"]
     assert meta["versions"]["ultralytics"] == "8.4.190" and meta["versions"]["toolkit"]
     assert "angle_rad" in meta["angle_convention"]
     assert not (run_dir / "weights" / "best.onnx").exists()  # the export lives in export/ only
@@ -50,6 +52,11 @@ def test_pt_and_onnx_give_the_same_detections(run_dir):
     pt = load(run_dir / "weights" / "best.pt")
     ox = load(run_dir / "export")
     assert (pt.task, pt.names, pt.imgsz) == (ox.task, ox.names, ox.imgsz)
+    # both read the run's validated threshold (the run's metrics.json, the bundle's copy of it)
+    from toolkit.models import checked_conf
+
+    expected = checked_conf(json.loads((run_dir / "metrics.json").read_text())["conf_f1"])
+    assert pt.validated_conf == ox.validated_conf == expected
     total = 0
     for img in _images():
         a, b = pt.predict(img, conf=0.001), ox.predict(img, conf=0.001)

@@ -330,6 +330,8 @@ def test_model_source_uses_the_loaded_predictor(monkeypatch):
     calls = []
 
     class FakePredictor:
+        validated_conf = 0.07  # where its validation F1 peaked
+
         def predict(self, image_rgb, conf=0.25):
             calls.append(conf)
             return polygon_features(pts)
@@ -340,6 +342,8 @@ def test_model_source_uses_the_loaded_predictor(monkeypatch):
     rgb = np.full((H, W, 3), 255, np.uint8)
     feats = detect_features("model:/x/edges.onnx", None, rgb, conf=0.4)
     assert len(feats) == 8 and calls == [0.4]
+    detect_features("model:/x/edges.onnx", None, rgb)  # no threshold given: the model's validated one
+    assert calls == [0.4, 0.07]
 
     mask = poly_mask(pts)
     seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(

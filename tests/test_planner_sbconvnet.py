@@ -214,11 +214,17 @@ def test_plan_scene_model_source_and_detector(monkeypatch):
     scene, _ = _scene_and_seg(monkeypatch)
     from toolkit.geometry import OrientedBox
 
+    calls = []
+
     class FakePredictor:
+        validated_conf = 0.06  # where its validation F1 peaked: what the planner predicts with
+
         def predict_grasps(self, image_rgb, conf=0.25, depth=None, center_xy=None):
+            calls.append(("grasps", conf))
             return [Grasp2D(326.0, 250.0, 0.05, 45.0, 20.0, 0.8), Grasp2D(320.0, 200.0, 0.0, 45.0, 20.0, 0.3)]
 
         def predict(self, image_rgb, conf=0.25):
+            calls.append(("detector", conf))
             return [OrientedBox(320, 240, 60, 140, 0.0, 0, 0.9, "box")]
 
     monkeypatch.setitem(sys.modules, "toolkit.models",
@@ -230,6 +236,7 @@ def test_plan_scene_model_source_and_detector(monkeypatch):
     assert len(r.grasps) == 2 and r.grasps[0].score == pytest.approx(0.8)
     assert r.grasps[0].x == pytest.approx(320.0, abs=1.5)  # recentred between the sides
     assert r.info["detector_box"] == pytest.approx([290, 170, 350, 310])
+    assert calls == [("grasps", 0.06), ("detector", 0.06)]
 
 
 def test_plan_scene_without_object_gives_a_reason(monkeypatch):

@@ -43,6 +43,13 @@ RECIPE = {
     "grasp-network": ("grasp-network-synth-pretrain.yaml", "grasp-network-finetune.yaml"),
 }
 LABEL_KINDS = ("edges", "objects", "grasps")
+#: the ``real`` route (from scratch on the real fold) trains the fine-tuning recipe without ``init``;
+#: a random backbone must learn, not stay frozen, so it gets Ultralytics' from-scratch optimiser
+#: settings instead of the fine-tuning's (frozen backbone, AdamW at 1e-4, no warm-up); the epochs
+#: and the augmentation stay the recipe's
+FROM_SCRATCH = {"freeze": None, "optimizer": "auto", "lr0": 0.01, "warmup_epochs": 3.0}
+#: the shipped synth config of the pre-training scenes (default categories and hard classes alike)
+SYNTH_PRETRAIN_CONFIG = "synth-pretrain"
 
 #: planner -> the branches of its top-1 grasp that use no feature source at all (the features
 #: planner's mask-only rotational search): a scene planned there owes nothing to the model
@@ -205,18 +212,24 @@ def _train_one(kind: str, config_name: str, route: str, fold: int | None, data: 
 
 
 def synthetic_root(out: Path, n_scenes: int, seed: int, workers: int, steps, given: str = "") -> Path:
-    """The synthetic pre-training scenes: ``given`` (a root) or ``n_scenes`` generated ones."""
+    """The synthetic pre-training scenes: ``given`` (a root) or ``n_scenes`` generated ones, with
+    the shipped ``synth-pretrain`` config (every default category and every hard class alike)."""
     if given:
         from toolkit.errors import UserError
 
         if not Path(given).is_dir():
             raise UserError(f"--synth-data {given}: no such folder")
         return Path(given)
+    from toolkit.config import from_dict, load_yaml, packaged_config
     from toolkit.synth import generate_dataset
+    from toolkit.synth.config import SynthConfig
 
+    source = packaged_config(SYNTH_PRETRAIN_CONFIG)
+    config = from_dict(SynthConfig, load_yaml(source), where=str(source))
     root = out / "synth" / "scenes"
-    t0 = steps.start(f"generating {n_scenes} synthetic scenes for pre-training (seed {seed})")
-    generate_dataset(root, n_scenes=n_scenes, seed=seed, workers=workers)
+    t0 = steps.start(f"generating {n_scenes} synthetic scenes for pre-training (seed {seed}, "
+                     f"configs/{SYNTH_PRETRAIN_CONFIG}.yaml)")
+    generate_dataset(root, n_scenes=n_scenes, seed=seed, config=config, workers=workers)
     steps.done(t0, str(root))
     return root
 
@@ -291,14 +304,15 @@ def train_routes(root: Path, out: Path, split, split_path: Path, folds: list[int
         data["grasp-network"] = root
         for route in real_routes:
             for kind in kinds:
-                init = None
+                init, overrides = None, dict(FROM_SCRATCH if kind in LABEL_KINDS else {})
                 if route == "synth-real":
                     if kind not in pre:
                         failed.append((f"{kind} {route} fold {k}", "no synthetic pre-training to start from"))
                         continue
-                    init = pre[kind].run_dir
+                    init, overrides = pre[kind].run_dir, {}
+                overrides.update(_overrides(opts.epochs, opts.imgsz))
                 t = _train_one(kind, RECIPE[kind][1], route, k, data[kind], root, split_path, out / "training", init,
-                               _overrides(opts.epochs, opts.imgsz), steps, failed)
+                               overrides, steps, failed)
                 if t is not None:
                     trained.append(t)
     return trained, failed

@@ -473,7 +473,41 @@ def detection_metrics(metrics, names: list[str]) -> dict:
         per_class[names[c]] = {"map50": _f(box.ap50[i]), "map50_95": _f(box.ap[i]), "precision": _f(box.p[i]),
                                "recall": _f(box.r[i]), "present": True}
     return {"map50": _f(box.map50), "map50_95": _f(box.map), "precision": _f(box.mp), "recall": _f(box.mr),
-            "per_class": per_class}
+            **f1_optimal_conf(getattr(box, "px", None), getattr(box, "f1_curve", None)), "per_class": per_class}
+
+
+#: below this validation F1 a model found nothing worth a threshold (``conf_f1`` is None)
+MIN_USEFUL_F1 = 0.01
+
+
+def f1_optimal_conf(px, f1_curve) -> dict:
+    """The confidence threshold where the validation F1 peaks, Ultralytics' own rule (the
+    class-mean F1 curve smoothed by a 0.1-wide box filter, its argmax); the precision and recall
+    Ultralytics reports are taken at this confidence too.
+
+    Args:
+        px: ``(K,)`` confidences (Ultralytics: 1000 points on [0, 1]).
+        f1_curve: ``(C, K)`` F1 per class present in the validation labels, at each confidence.
+
+    Returns:
+        ``{"conf_f1": float | None, "f1": float | None}``; ``conf_f1`` is None when there is no
+        curve or its peak F1 is below :data:`MIN_USEFUL_F1` (no threshold makes the model useful).
+    """
+    if px is None or f1_curve is None:
+        return {"conf_f1": None, "f1": None}
+    px, f1 = np.asarray(px, float), np.asarray(f1_curve, float)
+    if f1.ndim != 2 or f1.shape[0] == 0 or f1.shape[1] != px.size or px.size == 0:
+        return {"conf_f1": None, "f1": None}
+    mean = f1.mean(0)
+    nf = round(px.size * 0.1 * 2) // 2 + 1  # ultralytics.utils.metrics.smooth(y, 0.1): an odd box filter, edge-padded
+    p = nf // 2
+    padded = np.concatenate((np.full(p, mean[0]), mean, np.full(p, mean[-1])))
+    smooth = np.convolve(padded, np.ones(nf) / nf, mode="valid")
+    i = int(smooth.argmax())
+    peak = _f(mean[i])
+    if peak is None or peak < MIN_USEFUL_F1:
+        return {"conf_f1": None, "f1": peak}
+    return {"conf_f1": _f(px[i]), "f1": peak}
 
 
 def _gt_grasp_corners(label_file: Path, img_w: int, img_h: int) -> np.ndarray:

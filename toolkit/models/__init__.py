@@ -26,7 +26,7 @@ import numpy as np
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D, OrientedBox
 
-__all__ = ["Predictor", "load", "infer_task", "boxes_to_grasps", "TASKS"]
+__all__ = ["Predictor", "load", "infer_task", "boxes_to_grasps", "checked_conf", "TASKS"]
 
 TASKS = ("obb", "detect", "grasp")
 
@@ -47,6 +47,15 @@ class Predictor(Protocol):
                        center_xy=None) -> list[Grasp2D]:
         """Ranked grasps. ``depth`` (H, W) metres feeds depth/RGB-D grasp networks; ``center_xy``
         centres a crop-protocol network's window; models that need neither ignore them."""
+
+
+def checked_conf(value) -> float | None:
+    """A recorded confidence threshold as a float in ``(0, 1]``, or None (absent or not a valid one)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if 0.0 < v <= 1.0 else None
 
 
 def grasp_class_names() -> tuple[str, ...]:

@@ -149,6 +149,8 @@ class OnnxPredictor:
         names: class names by id.
         imgsz: square network input side in pixels.
         meta: the bundle's ``model.json``.
+        validated_conf: the confidence where the model's validation F1 peaked (``model.json``
+            ``metrics.conf_f1``), or None (not recorded, or no useful threshold).
     """
 
     def __init__(self, path: str | os.PathLike, threads: int | None = None) -> None:
@@ -165,6 +167,9 @@ class OnnxPredictor:
         self.imgsz = int(self.meta["input"]["imgsz"])
         self.has_angle = bool(self.meta["output"]["has_angle"])
         self.nms_settings = dict(self.meta["nms"])
+        from toolkit.models import checked_conf
+
+        self.validated_conf = checked_conf((self.meta.get("metrics") or {}).get("conf_f1"))
 
     def raw(self, image_rgb: np.ndarray) -> tuple[np.ndarray, LetterboxParams]:
         """Letterbox + run: ``((4 + nc [+ 1], anchors) float32, LetterboxParams)``."""

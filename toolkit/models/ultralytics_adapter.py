@@ -132,6 +132,22 @@ def results_to_boxes(result, names: list[str]) -> list[OrientedBox]:
     return out
 
 
+def _run_validated_conf(weights: Path) -> float | None:
+    """``conf_f1`` of the training run holding ``weights`` (``RUN/weights/x.pt`` -> ``RUN/metrics.json``),
+    or None: not a run folder, no metrics, or no useful threshold recorded."""
+    import json
+
+    from toolkit.models import checked_conf
+
+    metrics = weights.parent.parent / "metrics.json"
+    if weights.parent.name != "weights" or not metrics.is_file():
+        return None
+    try:
+        return checked_conf(json.loads(metrics.read_text(encoding="utf-8")).get("conf_f1"))
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 class UltralyticsPredictor:
     """A ``.pt`` model behind the toolkit's predictor interface.
 
@@ -143,6 +159,8 @@ class UltralyticsPredictor:
             classes of :mod:`toolkit.labels.grasps`).
         names: class names by id.
         imgsz: network input size in pixels (square).
+        validated_conf: the confidence where the run's validation F1 peaked (``conf_f1`` of the
+            ``metrics.json`` of the run folder holding ``weights/<name>.pt``), or None.
     """
 
     def __init__(self, path: str | os.PathLike, imgsz: int | None = None, device: str | None = None,
@@ -163,6 +181,7 @@ class UltralyticsPredictor:
         self.imgsz = int(imgsz or self.model.overrides.get("imgsz") or 640)
         self.device = device or "cpu"
         self.iou = iou
+        self.validated_conf = _run_validated_conf(path)
 
     def predict(self, image_rgb: np.ndarray, conf: float = 0.25) -> list[OrientedBox]:
         """Detections in one image.

@@ -863,6 +863,26 @@ def load_predictor(path: str):
     return _PREDICTORS[path]
 
 
+#: the confidence threshold of a model with no validated one (Ultralytics' prediction default)
+DEFAULT_CONF = 0.25
+
+
+def model_conf(predictor, conf: float | None) -> float:
+    """The confidence threshold a planner predicts with: ``conf`` when given, else the model's
+    own validated one (``predictor.validated_conf``: where its validation F1 peaked, recorded at
+    training in ``metrics.json`` and carried into the export bundle's ``model.json``), else
+    :data:`DEFAULT_CONF`.
+
+    A model's scores are its own: after a few CPU epochs they sit far below 0.25 even where it is
+    right (its best validation F1 at confidence 0.05), so one fixed threshold silences some
+    models and floods others; the model's own validation says where its detections start to be
+    worth more than they cost.
+    """
+    if conf is not None:
+        return float(conf)
+    return getattr(predictor, "validated_conf", None) or DEFAULT_CONF
+
+
 def clear_predictor_cache() -> None:
     """Forget loaded models (tests that monkeypatch the loader call this)."""
     _PREDICTORS.clear()

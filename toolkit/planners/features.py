@@ -76,7 +76,8 @@ class FeaturesConfig:
 
     Attributes:
         source: ``labeller`` or ``model:PATH`` (edge/corner OBB model or bundle).
-        conf: confidence threshold for model detections.
+        conf: confidence threshold for model detections; None (the default): the model's own
+            validated one, where its validation F1 peaked (:func:`common.model_conf`).
         edge_class / corner_class: class names of the two feature kinds.
         gripper_max_opening_m: m, the gripper's physical maximum opening (eq. 9).
         focal_px: f, camera focal length in pixels (eqs. 9, 15).
@@ -146,7 +147,7 @@ class FeaturesConfig:
     """
 
     source: str = "labeller"
-    conf: float = num(0.25, 0.0, 1.0)
+    conf: float | None = num(None, 0.0, 1.0)
     edge_class: str = "edge"
     corner_class: str = "corner"
     gripper_max_opening_m: float = num(0.10, 0.001, 2.0)
@@ -603,13 +604,15 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
 
 
 def detect_features(source: str, mask: np.ndarray | None, rgb: np.ndarray | None,
-                    conf: float = 0.25) -> list[OrientedBox]:
-    """Edge/corner boxes from ``labeller`` (geometric, from the mask) or ``model:PATH``."""
+                    conf: float | None = None) -> list[OrientedBox]:
+    """Edge/corner boxes from ``labeller`` (geometric, from the mask) or ``model:PATH`` (at
+    confidence ``conf``; None: the model's validated threshold, :func:`common.model_conf`)."""
     path = common.parse_model_source(source, ("model",))
     if path is not None:
         if rgb is None:
             raise UserError("model source needs the scene's RGB image")
-        return list(common.load_predictor(path).predict(rgb, conf=conf))
+        predictor = common.load_predictor(path)
+        return list(predictor.predict(rgb, conf=common.model_conf(predictor, conf)))
     if source != "labeller":
         raise UserError(f"unknown feature source {source!r}; valid: labeller, model:PATH")
     if mask is None or not np.any(mask):

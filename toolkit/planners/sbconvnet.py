@@ -84,7 +84,9 @@ class SBConvNetConfig:
         tall_min_m / top_band_frac: an object is tall above this height; its top face is the
             mask where the height is within ``top_band_frac`` of the top.
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
-        conf: confidence threshold for model outputs.
+        conf: confidence threshold for model outputs (the base model and the detector); None (the
+            default): each model's own validated one, where its validation F1 peaked
+            (:func:`common.model_conf`); ``0`` keeps every output.
         base_top_k: base rectangles calibrated per scene (model source).
         segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
             ``auto`` (grabcut with a model source or a detector, else scene).
@@ -128,7 +130,7 @@ class SBConvNetConfig:
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
     detector: str | None = None
-    conf: float = num(0.25, 0.0, 1.0)
+    conf: float | None = num(None, 0.0, 1.0)
     base_top_k: int = num(5, 1, 1000)
     segmentation: str = "auto"
     extent: str = "outer"
@@ -462,8 +464,9 @@ def grabcut_mask(rgb: np.ndarray, box_xyxy, iters: int = 3, margin_px: int = 20)
     return out
 
 
-def _detector_box(path: str, rgb: np.ndarray, conf: float):
-    dets = list(common.load_predictor(path).predict(rgb, conf=conf))
+def _detector_box(path: str, rgb: np.ndarray, conf: float | None):
+    predictor = common.load_predictor(path)
+    dets = list(predictor.predict(rgb, conf=common.model_conf(predictor, conf)))
     if not dets:
         return None
     d = max(dets, key=lambda b: b.score)
@@ -472,7 +475,7 @@ def _detector_box(path: str, rgb: np.ndarray, conf: float):
 
 
 
-def model_base_grasps(predictor, scene, rgb: np.ndarray, conf: float,
+def model_base_grasps(predictor, scene, rgb: np.ndarray, conf: float | None,
                       scene_mask: np.ndarray | None = None) -> list[Grasp2D]:
     """Base rectangles from a grasp model: an OBB grasp model sees the RGB image; the grasp
     network also gets the scene's depth when it was trained on depth, and a crop-protocol network
@@ -487,6 +490,7 @@ def model_base_grasps(predictor, scene, rgb: np.ndarray, conf: float,
         if mask is not None and mask.any():
             ys, xs = np.nonzero(mask)
             centre = (float(xs.mean()), float(ys.mean()))
+    conf = common.model_conf(predictor, conf)
     return list(predictor.predict_grasps(rgb, conf=conf if conf > 0 else None, depth=depth, center_xy=centre))
 
 

@@ -1,7 +1,7 @@
 # features planner (feature-detection-grasping paper, Alg. 1-3); keys = FeaturesConfig fields.
 # grasptk plan --planner features --cornell ROOT --config configs/plan/features.yaml --out p.jsonl
 source: labeller            # labeller (geometric edges/corners from the mask) | model:PATH
-conf: 0.25                  # detection confidence for model sources
+conf: null                  # model sources' confidence threshold; null: the model's validated one (its F1 peak), else 0.25
 edge_class: edge
 corner_class: corner
 # gripper and camera (eq. 9: d_max = m * f / d px; eq. 15: pixels -> cm)

@@ -11,7 +11,7 @@ top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
 top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
 detector: null              # household detector seeding GrabCut: PATH or detector:PATH
-conf: 0.25
+conf: null                  # model outputs' confidence threshold; null: each model's validated one (its F1 peak), else 0.25; 0: keep all
 base_top_k: 5               # base rectangles calibrated per scene (model source)
 segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)

@@ -1,26 +1,30 @@
 # Recipe step 2 of 2 for the grasp-rectangle model: fine-tune on real converted labels, starting from the
 # synthetic pre-training (grasps-obb-synth-pretrain.yaml). Without `init` this is the from-scratch
-# "real only" route of the demo's comparison (same epochs and augmentation).
+# "real only" route of the demo's comparison (same epochs and augmentation; the demo then trains
+# every layer with Ultralytics' from-scratch optimiser settings: toolkit/demo_routes.py FROM_SCRATCH).
 #   grasptk convert grasps --cornell ROOT --split split.json --fold 0 --out datasets/grasps
 #   grasptk train train/grasps-obb-finetune              # -> training/grasps-obb-finetune/
 # Augmentation suited to real camera images: colour, blur, sensor noise, JPEG, small rotations.
-# GPU: --set device=0 --set batch=32 --set epochs=60 --set imgsz=640.
+# GPU: --set device=0 --set batch=16 --set epochs=60 --set imgsz=640.
 task: obb
 data: datasets/grasps/data.yaml
 model: yolo11n-obb.yaml          # the architecture; the weights come from init
 init: training/grasps-obb-synth-pretrain   # a run folder (weights/best.pt) or a .pt; null = from scratch
 name: grasps-obb-finetune
 project: training
-epochs: 8                        # the CPU recipe's value (README: recipe timings)
-imgsz: 256
+epochs: 20                       # the CPU recipe's value (README: recipe timings)
+imgsz: 320
 batch: 8
 nbs: 16
 device: auto
 seed: 0
 workers: 0
 patience: 20
-lr0: 0.005                       # half Ultralytics' default: start from the pre-trained weights, not over them
-warmup_epochs: 1.0
+optimizer: AdamW                 # named, so that lr0 holds (optimizer: auto ignores lr0)
+lr0: 0.0001                      # with freeze 10: fold 0's val part, mAP50 0.52 -> 0.58 (lr0 5e-4 unfrozen: 0.36-0.42)
+warmup_epochs: 0.0               # none: Ultralytics' warm-up lasts >= 100 iterations (50 epochs of 15 scenes) and
+                                 # starts the biases' learning rate at 0.1, which wipes the pre-training out
+freeze: 10                       # the backbone (layers 0-9) keeps its synthetic features; neck and head adapt
 augment:
   degrees: 15.0                  # small rotations: a real table scene keeps its camera
   translate: 0.1

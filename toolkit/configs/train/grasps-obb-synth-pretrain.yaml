@@ -2,7 +2,7 @@
 # Synthetic scenes are free (grasptk synth), so this runs once and every real fine-tuning starts
 # from it (step 2: grasps-obb-finetune.yaml). Strong augmentation: the synthetic renderer's colours,
 # textures and noise are not the camera's, so the model must not lean on them.
-#   grasptk synth --out datasets/synth/scenes --scenes 120
+#   grasptk synth --config configs/synth-pretrain.yaml --out datasets/synth/scenes --scenes 120
 #   grasptk convert grasps --cornell datasets/synth/scenes --out datasets/synth/grasps
 #   grasptk train train/grasps-obb-synth-pretrain        # -> training/grasps-obb-synth-pretrain/
 # GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=640 (and 2000+ synthetic scenes).
@@ -11,15 +11,15 @@ data: datasets/synth/grasps/data.yaml
 model: yolo11n-obb.yaml          # from scratch (nothing is downloaded)
 name: grasps-obb-synth-pretrain
 project: training
-epochs: 10                       # the CPU recipe's value (README: recipe timings)
-imgsz: 256
+epochs: 40                       # the CPU recipe's value (README: recipe timings): at 10 nothing was learned yet
+imgsz: 320
 batch: 8
 nbs: 16
 device: auto
 seed: 0
 workers: 0
 patience: 20
-warmup_epochs: 1.0              # a short run: 1 of its epochs warming up, not 3
+warmup_epochs: 1.0              # Ultralytics warms up for at least 100 iterations (about 7 epochs of 108 scenes)
 augment:
   degrees: 180.0                 # a rotated grasp stays a grasp (the class rule is rotation-invariant)
   translate: 0.1

@@ -3,7 +3,7 @@
 # Synthetic scenes are free (grasptk synth), so this runs once and every real fine-tuning starts
 # from it (step 2: household-detect-finetune.yaml). Strong augmentation: the synthetic renderer's colours,
 # textures and noise are not the camera's, so the model must not lean on them.
-#   grasptk synth --out datasets/synth/scenes --scenes 120
+#   grasptk synth --config configs/synth-pretrain.yaml --out datasets/synth/scenes --scenes 120
 #   grasptk convert objects --cornell datasets/synth/scenes --out datasets/synth/objects
 #   grasptk train train/household-detect-synth-pretrain        # -> training/household-detect-synth-pretrain/
 # GPU: --set device=0 --set batch=32 --set epochs=100 --set imgsz=640 (and 2000+ synthetic scenes).
@@ -12,15 +12,15 @@ data: datasets/synth/objects/data.yaml
 model: yolo11n.yaml          # from scratch (nothing is downloaded)
 name: household-detect-synth-pretrain
 project: training
-epochs: 10                       # the CPU recipe's value (README: recipe timings)
-imgsz: 256
+epochs: 40                       # the CPU recipe's value (README: recipe timings): at 10 nothing was learned yet
+imgsz: 320
 batch: 8
 nbs: 16
 device: auto
 seed: 0
 workers: 0
 patience: 20
-warmup_epochs: 1.0              # a short run: 1 of its epochs warming up, not 3
+warmup_epochs: 1.0              # Ultralytics warms up for at least 100 iterations (about 7 epochs of 108 scenes)
 augment:
   degrees: 0.0                   # axis-aligned boxes: rotation would loosen them
   translate: 0.1
