@@ -37,6 +37,7 @@ VARIATIONS = {
                  "margin_m": [0.008, 0.012, 0.016], "tall_min_m": [0.05, 0.07],
                  "hole_min_px": [150.0, 1e9]},
     "sbconvnet": {"base": ["local_width", "minor_axis"], "width_weight": [1.0, 2.0, 4.0],
+                  "jaw_m": [0.020, 0.024, 0.028], "margin_m": [0.008, 0.012, 0.016],
                   "min_width_frac": [0.15, 0.25, 0.35]},
     "segment": {"segment.table_hole_min_px": [0, 150, 600, 1500],
                 "segment.table_hole_rim_max_m": [0.01, 0.02, 0.04],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import sys
 import types
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -17,6 +18,7 @@ from toolkit.planners.sbconvnet import (
     SBConvNetPlanner,
     fingertip_offset_px,
     geometric_base,
+    in_pixels,
     grabcut_mask,
     hand_fingers,
     plan_sbconvnet,
@@ -275,8 +277,12 @@ def test_run_extent_grasps_one_wall_of_a_ring():
     cv2.circle(m, (320, 240), 50, 1, 10)
     base = Grasp2D(365.0, 240.0, 0.0, 30.0, 20.0)
     run = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="run"))
-    outer = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer"))
+    # a mask that keeps the ring's hole is grasped on one piece whatever the extent says (the
+    # scene segmentation fills a tall rim's opening, so a tape roll's mask has no hole)
+    holed = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer"))
+    outer = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer", hole_min_px=1e9))
     assert run.grasps[0].width == pytest.approx(11 + 10, abs=2.5)  # the wall only
+    assert holed.grasps[0].width == pytest.approx(run.grasps[0].width)
     assert outer.grasps[0].width > 100  # the whole ring
 
 
@@ -421,3 +427,49 @@ def test_reach_follows_the_scene_camera_at_the_object_distance(monkeypatch):
         0.10 * 1160 / 0.60, rel=0.01)
     assert SBConvNetPlanner().plan_scene(_FakeScene(rgb), SBConvNetConfig()).info["reach_px"] == pytest.approx(
         0.10 * 580 / 0.70)
+
+
+def test_jaw_and_margin_follow_the_scene_camera_at_the_object_distance(monkeypatch):
+    # 24 mm jaw and 12 mm margin at f = 580 px: 19.9 / 9.9 px at the table, 23.2 / 11.6 px at
+    # the top of a 0.1 m object, twice that with twice the focal length
+    cfg = in_pixels(SBConvNetConfig(), 580.0, 0.60)
+    assert (cfg.jaw_px, cfg.margin_px) == pytest.approx((0.024 * 580 / 0.60, 0.012 * 580 / 0.60))
+    kept = in_pixels(SBConvNetConfig(jaw_px=20.0, margin_px=10.0), 1160.0, 0.60)
+    assert (kept.jaw_px, kept.margin_px) == (20.0, 10.0)  # set in pixels: kept
+    bar = rect_mask(300, 180, 340, 300)  # 40 px across: a grasp across it, 40 px + margin wide
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[bar] = (40, 60, 160)
+    seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(
+        mask=bar, source="fake", info={}))
+    monkeypatch.setitem(sys.modules, "toolkit.segment", seg)
+    for fx in (580.0, 1160.0):
+        scene = _FakeScene(rgb, np.where(bar, 0.60, 0.70))
+        scene.camera = types.SimpleNamespace(fx=fx)
+        r = SBConvNetPlanner().plan_scene(scene, SBConvNetConfig(top_face=False))
+        g = r.grasps[0]
+        assert g.height == pytest.approx(0.024 * fx / 0.60, rel=0.02)
+        assert g.width == pytest.approx(40.0 + 0.012 * fx / 0.60, abs=2.0)
+        assert r.info["jaw_px"] == pytest.approx(g.height)
+    # called without a scene (a mask and a config): Cornell's assumed camera at camera_distance_m
+    from toolkit.data import assumed_camera
+
+    fx0 = assumed_camera((W, H)).fx
+    r = plan_sbconvnet(None, bar, Grasp2D(320.0, 240.0, 0.0, 50.0, 20.0), None, SBConvNetConfig())
+    assert r.grasps[0].height == pytest.approx(0.024 * fx0 / 0.70)
+
+
+def test_a_holed_object_is_calibrated_on_one_piece():
+    # a 80 x 40 body with a 4 px strap looping 60 px below it: along x = 320 the whole line
+    # crosses body, hole and strap (about 100 px); the jaws close on the body alone
+    m = np.zeros((H, W), np.uint8)
+    m[200:240, 280:360] = 1
+    cv2.ellipse(m, (320, 240), (35, 60), 0, 0, 180, 1, 4)
+    mask = m.astype(bool)
+    base = Grasp2D(320.0, 220.0, math.pi / 2, 50.0, 20.0)
+    cfg = SBConvNetConfig(hand="parallel", jaw_px=20.0, margin_px=10.0, max_opening_px=200.0)
+    r = plan_sbconvnet(None, mask, base, None, cfg)
+    assert r.info["one_piece"] is True
+    assert r.grasps[0].width == pytest.approx(40 + 10, abs=3.0) and 200 <= r.grasps[0].y <= 240
+    # no hole large enough (hole_min_px above its area): the outer extent, across the loop
+    across = plan_sbconvnet(None, mask, base, None, replace(cfg, hole_min_px=1e8))
+    assert across.info["one_piece"] is False and across.grasps[0].width > 90

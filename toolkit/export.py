@@ -3,8 +3,10 @@
 ``model.json`` records everything a robot-side consumer needs to reproduce the toolkit's
 predictions with onnxruntime alone (:class:`toolkit.models.onnx_predictor.OnnxPredictor` is the
 reference consumer): task and class names, input size and preprocessing, output layout, angle
-convention and the grasp-axis rule, NMS settings, the training config, the validation metrics,
-and the toolkit / Ultralytics / ONNX versions.
+convention and the grasp-axis rule, NMS settings, the training config, the validation metrics
+(with ``conf_f1``, the confidence where the validation F1 peaked: the threshold the planners
+predict with unless told otherwise; null when no threshold made the model useful), and the
+toolkit / Ultralytics / ONNX versions.
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ Defaults are small-CPU friendly: ``amp=False`` (the AMP check would download a m
 The run folder holds ``weights/{best,last}.pt`` (Ultralytics), ``config.yaml`` (the resolved
 config), ``data.yaml`` (the dataset descriptor with an absolute ``path``, what was trained on),
 ``results.csv`` (Ultralytics), ``metrics.json`` (overall and per-class mAP50 / mAP50-95 on the
-validation split, and the Cornell metric for grasp models) and ``curves.png``.
+validation split, ``conf_f1`` and ``f1``: the confidence where the validation F1 peaks and that
+F1, :func:`f1_optimal_conf`, and the Cornell metric for grasp models) and ``curves.png``.
 """
 
 from __future__ import annotations

@@ -671,6 +671,12 @@ def metres_to_px(length_m: float, focal_px: float, distance_m: float) -> float:
     return float(length_m) * float(focal_px) / float(distance_m)
 
 
+def length_px(value_px: float | None, value_m: float, focal_px: float, distance_m: float) -> float:
+    """A gripper length in pixels: ``value_px`` when set (a pixel override), else ``value_m``
+    metres at ``distance_m`` (:func:`metres_to_px`)."""
+    return float(value_px) if value_px is not None else metres_to_px(value_m, focal_px, distance_m)
+
+
 def object_distance_m(table_distance_m: float, height_m: float | None) -> float:
     """The camera's distance to the object's top, in metres: the camera-to-table distance less
     the object's height above the table (at least a tenth of the table distance).

@@ -219,10 +219,9 @@ def d_max_px(config: FeaturesConfig, focal_px: float | None = None, distance_m: 
 def gripper_px(config: FeaturesConfig, focal_px: float, distance_m: float) -> dict[str, float]:
     """The gripper in pixels at the object's distance: ``d_max_px`` (eq. 9), ``jaw_px`` and
     ``margin_px`` (``jaw_m`` / ``margin_m`` scaled the same way, unless set in pixels)."""
-    jaw = config.jaw_px if config.jaw_px is not None else common.metres_to_px(config.jaw_m, focal_px, distance_m)
-    margin = (config.margin_px if config.margin_px is not None
-              else common.metres_to_px(config.margin_m, focal_px, distance_m))
-    return {"d_max_px": d_max_px(config, focal_px, distance_m), "jaw_px": float(jaw), "margin_px": float(margin)}
+    return {"d_max_px": d_max_px(config, focal_px, distance_m),
+            "jaw_px": common.length_px(config.jaw_px, config.jaw_m, focal_px, distance_m),
+            "margin_px": common.length_px(config.margin_px, config.margin_m, focal_px, distance_m)}
 
 
 def pose_cm(p1, p2, image_wh: tuple[int, int], focal_px: float, distance_m: float) -> dict:

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -57,7 +57,7 @@ from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
 __all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
-           "grabcut_mask", "geometric_base", "fingertip_offset_px"]
+           "grabcut_mask", "geometric_base", "fingertip_offset_px", "in_pixels", "reach_px"]
 
 HANDS = ("parallel", "three_finger")
 
@@ -93,6 +93,9 @@ class SBConvNetConfig:
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
             object the centre lies on; a centre off the object first moves to the nearest object
             pixel) or ``outer`` (first and last object pixel on the whole line).
+        hole_min_px: a mask with holes of at least this many pixels in all (the table seen
+            through a strap loop, kept by the segmentation) is grasped on one piece: its
+            extents are ``run`` whatever ``extent`` says (the features planner's rule and value).
         grabcut_iters: GrabCut iterations.
         grabcut_expand: the base rectangle's seed box is a square of ``expand * max(w, h)``.
         grabcut_margin_px: crop margin around the seed box (GrabCut runs on the crop).
@@ -103,7 +106,10 @@ class SBConvNetConfig:
         max_shift_px: largest y shift of the centre.
         pivot_step_deg / pivot_max_deg: pivot search grid (0..90 by 10).
         normal_half_window: contour points either side used for a normal.
-        margin_px / jaw_px: calibrated rectangle opening margin and jaw size (height).
+        margin_m / jaw_m: the calibrated rectangle's opening margin and jaw size (its height) in
+            metres, in pixels at the object's distance like ``max_opening_m``
+            (:func:`in_pixels`).
+        margin_px / jaw_px: the same in pixels, overriding the metres when set (null).
         lateral_threshold_px / power_threshold_px / power_height_m: Table I thresholds.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
 
@@ -111,12 +117,18 @@ class SBConvNetConfig:
     best mean of the sample's training folds and synthetic seed 0, default and hard classes):
     ``width_weight`` 1.0 (issue 14, once the reach follows the camera: chosen on 5 of 5 folds
     over 2 / 4, kept in a second round; before, 2.0 on 5 of 5 over 0.5 / 1 / 2), ``base`` ``local_width`` over
-    ``minor_axis``, ``min_width_frac`` 0.25 over 0.15 / 0.35, ``segmentation`` ``auto`` over
+    ``minor_axis``, ``min_width_frac`` 0.25 over 0.15 / 0.35 (once the jaw and margin were in metres,
+    0.35 was chosen on 4 of 5 folds, at the same sample accuracy; it was not taken: it refuses a
+    brush handle a third as wide as its head, real hairbrushes' proportion, the known-answer
+    test), ``segmentation`` ``auto`` over
     ``grabcut`` for the geometric base. ``min_width_px``, ``parallel_tol``, ``tall_min_m`` and
     ``top_band_frac`` were not varied (set from the object sizes they separate);
-    ``max_opening_m`` is the features paper's 10 cm gripper. ``margin_px`` / ``jaw_px`` come from
-    neither paper and were set on the Cornell sample when the planner was written; Table I and
-    eq. 1 values are the paper's.
+    ``max_opening_m`` is the features paper's 10 cm gripper. ``jaw_m`` / ``margin_m`` come from
+    neither paper: they were 20 px / 10 px, set on the Cornell sample when the planner was
+    written, and are now in metres (issue 14): 24 mm and 12 mm are those pixels at the sample's
+    0.69 m and 580 px, kept by the same CV over 20 / 24 / 28 mm (24 chosen on 4 of 5 folds) and
+    8 / 12 / 16 mm (12 on 5 of 5), the features planner's grid; Table I and eq. 1 values are the
+    paper's.
     """
 
     source: str = "geometric"
@@ -134,6 +146,7 @@ class SBConvNetConfig:
     base_top_k: int = num(5, 1, 1000)
     segmentation: str = "auto"
     extent: str = "outer"
+    hole_min_px: float = num(150.0, 0.0, 1e9)
     grabcut_iters: int = num(3, 1, 50)
     grabcut_expand: float = num(2.0, 1.0, 20.0)
     grabcut_margin_px: int = num(20, 0, 10000)
@@ -146,8 +159,10 @@ class SBConvNetConfig:
     pivot_step_deg: float = num(10.0, 0.1, 180.0)
     pivot_max_deg: float = num(90.0, 0.0, 180.0)
     normal_half_window: int = num(4, 1, 1000)
-    margin_px: float = num(10.0, 0.0, 1e5)
-    jaw_px: float = num(20.0, 1.0, 1e5)
+    margin_m: float = num(0.012, 0.0, 1.0)
+    jaw_m: float = num(0.024, 0.001, 1.0)
+    margin_px: float | None = num(None, 0.0, 1e5)
+    jaw_px: float | None = num(None, 1.0, 1e5)
     lateral_threshold_px: float = num(50.0, 0.0, 1e5)
     power_threshold_px: float = num(100.0, 0.0, 1e5)
     power_height_m: float = num(0.10, 0.0, 5.0)
@@ -316,6 +331,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
     shape = common.mask_shape(mask, cfg.min_mask_area_px) if mask is not None else None
     if shape is None:
         return PlanResult([], [], reason="empty object mask")
+    cfg = _assumed_scale(cfg, mask.shape)
     u = common.unit(base.angle_rad)
     v = np.array([-u[1], u[0]])
     height_m = common.object_height_m(depth, shape.mask) if depth is not None else None
@@ -323,7 +339,8 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
         camera_distance_m = common.object_distance_m(cfg.camera_distance_m, height_m)
     k = fingertip_offset_px(cfg, camera_distance_m)
     room = k if cfg.finger_room_px is None else cfg.finger_room_px
-    run = cfg.extent == "run"
+    holed = common.hole_area_px(shape) >= cfg.hole_min_px  # a strap loop: close on one piece
+    run = cfg.extent == "run" or holed
     centre, info = _tune_centre(shape, np.array([base.x, base.y]), u, v, room, cfg.max_shift_px,
                                 run)
     ext = _extent(shape, centre, u, run)
@@ -374,7 +391,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
               "grasp_type": gtype, "hand": cfg.hand, "initial_opening_px": opening0,
               "alignment_cost_rad": cost}
     info.update(grasp_type_rule=rule, object_height_m=height_m, extent_px=extent_px,
-                pivot_costs_rad=costs, k_px=k, camera_distance_m=camera_distance_m)
+                pivot_costs_rad=costs, k_px=k, camera_distance_m=camera_distance_m, one_piece=bool(holed))
     return PlanResult([grasp], [extras], info=info)
 
 
@@ -385,26 +402,44 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
 def reach_px(config: SBConvNetConfig, focal_px: float, distance_m: float | None = None) -> float:
     """The hand's largest opening in pixels: ``max_opening_px`` when set, else ``max_opening_m``
     at ``distance_m`` (default ``config.camera_distance_m``) with focal length ``focal_px``."""
-    if config.max_opening_px is not None:
-        return float(config.max_opening_px)
     d = config.camera_distance_m if distance_m is None else distance_m
-    return common.metres_to_px(config.max_opening_m, focal_px, d)
+    return common.length_px(config.max_opening_px, config.max_opening_m, focal_px, d)
+
+
+def in_pixels(config: SBConvNetConfig, focal_px: float, distance_m: float | None = None) -> SBConvNetConfig:
+    """``config`` with the hand's reach, jaw and margin in pixels at ``distance_m`` (default
+    ``config.camera_distance_m``) for focal length ``focal_px``: ``max_opening_px``, ``jaw_px``
+    and ``margin_px`` set (those already set in pixels are kept)."""
+    d = config.camera_distance_m if distance_m is None else distance_m
+    return replace(config, max_opening_px=reach_px(config, focal_px, d),
+                   jaw_px=common.length_px(config.jaw_px, config.jaw_m, focal_px, d),
+                   margin_px=common.length_px(config.margin_px, config.margin_m, focal_px, d))
+
+
+def _assumed_scale(config: SBConvNetConfig, mask_hw: tuple[int, ...]) -> SBConvNetConfig:
+    """``config`` in pixels at Cornell's assumed camera (for the image size) and
+    ``camera_distance_m``, when a caller did not convert it for its scene (:func:`in_pixels`)."""
+    if None not in (config.max_opening_px, config.jaw_px, config.margin_px):
+        return config
+    from toolkit.data import assumed_camera
+
+    return in_pixels(config, assumed_camera((int(mask_hw[1]), int(mask_hw[0]))).fx)
 
 
 def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig,
                    reach_px_: float | None = None) -> Grasp2D | None:
     """Training-free base: across the narrowest graspable part near the centre
-    (``base: local_width``, within ``reach_px_``, default :func:`reach_px` at Cornell's assumed
-    camera and ``camera_distance_m``) or along the minor axis through the centroid
-    (``minor_axis``)."""
+    (``base: local_width``, within ``reach_px_``, default the config's reach) or along the minor
+    axis through the centroid (``minor_axis``). Lengths the config leaves in metres are taken at
+    Cornell's assumed camera and ``camera_distance_m`` (a planner converts them for its scene
+    first: :func:`in_pixels`)."""
     shape = common.mask_shape(mask, config.min_mask_area_px) if mask is not None else None
     if shape is None:
         return None
+    config = _assumed_scale(config, mask.shape)
     if config.base == "local_width":
         if reach_px_ is None:
-            from toolkit.data import assumed_camera
-
-            reach_px_ = reach_px(config, assumed_camera(mask.shape[::-1]).fx)
+            reach_px_ = config.max_opening_px
         g, _, _ = common.local_width_grasp(shape, reach_px_, config.jaw_px,
                                            config.margin_px, config.min_width_px,
                                            config.width_weight, config.parallel_tol,
@@ -530,17 +565,18 @@ class SBConvNetPlanner:
                 height_m = common.object_height_m(depth, scene_mask)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
+        # the hand in pixels at the object's distance (the scene camera; the height from the depth)
+        from toolkit.data import scene_camera
+
+        focal = scene_camera(scene, image_wh)[0].fx
+        cfg = in_pixels(cfg, focal, common.object_distance_m(cfg.camera_distance_m, height_m))
+        info.update(reach_px=cfg.max_opening_px, jaw_px=cfg.jaw_px, margin_px=cfg.margin_px, focal_px=focal)
         # detection: base rectangles (and the detector box)
         if model_path is not None:
             bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf, scene_mask)
             bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
         else:
-            from toolkit.data import scene_camera
-
-            focal = scene_camera(scene, image_wh)[0].fx
-            reach = reach_px(cfg, focal, common.object_distance_m(cfg.camera_distance_m, height_m))
-            info.update(reach_px=reach, focal_px=focal)
-            g = geometric_base(scene_mask, cfg, reach)
+            g = geometric_base(scene_mask, cfg)
             bases = [] if g is None else [g]
         det_box = None
         if cfg.detector:

@@ -4,7 +4,7 @@ source: geometric           # geometric (training free, below) | model:PATH (the
 base: local_width           # geometric base: local_width (narrowest graspable part near the centre) | minor_axis
 max_opening_px: null         # reach in px (null: max_opening_m at the object's distance, scene camera)
 min_width_px: 6.0           # local-width base: narrower chords are not graspable
-min_width_frac: 0.25        # ... nor chords under this share of the thickest part (straps, cords)
+min_width_frac: 0.25        # ... nor chords under this share of the thickest part (straps, cords; 0.35 would refuse brush handles)
 width_weight: 1.0           # narrowness vs nearness to the centre (object-wise CV: chosen on 5 of 5 folds)
 parallel_tol: 0.25          # width change allowed over the jaw
 top_face: true              # tall objects: plan on the top face (depth needed)
@@ -15,6 +15,7 @@ conf: null                  # model outputs' confidence threshold; null: each mo
 base_top_k: 5               # base rectangles calibrated per scene (model source)
 segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)
+hole_min_px: 150.0          # a mask with holes this large in all (a strap loop) is grasped on one piece (run extents)
 grabcut_iters: 3
 grabcut_expand: 2.0         # seed square = expand * max(w, h) of the base rectangle
 grabcut_margin_px: 20
@@ -27,8 +28,10 @@ max_shift_px: 30.0
 pivot_step_deg: 10.0        # pivot search 0..90 deg in 10 deg steps (eqs. 2-3)
 pivot_max_deg: 90.0
 normal_half_window: 4
-margin_px: 10.0
-jaw_px: 20.0
+margin_m: 0.012             # calibrated rectangle's opening margin, metres -> px at the object's distance (object-wise CV: 5 of 5 folds)
+jaw_m: 0.024                # its jaw size (height), the features planner's 24 mm jaw (object-wise CV: 4 of 5 folds)
+margin_px: null             # the margin in px, overriding margin_m (null: from metres)
+jaw_px: null                # the jaw in px, overriding jaw_m (null: from metres)
 lateral_threshold_px: 50.0  # Table I
 power_threshold_px: 100.0   # no-depth rule: extent across the grasp axis > this -> power
 power_height_m: 0.10        # with depth: object height > this -> power
