@@ -209,3 +209,23 @@ def test_demo_route_comparison_end_to_end(synth_root, tmp_path, capsys):
         assert lists["test"] == set(split["folds"][k]["test"])
         cfg = yaml.safe_load((out / "training" / f"edges-obb-synth-real-f{k}" / "config.yaml").read_text())
         assert cfg["init"] == str((out / "synth" / "training" / "edges-obb-synth" / "weights" / "best.pt").resolve())
+        # fine-tuning keeps the pre-trained backbone; from scratch every layer learns with
+        # Ultralytics' own optimiser settings
+        assert (cfg["freeze"], cfg["optimizer"], cfg["lr0"], cfg["warmup_epochs"]) == (10, "AdamW", 0.0001, 0.0)
+        scratch = yaml.safe_load((out / "training" / f"edges-obb-real-f{k}" / "config.yaml").read_text())
+        assert scratch["init"] is None and scratch["freeze"] is None and scratch["optimizer"] == "auto"
+
+
+def test_pretraining_scenes_mix_every_default_and_hard_class(monkeypatch, tmp_path):
+    """configs/synth-pretrain.yaml: the models see the classes the sample lacks, all alike."""
+    import toolkit.synth as synth
+    from toolkit.demo_routes import synthetic_root
+    from toolkit.synth.config import DEFAULT_CATEGORIES, HARD_CATEGORIES
+
+    seen = {}
+    monkeypatch.setattr(synth, "generate_dataset", lambda root, **kw: seen.update(kw, root=root))
+    root = synthetic_root(tmp_path, 12, 1000, 1, _Steps())
+    weights = seen["config"].objects.category_weights
+    assert root == tmp_path / "synth" / "scenes" and seen["n_scenes"] == 12 and seen["seed"] == 1000
+    assert set(weights) == set(DEFAULT_CATEGORIES) | set(HARD_CATEGORIES)
+    assert set(weights.values()) == {1.0}

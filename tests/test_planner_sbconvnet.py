@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import sys
 import types
-from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -277,12 +276,8 @@ def test_run_extent_grasps_one_wall_of_a_ring():
     cv2.circle(m, (320, 240), 50, 1, 10)
     base = Grasp2D(365.0, 240.0, 0.0, 30.0, 20.0)
     run = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="run"))
-    # a mask that keeps the ring's hole is grasped on one piece whatever the extent says (the
-    # scene segmentation fills a tall rim's opening, so a tape roll's mask has no hole)
-    holed = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer"))
-    outer = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer", hole_min_px=1e9))
+    outer = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer"))
     assert run.grasps[0].width == pytest.approx(11 + 10, abs=2.5)  # the wall only
-    assert holed.grasps[0].width == pytest.approx(run.grasps[0].width)
     assert outer.grasps[0].width > 100  # the whole ring
 
 
@@ -457,19 +452,3 @@ def test_jaw_and_margin_follow_the_scene_camera_at_the_object_distance(monkeypat
     r = plan_sbconvnet(None, bar, Grasp2D(320.0, 240.0, 0.0, 50.0, 20.0), None, SBConvNetConfig())
     assert r.grasps[0].height == pytest.approx(0.024 * fx0 / 0.70)
 
-
-def test_a_holed_object_is_calibrated_on_one_piece():
-    # a 80 x 40 body with a 4 px strap looping 60 px below it: along x = 320 the whole line
-    # crosses body, hole and strap (about 100 px); the jaws close on the body alone
-    m = np.zeros((H, W), np.uint8)
-    m[200:240, 280:360] = 1
-    cv2.ellipse(m, (320, 240), (35, 60), 0, 0, 180, 1, 4)
-    mask = m.astype(bool)
-    base = Grasp2D(320.0, 220.0, math.pi / 2, 50.0, 20.0)
-    cfg = SBConvNetConfig(hand="parallel", jaw_px=20.0, margin_px=10.0, max_opening_px=200.0)
-    r = plan_sbconvnet(None, mask, base, None, cfg)
-    assert r.info["one_piece"] is True
-    assert r.grasps[0].width == pytest.approx(40 + 10, abs=3.0) and 200 <= r.grasps[0].y <= 240
-    # no hole large enough (hole_min_px above its area): the outer extent, across the loop
-    across = plan_sbconvnet(None, mask, base, None, replace(cfg, hole_min_px=1e8))
-    assert across.info["one_piece"] is False and across.grasps[0].width > 90

@@ -93,9 +93,6 @@ class SBConvNetConfig:
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
             object the centre lies on; a centre off the object first moves to the nearest object
             pixel) or ``outer`` (first and last object pixel on the whole line).
-        hole_min_px: a mask with holes of at least this many pixels in all (the table seen
-            through a strap loop, kept by the segmentation) is grasped on one piece: its
-            extents are ``run`` whatever ``extent`` says (the features planner's rule and value).
         grabcut_iters: GrabCut iterations.
         grabcut_expand: the base rectangle's seed box is a square of ``expand * max(w, h)``.
         grabcut_margin_px: crop margin around the seed box (GrabCut runs on the crop).
@@ -146,7 +143,6 @@ class SBConvNetConfig:
     base_top_k: int = num(5, 1, 1000)
     segmentation: str = "auto"
     extent: str = "outer"
-    hole_min_px: float = num(150.0, 0.0, 1e9)
     grabcut_iters: int = num(3, 1, 50)
     grabcut_expand: float = num(2.0, 1.0, 20.0)
     grabcut_margin_px: int = num(20, 0, 10000)
@@ -339,8 +335,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
         camera_distance_m = common.object_distance_m(cfg.camera_distance_m, height_m)
     k = fingertip_offset_px(cfg, camera_distance_m)
     room = k if cfg.finger_room_px is None else cfg.finger_room_px
-    holed = common.hole_area_px(shape) >= cfg.hole_min_px  # a strap loop: close on one piece
-    run = cfg.extent == "run" or holed
+    run = cfg.extent == "run"
     centre, info = _tune_centre(shape, np.array([base.x, base.y]), u, v, room, cfg.max_shift_px,
                                 run)
     ext = _extent(shape, centre, u, run)
@@ -391,7 +386,7 @@ def plan_sbconvnet(rgb: np.ndarray | None, mask: np.ndarray | None, base: Grasp2
               "grasp_type": gtype, "hand": cfg.hand, "initial_opening_px": opening0,
               "alignment_cost_rad": cost}
     info.update(grasp_type_rule=rule, object_height_m=height_m, extent_px=extent_px,
-                pivot_costs_rad=costs, k_px=k, camera_distance_m=camera_distance_m, one_piece=bool(holed))
+                pivot_costs_rad=costs, k_px=k, camera_distance_m=camera_distance_m)
     return PlanResult([grasp], [extras], info=info)
 
 

@@ -15,7 +15,6 @@ conf: null                  # model outputs' confidence threshold; null: each mo
 base_top_k: 5               # base rectangles calibrated per scene (model source)
 segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)
-hole_min_px: 150.0          # a mask with holes this large in all (a strap loop) is grasped on one piece (run extents)
 grabcut_iters: 3
 grabcut_expand: 2.0         # seed square = expand * max(w, h) of the base rectangle
 grabcut_margin_px: 20
