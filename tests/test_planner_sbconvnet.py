@@ -17,9 +17,9 @@ from toolkit.planners.sbconvnet import (
     SBConvNetPlanner,
     fingertip_offset_px,
     geometric_base,
-    in_pixels,
     grabcut_mask,
     hand_fingers,
+    in_pixels,
     plan_sbconvnet,
     reach_px,
 )
