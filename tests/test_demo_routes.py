@@ -200,6 +200,8 @@ def test_demo_route_comparison_end_to_end(synth_root, tmp_path, capsys):
     assert set(rows[("features (training-free)", "none")]["per_fold"]) == {"0", "1"}
     summary = (out / "report" / "summary.md").read_text()
     assert "## Training routes" in summary and "synthetic then real" in summary and "Training routes" in printed
+    page = (out / "report" / "report.html").read_text()
+    assert page.index("<h2>Training routes") > page.index("<h2>Summary") and "synthetic then real" in page
     # each fold's models never saw its test scenes; the fine-tuning started from the shared pre-training
     split = json.loads((out / "split.json").read_text())
     for k in (0, 1):

@@ -414,19 +414,37 @@ def training_note(trained: list[Trained]) -> str:
     return "; ".join(parts)
 
 
-def route_markdown(rows: list[dict], epochs_note: str) -> str:
-    """The route comparison as a Markdown section (for summary.md)."""
-    lines = ["", "## Training routes (object-wise folds, full image, exact IoU, top-1)", "",
-             "| planner + source | route | accuracy (mean ± std over folds) | folds | images | top-1 from the source "
-             "| training min |",
-             "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        route = ROUTE_TEXT.get(r["route"], "training-free")
-        src = r["role"] if r["route"] != "none" else f"{r['role']}: {r['source']}"
-        lines.append(f"| {src} | {route} | {100 * r['accuracy_mean']:.1f} % ± {100 * r['accuracy_std']:.1f} | "
-                     f"{r['folds']} | {r['images']} | {r['source_scenes']} | {r['train_s'] / 60:.1f} |")
-    lines += ["", "Top-1 from the source: scenes whose top-1 grasp the source produced (planned, and not by a "
+ROUTE_TITLE = "Training routes (object-wise folds, full image, exact IoU, top-1)"
+ROUTE_HEADER = ("planner + source", "route", "accuracy (mean ± std over folds)", "folds", "images",
+                "top-1 from the source", "training min")
+ROUTE_NOTE = ("Top-1 from the source: scenes whose top-1 grasp the source produced (planned, and not by a "
               "source-free fallback: the features planner's rotational search on the mask alone). Training minutes: "
               "every model behind the row, all folds; the synthetic pre-training (shared by every fold) is counted "
-              "once, in both synthetic rows. " + epochs_note]
+              "once, in both synthetic rows. ")
+
+
+def route_cells(row: dict) -> list[str]:
+    """One route-table row as the cells of :data:`ROUTE_HEADER`."""
+    route = ROUTE_TEXT.get(row["route"], "training-free")
+    src = row["role"] if row["route"] != "none" else f"{row['role']}: {row['source']}"
+    return [src, route, f"{100 * row['accuracy_mean']:.1f} % ± {100 * row['accuracy_std']:.1f}", str(row["folds"]),
+            str(row["images"]), str(row["source_scenes"]), f"{row['train_s'] / 60:.1f}"]
+
+
+def route_markdown(rows: list[dict], epochs_note: str) -> str:
+    """The route comparison as a Markdown section (for summary.md)."""
+    lines = ["", f"## {ROUTE_TITLE}", "", "| " + " | ".join(ROUTE_HEADER) + " |",
+             "|" + "---|" * len(ROUTE_HEADER)]
+    lines += ["| " + " | ".join(route_cells(r)) + " |" for r in rows]
+    lines += ["", ROUTE_NOTE + epochs_note]
     return "\n".join(lines) + "\n"
+
+
+def route_html(rows: list[dict], epochs_note: str) -> tuple[str, str]:
+    """The route comparison as a ``(title, HTML)`` section of ``report.html``."""
+    import html
+
+    from toolkit.viz import html as H
+
+    return ROUTE_TITLE, H.table(list(ROUTE_HEADER), [route_cells(r) for r in rows], left=2) + (
+        f"<p>{html.escape(ROUTE_NOTE + epochs_note)}</p>")

@@ -156,7 +156,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
                       overrides: Sequence[str] = (), workers: int = 1, progress: bool = True,
                       part: str = "test", top_k: int = 1, metric_overrides: dict | None = None,
                       config_file: str | None = None, configs: dict | None = None,
-                      executor=None) -> dict[str, Any]:
+                      executor=None, report_sections=None) -> dict[str, Any]:
     """Plan and score ``specs`` on ``folds`` of ``split``; write predictions, metrics.json,
     summary.md and report.html under ``out_dir``; return the metrics dict.
 
@@ -171,7 +171,9 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
 
     ``executor`` (a :class:`toolkit.executor.ExecutorSpec`) runs the planning; the default is a
     local pool of ``workers`` processes (``with toolkit.executor.session(executor):`` around this
-    call keeps one Ray connection for every planner and fold)."""
+    call keeps one Ray connection for every planner and fold). ``report_sections``, when given,
+    is called with the scored metrics and returns ``(title, HTML)`` sections that report.html
+    shows after its summary (the demo's route table)."""
     from toolkit.data import open_dataset
     from toolkit.planners.run import plan_scenes
 
@@ -213,7 +215,8 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
 
     write_evaluation_report(out, metrics, [_report_run(rr, combos[0], truth, top_k, metric_overrides or {})
                                            for rr in run_results],
-                            gt, lambda i: ds.scene(i).rgb())
+                            gt, lambda i: ds.scene(i).rgb(),
+                            extra_sections=report_sections(metrics) if report_sections else ())
     return metrics
 
 

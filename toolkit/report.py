@@ -150,7 +150,7 @@ def write_scoring_report(out_dir: Path, run: ScoredRun, ground_truth: Callable[[
 
 
 def write_evaluation_report(out_dir: Path, metrics: dict, runs: Sequence[ScoredRun], gt: Callable[[str], np.ndarray],
-                            load_rgb, n_cards: int = 6) -> Path:
+                            load_rgb, n_cards: int = 6, extra_sections: Sequence[tuple[str, str]] = ()) -> Path:
     """``report.html`` for planner evaluation runs (see :mod:`toolkit.evaluation`).
 
     Args:
@@ -160,6 +160,7 @@ def write_evaluation_report(out_dir: Path, metrics: dict, runs: Sequence[ScoredR
             pooled folds with ``keep_pairs`` (curves, galleries, failures).
         gt: image id -> ``(N, 4, 2)`` ground truth.
         load_rgb: image id -> RGB image.
+        extra_sections: ``(title, HTML)`` sections placed after the summary (the demo's route table).
     """
     header = ["planner", "source", "protocol", "IoU", "accuracy (mean over folds)", "std", "pooled", "folds",
               "images", "median ms/scene"]
@@ -167,7 +168,7 @@ def write_evaluation_report(out_dir: Path, metrics: dict, runs: Sequence[ScoredR
              f"{100 * r['std']:.1f}", f"{100 * r['pooled']:.1f} %", r["folds"], r["images"],
              "-" if r["median_ms"] is None else f"{r['median_ms']:.1f}"]
             for r in metrics["summary"]]
-    sections: list[tuple[str, str]] = [("Summary", H.table(header, rows))]
+    sections: list[tuple[str, str]] = [("Summary", H.table(header, rows)), *extra_sections]
     if metrics.get("skipped"):
         sections.append(("Skipped runs", H.table(["run", "reason"], [[s["run"], s["reason"]] for s in metrics["skipped"]])))
     if runs:

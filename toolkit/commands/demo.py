@@ -196,11 +196,21 @@ def run(args: argparse.Namespace) -> int:
     specs = [RunSpec("features", "labeller"), RunSpec("sbconvnet", "geometric"),
              RunSpec("primitives"), RunSpec("cutting_plane")]
     specs += model_specs
+    route_doc: dict = {}
+
+    def route_sections(scored: dict) -> list[tuple[str, str]]:
+        """The route table, computed once the folds are scored: into report.html, then the rest."""
+        from toolkit.demo_routes import route_html
+
+        route_doc.update(_route_doc(scored, route_index, trained, folds, routes, opts, steps))
+        return [route_html(route_doc["rows"], route_doc["note"])]
+
     metrics = evaluate_planners(root, specs, split, folds, out / "report",
-                                protocols=("full",), iou_modes=("exact",), workers=opts.workers)
+                                protocols=("full",), iou_modes=("exact",), workers=opts.workers,
+                                report_sections=route_sections if routes else None)
     steps.done(t0)
     if routes:
-        _write_routes(out / "report", metrics, route_index, trained, folds, routes, opts, steps)
+        _write_routes(out / "report", metrics, route_doc)
     for s in metrics["skipped"]:
         steps.skipped.append((s["run"], s["reason"]))
     print()
@@ -227,13 +237,12 @@ def _routes(opts: DemoOptions) -> tuple[str, ...]:
     return parse_routes("all" if choice == "auto" else choice)
 
 
-def _write_routes(report: Path, metrics: dict, index: dict, trained: list, folds: list[int], routes, opts,
-                  steps: Steps) -> None:
-    """The route table into ``metrics.json`` (``routes``), ``summary.md`` and ``routes.md``."""
+def _route_doc(metrics: dict, index: dict, trained: list, folds: list[int], routes, opts, steps: Steps) -> dict:
+    """The route comparison of scored ``metrics``: ``{"rows", "note", "json"}`` (the table rows,
+    the training note, the ``routes`` entry of ``metrics.json``)."""
     import resource
 
-    from toolkit.demo_routes import route_markdown, route_table, training_note
-    from toolkit.io import atomic_write_json, atomic_write_text
+    from toolkit.demo_routes import route_table, training_note
 
     rows = route_table(metrics, index, trained, folds)
     cpu_s = sum(getattr(resource.getrusage(w), f) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
@@ -242,14 +251,23 @@ def _write_routes(report: Path, metrics: dict, index: dict, trained: list, folds
     synth = opts.synth_data or f"{opts.synth_scenes} generated"
     epochs = (f"Trained with {training_note(trained)}; synthetic scenes: {synth}. "
               f"Demo so far: {wall_s / 60:.1f} min wall, {cpu_s / 60:.1f} min CPU (user + system, all processes).")
-    metrics["routes"] = {"routes": list(routes), "folds": folds, "rows": rows,
-                         "trained": [{"kind": t.kind, "route": t.route, "fold": t.fold, "run_dir": str(t.run_dir),
-                                      "train_s": round(t.train_s, 1), "epochs": t.epochs, "imgsz": t.imgsz}
-                                     for t in trained],
-                         "synth_scenes": None if opts.synth_data else opts.synth_scenes, "synth_data": opts.synth_data,
-                         "wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1),
-                         "protocol": "full", "iou_mode": "exact", "split_kind": metrics.get("split_kind")}
-    md = route_markdown(rows, epochs)
+    doc = {"routes": list(routes), "folds": folds, "rows": rows,
+           "trained": [{"kind": t.kind, "route": t.route, "fold": t.fold, "run_dir": str(t.run_dir),
+                        "train_s": round(t.train_s, 1), "epochs": t.epochs, "imgsz": t.imgsz} for t in trained],
+           "synth_scenes": None if opts.synth_data else opts.synth_scenes, "synth_data": opts.synth_data,
+           "wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1),
+           "protocol": "full", "iou_mode": "exact", "split_kind": metrics.get("split_kind")}
+    return {"rows": rows, "note": epochs, "json": doc}
+
+
+def _write_routes(report: Path, metrics: dict, route_doc: dict) -> None:
+    """The route comparison (:func:`_route_doc`) into ``metrics.json`` (``routes``), ``summary.md``
+    and ``routes.md`` (``report.html`` has it already)."""
+    from toolkit.demo_routes import route_markdown
+    from toolkit.io import atomic_write_json, atomic_write_text
+
+    metrics["routes"] = route_doc["json"]
+    md = route_markdown(route_doc["rows"], route_doc["note"])
     atomic_write_json(report / "metrics.json", metrics)
     atomic_write_text(report / "routes.md", md)
     atomic_write_text(report / "summary.md", (report / "summary.md").read_text(encoding="utf-8") + md)
