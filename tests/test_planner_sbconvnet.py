@@ -452,3 +452,23 @@ def test_jaw_and_margin_follow_the_scene_camera_at_the_object_distance(monkeypat
     r = plan_sbconvnet(None, bar, Grasp2D(320.0, 240.0, 0.0, 50.0, 20.0), None, SBConvNetConfig())
     assert r.grasps[0].height == pytest.approx(0.024 * fx0 / 0.70)
 
+
+
+def test_a_detector_box_off_the_object_falls_back_to_the_scene_segmentation(monkeypatch):
+    scene, _ = _scene_and_seg(monkeypatch)
+    from toolkit.geometry import OrientedBox
+
+    class FakePredictor:
+        def predict_grasps(self, image_rgb, conf=0.25, depth=None, center_xy=None):
+            return [Grasp2D(326.0, 250.0, 0.05, 45.0, 20.0, 0.8)]
+
+        def predict(self, image_rgb, conf=0.25):  # a box on the bare table, far from the object
+            return [OrientedBox(60, 60, 50, 50, 0.0, 0, 0.9, "box")]
+
+    monkeypatch.setitem(sys.modules, "toolkit.models", types.SimpleNamespace(load=lambda path: FakePredictor()))
+    common.clear_predictor_cache()
+    cfg = SBConvNetConfig(source="model:/m/grasp.onnx", detector="detector:/m/household.onnx")
+    r = SBConvNetPlanner().plan_scene(scene, cfg)
+    common.clear_predictor_cache()
+    assert r.info["grabcut_fallbacks"] == 1
+    assert r.grasps and r.grasps[0].x == pytest.approx(320.0, abs=1.5)  # calibrated on the object

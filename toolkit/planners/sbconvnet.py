@@ -600,8 +600,13 @@ class SBConvNetPlanner:
                     extra = shape0.bbox_xyxy if shape0 is not None else None
                     box = _seed_box(base, cfg.grabcut_expand, image_wh, extra)
                 mask = grabcut_mask(rgb, box, cfg.grabcut_iters, cfg.grabcut_margin_px)
-                if mask is None:
+                if mask is None or mask.sum() < cfg.min_mask_area_px:
+                    # GrabCut found nothing in its box (a detector box off the object): the
+                    # scene segmentation instead
+                    if scene_mask is None:
+                        scene_mask = common.planner_object_mask(scene)[0]
                     mask = scene_mask
+                    info["grabcut_fallbacks"] = info.get("grabcut_fallbacks", 0) + 1
                 elif cfg.top_face:
                     mask, _ = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
             tp = time.perf_counter()
