@@ -20,6 +20,7 @@ import yaml
 from toolkit import __version__
 from toolkit.errors import UserError
 from toolkit.io import atomic_write_bytes, atomic_write_json
+from toolkit.models import DEFAULT_CONF
 
 __all__ = ["export_run", "bundle_metadata", "FORMATS", "DEFAULT_NMS", "GRASP_AXIS_RULE"]
 
@@ -29,7 +30,7 @@ BUNDLE_VERSION = 1
 
 #: NMS used by bundles: the same as Ultralytics 8.4.190's ``.pt`` prediction, so both agree.
 DEFAULT_NMS = {"iou_threshold": 0.7, "iou_kind": "probiou", "method": "fast", "agnostic": False,
-               "max_det": 300, "conf_default": 0.25}
+               "max_det": 300, "conf_default": DEFAULT_CONF}
 _DETECT_NMS = {**DEFAULT_NMS, "iou_kind": "box", "method": "greedy"}
 
 #: Fallback description; the authoritative rule is toolkit.labels.grasps (its GRASP_AXIS_RULE

@@ -26,7 +26,7 @@ import numpy as np
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D, OrientedBox
 
-__all__ = ["Predictor", "load", "infer_task", "boxes_to_grasps", "checked_conf", "TASKS"]
+__all__ = ["Predictor", "load", "infer_task", "boxes_to_grasps", "checked_conf", "DEFAULT_CONF", "TASKS"]
 
 TASKS = ("obb", "detect", "grasp")
 
@@ -47,6 +47,11 @@ class Predictor(Protocol):
                        center_xy=None) -> list[Grasp2D]:
         """Ranked grasps. ``depth`` (H, W) metres feeds depth/RGB-D grasp networks; ``center_xy``
         centres a crop-protocol network's window; models that need neither ignore them."""
+
+
+#: the confidence threshold of a model with no validated one (Ultralytics' prediction default;
+#: export bundles record it as ``nms.conf_default``)
+DEFAULT_CONF = 0.25
 
 
 def checked_conf(value) -> float | None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from toolkit.errors import UserError
 from toolkit.geometry import Grasp2D
+from toolkit.models import DEFAULT_CONF
 
 __all__ = [
     "MaskShape",
@@ -869,15 +870,11 @@ def load_predictor(path: str):
     return _PREDICTORS[path]
 
 
-#: the confidence threshold of a model with no validated one (Ultralytics' prediction default)
-DEFAULT_CONF = 0.25
-
-
 def model_conf(predictor, conf: float | None) -> float:
     """The confidence threshold a planner predicts with: ``conf`` when given, else the model's
     own validated one (``predictor.validated_conf``: where its validation F1 peaked, recorded at
     training in ``metrics.json`` and carried into the export bundle's ``model.json``), else
-    :data:`DEFAULT_CONF`.
+    :data:`toolkit.models.DEFAULT_CONF`.
 
     A model's scores are its own: after a few CPU epochs they sit far below 0.25 even where it is
     right (its best validation F1 at confidence 0.05), so one fixed threshold silences some
