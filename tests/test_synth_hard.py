@@ -61,10 +61,22 @@ def test_low_contrast_classes_are_pale(tmp_path, name):
     assert rec["positives"]
 
 
-@pytest.mark.parametrize("name", ["hairbrush", "strap camera"])
+@pytest.mark.parametrize("name", ["hairbrush", "strap camera", "goggles"])
 def test_handle_and_strap_classes_have_grasps_on_the_graspable_part(tmp_path, name):
     rec = _one_class(tmp_path, name)[0]
     kinds = {p["kind"] for p in rec["positives"]}
-    assert kinds <= ({"across_handle"} if name == "hairbrush" else {"parallel_faces"})
+    assert kinds and kinds <= {"hairbrush": {"across_handle"}, "strap camera": {"parallel_faces"},
+                               "goggles": {"across_lens"}}[name]
     sil = shapely.Polygon(rec["silhouette"]["exterior"], rec["silhouette"]["holes"])
     assert sil.convex_hull.area > 1.15 * sil.area  # not convex: the head, the strap loop
+
+
+def test_goggles_truth_closes_across_the_lenses_and_may_rest_over_the_strap(tmp_path):
+    # the strap lies flat: the truth's chords are on the raised parts, so each lens has its
+    # grasp even where a jaw comes down over the strap (before, jaws had to miss the strap and
+    # most scenes fell back to a searched grasp across the bridge)
+    recs = _one_class(tmp_path, "goggles", 4)
+    for rec in recs:
+        assert rec["positives"] and {p["kind"] for p in rec["positives"]} == {"across_lens"}
+        sil = shapely.Polygon(rec["silhouette"]["exterior"], rec["silhouette"]["holes"])
+        assert all(sil.contains(shapely.Point(p["x"], p["y"])) for p in rec["positives"])

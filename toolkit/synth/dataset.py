@@ -31,7 +31,13 @@ from toolkit.synth import render as R
 from toolkit.synth.config import COLOUR_KEYS, SynthConfig
 from toolkit.synth.formats import format_rects
 from toolkit.synth.shapes import SHAPES, ObjectModel
-from toolkit.synth.truth import grasp_truth, outline_features, silhouette, top_face_truth
+from toolkit.synth.truth import (
+    grasp_truth,
+    outline_features,
+    polygon_mask,
+    silhouette,
+    top_face_truth,
+)
 
 STREAM_OBJECT, STREAM_SESSION, STREAM_SCENE, STREAM_BACKGROUND = 11, 22, 33, 44
 FORMAT_VERSION = 1
@@ -315,8 +321,16 @@ def render_scene(i: int, seed: int, spec: ObjectSpec, session: R.Session, cfg: S
     depth = inpaint_depth(range_img, range_img > 0)
     # a tall object's grasps close across its top face: the truth's chords are taken on the
     # face's projection (the sides seen in perspective are no part of a top-down grasp)
+    # a strap lying flat is no grasp, and a jaw may come down over it: the chords are taken on
+    # the raised parts' silhouette
     top = model.info.get("top_face_outline")
-    gpoly, gmask = (poly, mask) if top is None else top_face_truth(top, model.height_m, T, session.camera)
+    if top is not None:
+        gpoly, gmask = top_face_truth(top, model.height_m, T, session.camera)
+    elif model.flat_parts:
+        gpoly = silhouette(parts[:-model.flat_parts], session.camera)
+        gmask = mask & polygon_mask(gpoly, mask.shape)
+    else:
+        gpoly, gmask = poly, mask
     pos, neg = grasp_truth(model, T, session.camera, gpoly, gmask, cfg.grasps, rng)
     pos_c, pos_r = _rect_corners(pos, cfg.output.rect_decimals)
     neg_c, neg_r = _rect_corners(neg, cfg.output.rect_decimals)

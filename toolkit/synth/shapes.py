@@ -44,6 +44,9 @@ class ObjectModel:
         handle: for a mug, the grasp across its handle (a negative), else None.
         height_m: height above the table.
         radius_m: radius of the footprint's bounding circle.
+        flat_parts: the last ``flat_parts`` parts lie flat on the table (a strap): no grasp
+            closes on them, and a jaw may come down over them (the truth's chords and jaw
+            clearance are taken on the other parts' silhouette).
     """
 
     parts: list[M.Part]
@@ -54,6 +57,7 @@ class ObjectModel:
     height_m: float = 0.0
     radius_m: float = 0.0
     info: dict = field(default_factory=dict)
+    flat_parts: int = 0
 
 
 Res = Callable[[float], int]
@@ -400,7 +404,7 @@ def goggles(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
     parts = lenses + [M.extrude(bridge, 0.0, 0.7 * h), M.extrude(strap, 0.0, 0.003)]
     grasps = [_g(sx * cx, 0, h, Y, "across_lens") for sx in (-1, 1)]
     return ObjectModel(parts, grasps, long_axis=X, height_m=h, radius_m=cx + a + band,
-                       info={"strap": True})
+                       info={"strap": True}, flat_parts=1)
 
 
 def strap_camera(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
@@ -413,7 +417,7 @@ def strap_camera(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
     parts = [M.extrude(body, 0.0, H), M.extrude(strap, 0.0, 0.003)]
     grasps = polygon_grasps(body, H)
     return ObjectModel(parts, grasps, long_axis=X, height_m=H, radius_m=math.hypot(L / 2, W / 2 + p["strap_reach_m"]),
-                       info={"strap": True, "top_face_outline": M.ccw(body)})
+                       info={"strap": True, "top_face_outline": M.ccw(body)}, flat_parts=1)
 
 
 def _drop_short_edges(xy: np.ndarray, min_len: float) -> np.ndarray:

@@ -61,15 +61,24 @@ def top_face_truth(outline_xy: np.ndarray, z_m: float, T_wo: np.ndarray, camera:
         ``(shapely Polygon in pixels, (H, W) bool mask)``: the chords and the jaw clearance of a
         top-down grasp are measured on this face, not on the whole silhouette.
     """
-    import cv2
-
     pts = np.column_stack([outline_xy, np.full(len(outline_xy), float(z_m))])
     world = pts @ T_wo[:3, :3].T + T_wo[:3, 3]
-    uv = camera.project(world)
-    poly = shapely.Polygon(uv).buffer(0)
-    mask = np.zeros((camera.height, camera.width), np.uint8)
-    cv2.fillPoly(mask, [np.round(uv * 16).astype(np.int32)], 1, shift=4)
-    return poly, mask.astype(bool)
+    poly = shapely.Polygon(camera.project(world)).buffer(0)
+    return poly, polygon_mask(poly, (camera.height, camera.width))
+
+
+def polygon_mask(geom, hw: tuple[int, int]) -> np.ndarray:
+    """``(H, W)`` bool raster of a shapely Polygon or MultiPolygon in pixels (holes cleared)."""
+    import cv2
+
+    mask = np.zeros(hw, np.uint8)
+    for g in getattr(geom, "geoms", [geom]):
+        if g.is_empty:
+            continue
+        cv2.fillPoly(mask, [np.round(np.asarray(g.exterior.coords) * 16).astype(np.int32)], 1, shift=4)
+        for hole in g.interiors:
+            cv2.fillPoly(mask, [np.round(np.asarray(hole.coords) * 16).astype(np.int32)], 0, shift=4)
+    return mask.astype(bool)
 
 
 def _clean(geom, min_hole_px2: float = 2.0):
