@@ -269,3 +269,20 @@ def test_a_strap_loop_showing_the_table_in_colour_and_depth_stays_a_hole():
     assert "table_holes_px" not in tall.info and tall.mask[loop].mean() > 0.9
     # without depth colour alone never opens a hole (a clear lens looks like the table)
     assert segment_image_mask(FakeScene(rgb)).mask[loop].mean() > 0.9
+
+
+def test_a_glass_seen_from_above_keeps_its_table_coloured_floor():
+    # a clear glass: its floor shows the table in colour and depth; its inner wall rises from a
+    # low foot (3 px, 10 mm) to the rim (9 cm). The rim is measured over 8 px, past the foot:
+    # the floor stays filled, a hand closes across the rim
+    yy, xx = np.mgrid[0:H, 0:W]
+    r = np.hypot(xx - 320.0, yy - 240.0)
+    obj, floor, foot = r <= 40, r <= 28, (r > 28) & (r <= 30.5)
+    height = np.where(floor, 0.001, np.where(foot, 0.010, np.where(obj, 0.09, 0.0)))
+    rgb = with_object(table_rgb(), obj & ~floor)
+    depth = (flat_range() - height).astype(np.float32)
+    seg = segment_image_mask(FakeScene(rgb, depth))
+    assert "table_holes_px" not in seg.info and seg.mask[floor].mean() > 0.9
+    # measured over the foot alone (the old 4 px rim) the floor opened as a false hole
+    narrow = segment_image_mask(FakeScene(rgb, depth), SegmentConfig(table_hole_rim_px=4))
+    assert narrow.info["table_holes_px"] > 0.8 * floor.sum() and narrow.mask[floor].mean() < 0.2

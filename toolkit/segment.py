@@ -131,10 +131,14 @@ class SegmentConfig:
             hole again (a goggles' strap loop, a roll of tape's opening): :func:`table_holes`.
             0 keeps every hole filled. Only with depth: colour alone cannot tell a clear lens
             from the table seen through a loop.
-        table_hole_rim_max_m: ... and only where the object around it is low (the median
-            height of a 4 px rim at most this): a strap or a frame lying flat is grasped on one
-            piece, while a glass's or a cup's opening, within a tall rigid rim, stays filled
-            (the hand closes across the rim).
+        table_hole_rim_max_m / table_hole_rim_px: ... and only where the object around it is
+            low (the median height of a ``table_hole_rim_px`` rim at most this): a strap or a
+            frame lying flat is grasped on one piece, while a glass's or a cup's opening, within
+            a tall rigid rim, stays filled (the hand closes across the rim). The rim is 8 px
+            wide, not 4: seen from above, a glass's inner wall rises from the table-coloured
+            floor, and its first 4 px are low (median 19-50 mm over the synthetic clear glasses
+            of seeds 0 and 1234, one opened as a false hole), the first 8 px no longer (51-83 mm;
+            strap loops 3-4 mm at either width; no decision on the Cornell sample changes).
         sure_height_m: in that GrabCut, depth seeds are *probable* foreground, so table-coloured
             depth noise near the height threshold can still be removed by the colour model; only
             pixels at least this high above the table (clearly raised, far above the noise) are
@@ -192,6 +196,7 @@ class SegmentConfig:
     max_hole_px: int = num(-1, -1, None)
     table_hole_min_px: int = num(600, 0, None)
     table_hole_rim_max_m: float = num(0.02, 0.0, None)
+    table_hole_rim_px: int = num(8, 1, 1000)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.sources if s not in SOURCES]
@@ -257,8 +262,8 @@ def table_holes(mask: np.ndarray, colour_dist: np.ndarray, height_m: np.ndarray,
     its depth is valid and less than ``weak_m`` above the table. Such pixels inside ``mask``
     (after an opening of ``open_px``) form a hole when their 4-connected component has at least
     ``table_hole_min_px`` pixels, is enclosed by the object (its one-pixel ring lies on the
-    mask) and its rim is low (median height of the object within 4 px of it at most
-    ``table_hole_rim_max_m``): the table seen through a strap loop, which the hole filling
+    mask) and its rim is low (median height of the object within ``table_hole_rim_px`` of it
+    at most ``table_hole_rim_max_m``): the table seen through a strap loop, which the hole filling
     closed.
 
     Args:
@@ -288,9 +293,10 @@ def table_holes(mask: np.ndarray, colour_dist: np.ndarray, height_m: np.ndarray,
     rims = []
     for k in keep:  # a low rim (a strap); a tall one (a glass's, a cup's) is grasped across
         x, y, w, h = (int(v) for v in stats[k, :4])
-        sl = np.s_[max(y - 6, 0):y + h + 6, max(x - 6, 0):x + w + 6]
+        r = cfg.table_hole_rim_px
+        sl = np.s_[max(y - r - 2, 0):y + h + r + 2, max(x - r - 2, 0):x + w + r + 2]
         hole = labels[sl] == k
-        rim = cv2.dilate(hole.astype(np.uint8), _disk(4)).astype(bool) & ~hole & m[sl] & valid[sl]
+        rim = cv2.dilate(hole.astype(np.uint8), _disk(r)).astype(bool) & ~hole & m[sl] & valid[sl]
         vals = height_m[sl][rim]
         if vals.size and float(np.median(vals)) <= cfg.table_hole_rim_max_m:
             rims.append(k)
