@@ -339,6 +339,71 @@ def test_local_width_base_avoids_a_thin_strap_loop():
     assert g.width == pytest.approx(50 + 10, abs=3.0)  # across its narrow side
 
 
+def goggles_scene(noise_m: float = 0.001):
+    """Goggles lying on a table: two raised lenses (60 x 44 px ellipses, 25 mm tall) joined by a
+    short bridge (16 px between the lenses, 12 px wide, 17 mm tall), and a 10 px strap lying flat (3 mm) looping below them from the lenses'
+    outer ends. Returns ``(lenses (H, W) bool, body (H, W) bool, mask (H, W) bool, depth m)``;
+    the depth has seeded noise of ``noise_m``."""
+    lenses = np.zeros((H, W), np.uint8)
+    for cx in (282, 358):
+        cv2.ellipse(lenses, (cx, 240), (30, 22), 0, 0, 360, 1, -1)
+    body = lenses.copy()
+    body[234:246, 300:341] = 1
+    strap = np.zeros((H, W), np.uint8)
+    cv2.ellipse(strap, (320, 240), (71, 80), 0, 0, 180, 1, 10)
+    lenses, body = lenses.astype(bool), body.astype(bool)
+    mask = body | strap.astype(bool)
+    height = np.where(lenses, 0.025, np.where(body, 0.017, np.where(mask, 0.003, 0.0)))
+    yy = np.mgrid[0:H, 0:W][0].astype(np.float64)
+    depth = 0.70 + 0.0001 * (yy - 240) - height + np.random.default_rng(0).normal(0, noise_m, (H, W))
+    return lenses, body, mask, depth
+
+
+def test_a_flat_strap_beside_a_raised_body_leaves_the_planning_mask():
+    _, body, mask, depth = goggles_scene()
+    out, info = common.without_flat_parts(depth, mask)
+    assert info["cut"] and info["height_m"] == pytest.approx(0.025, abs=0.003)
+    assert (out & body).sum() >= 0.99 * body.sum()  # the raised body stays whole
+    assert (out & ~body).sum() <= 0.1 * (mask & ~body).sum()  # the strap goes (its foot may stay)
+    far = cv2.dilate(body.astype(np.uint8), np.ones((21, 21), np.uint8)) == 0
+    assert not (out & far).any()
+    # without depth, or with the strap's depth missing (never taken as flat), nothing is cut
+    assert np.array_equal(common.without_flat_parts(None, mask)[0], mask)
+    holed = np.where(mask & ~body, np.nan, depth)
+    assert not common.without_flat_parts(holed, mask)[1]["cut"]
+
+
+def test_low_parts_along_the_body_stay_in_the_planning_mask():
+    # a tall box's side face seen in perspective falls to the table along the body's edge
+    _, mask, depth = tall_box_scene()
+    out, info = common.without_flat_parts(depth, mask)
+    assert not info["cut"] and np.array_equal(out, mask)
+    # a shoe: a raised upper on a sole whose rim, 3 mm high, shows 8 px wide all round it
+    upper = disc_mask(320, 240, 40)
+    sole = disc_mask(320, 240, 48)
+    d = 0.7 - np.where(upper, 0.06, np.where(sole, 0.003, 0.0))
+    out, info = common.without_flat_parts(d, sole)
+    assert not info["cut"] and np.array_equal(out, sole)
+    # a flat object (a pen lying down, 3 mm everywhere) has no raised body to keep
+    pen = rect_mask(200, 236, 440, 244)
+    assert not common.without_flat_parts(0.7 - np.where(pen, 0.003, 0.0), pen)[1]["cut"]
+
+
+@pytest.mark.parametrize("flat_parts", [True, False])
+def test_sbconvnet_grasps_goggles_across_a_lens_not_across_the_strap_loop(monkeypatch, flat_parts):
+    lenses, _, mask, depth = goggles_scene()
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[mask] = (40, 60, 160)
+    monkeypatch.setattr(common, "planner_object_mask", lambda scene, config=None: (mask, "fake", {}))
+    r = SBConvNetPlanner().plan_scene(_FakeScene(rgb, depth),
+                                      SBConvNetConfig(segmentation="scene", flat_parts=flat_parts))
+    g = r.grasps[0]
+    across_a_lens = (bool(lenses[int(g.y), int(g.x)]) and angle_diff(g.angle_rad, math.pi / 2) < math.radians(15)
+                     and g.width < 44 + 30)
+    assert across_a_lens == flat_parts  # without the rule the base takes the strap
+    assert r.info.get("flat_parts", {}).get("cut", False) == flat_parts
+
+
 def test_local_width_base_on_a_disc_wider_than_the_reach_falls_back_to_the_minor_axis():
     _, _, info = common.local_width_grasp(common.mask_shape(disc_mask(320, 240, 60)), 85.0, 20.0, 10.0)
     assert info["rule"] == "minor_axis"

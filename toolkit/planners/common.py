@@ -43,6 +43,8 @@ __all__ = [
     "object_distance_m",
     "height_map_m",
     "top_face_mask",
+    "without_flat_parts",
+    "planning_mask",
     "planner_object_mask",
     "load_predictor",
     "parse_model_source",
@@ -812,6 +814,110 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
         return m, info
     info["cut"] = True
     return face_mask, info
+
+
+def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: float = 0.3,
+                       flat_max_m: float = 0.006, min_object_m: float = 0.015,
+                       reach_m: float = 0.02, keep_m: float = 0.005,
+                       px_per_m: float = 580.0 / 0.7) -> tuple[np.ndarray, dict]:
+    """The mask less its flat appendages: a strap, a cord or a cable lying on the table.
+
+    A gripper coming from above closes on an object's raised body; a strap a few millimetres
+    thick lying beside it is no grasp (it folds, and the jaws would meet the table), and a
+    planner that sees it as part of the object grasps it, or across the loop it makes onto the
+    body. A pixel lies flat where its height above the table (:func:`height_map_m`, 5 x 5
+    median) is at most ``flat_max_m`` and below ``height_frac`` of the object's height (its
+    95th percentile); pixels without depth never do. The flat part and the raised body are
+    each opened (5 x 5, so depth noise makes neither), and a flat part (8-connected) is dropped
+    when it reaches at least ``reach_m`` from the raised body, measured through the mask (a
+    strap loops away from the body, while the foot of a side face seen in perspective, a
+    shoe's sole or a bowl's floor lie along it and stay, as does every flat pixel within
+    ``keep_m`` of the body, the body's own edge). Only objects at least ``min_object_m`` tall
+    are cut (a flat object, a pen lying down, has no raised body), and never so that the body
+    keeps less than half of the mask. The lengths come from the object sizes they separate
+    (synthetic straps are 3 mm thick and reach 5-9 cm; a Kinect's depth noise is about 2-3 mm
+    a pixel); on the Cornell sample no mask is cut.
+
+    Args:
+        depth: ``(H, W)`` float metres, or None (the mask is returned unchanged).
+        mask: ``(H, W)`` bool object mask.
+        px_per_m: pixels per metre at the object (focal length over distance; default
+            Cornell's assumed 580 px at 0.7 m).
+
+    Returns:
+        ``(mask (H, W) bool, info)`` with ``height_m`` and, when cut, ``cut`` and ``flat_px``.
+    """
+    import cv2
+
+    m = np.asarray(mask, dtype=bool)
+    hm = height_map_m(depth, m)
+    if hm is None or height_frac <= 0:
+        return m, {"cut": False, "height_m": None}
+    (y0, y1, x0, x1), hc = hm
+    vals = hc[np.isfinite(hc)]
+    top = max(0.0, float(np.percentile(vals, 95.0)))
+    info: dict[str, Any] = {"cut": False, "height_m": top}
+    if top < min_object_m:
+        return m, info
+    below = min(flat_max_m, height_frac * top)
+    mc = np.ascontiguousarray(m[y0:y1, x0:x1])
+    hmed = cv2.medianBlur(np.nan_to_num(hc, nan=1e3).astype(np.float32), 5)
+    k5 = np.ones((5, 5), np.uint8)
+    flat = cv2.morphologyEx((mc & (hmed < below)).astype(np.uint8), cv2.MORPH_OPEN, k5) > 0
+    body = cv2.morphologyEx((mc & ~flat).astype(np.uint8), cv2.MORPH_OPEN, k5) > 0
+    if not body.any():
+        return m, info
+    # geodesic reach through the flat part: grow the body's surround within the mask one pixel
+    # a step; a flat part not covered after ``reach_m`` steps reaches that far from the body
+    k3 = np.ones((3, 3), np.uint8)
+    keep = cv2.dilate(body.astype(np.uint8), cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (2 * max(1, round(keep_m * px_per_m)) + 1,) * 2)) > 0
+    reached, inside_u8 = keep & mc, mc.astype(np.uint8)
+    for _ in range(max(1, round(reach_m * px_per_m))):
+        reached = (cv2.dilate(reached.astype(np.uint8), k3) & inside_u8) > 0
+    n, labels = cv2.connectedComponents((flat & ~keep).astype(np.uint8), connectivity=8)
+    far_ids = np.unique(labels[flat & ~keep & ~reached])
+    drop = np.isin(labels, far_ids[far_ids > 0])
+    # with the part's edge pixels that the opening left neither flat nor body
+    drop = (cv2.dilate(drop.astype(np.uint8), k5) > 0) & mc & ~keep
+    n_drop = int(drop.sum())
+    info["flat_px"] = n_drop
+    if n_drop == 0 or 2 * n_drop >= int(m.sum()):
+        return m, info
+    out = m.copy()
+    out[y0:y1, x0:x1] &= ~drop
+    info["cut"] = True
+    return out, info
+
+
+def planning_mask(depth: np.ndarray | None, mask: np.ndarray, *, flat_parts: bool, top_face: bool,
+                  tall_min_m: float, top_band_frac: float,
+                  px_per_m: float = 580.0 / 0.7) -> tuple[np.ndarray, float | None, dict]:
+    """The part of an object mask a top-down gripper plans on, shared by the 2D planners.
+
+    First the flat appendages go (:func:`without_flat_parts`, when ``flat_parts``), then a tall
+    object keeps its top face (:func:`top_face_mask`, when ``top_face``).
+
+    Args:
+        depth: ``(H, W)`` float metres, or None (the mask is returned unchanged).
+        mask: ``(H, W)`` bool object mask.
+        px_per_m: pixels per metre at the object (the scene camera's focal length over the
+            camera-to-table distance).
+
+    Returns:
+        ``(mask (H, W) bool, object height in metres or None, info)``; ``info`` holds
+        ``flat_parts`` and ``top_face`` (each function's info) for the steps taken.
+    """
+    m = np.asarray(mask, dtype=bool)
+    info: dict[str, Any] = {}
+    if depth is None or not m.any():
+        return m, None, info
+    if flat_parts:
+        m, info["flat_parts"] = without_flat_parts(depth, m, px_per_m=px_per_m)
+    if top_face:
+        m, info["top_face"] = top_face_mask(depth, m, tall_min_m, top_band_frac)
+        return m, info["top_face"].get("height_m"), info
+    return m, object_height_m(depth, m), info
 
 
 # --------------------------------------------------------------------------------------------

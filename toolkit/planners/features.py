@@ -132,6 +132,10 @@ class FeaturesConfig:
             ``top_band_frac`` of the top, :func:`toolkit.planners.common.top_face_mask`): a
             tall box seen in perspective shows its sides, but a top-down gripper closes across
             its top.
+        flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
+            a raised body, :func:`toolkit.planners.common.without_flat_parts`). Off: object-wise
+            CV chose off on 4 of 5 folds (same sample accuracy, synthetic seed 0 81.5 vs 78.3 %:
+            the edge pairs miss a goggles' lenses either way); sbconvnet has it on.
 
     Tuning (object-wise 5-fold CV, ``scripts/cv_planners.py``, sample training folds and
     synthetic seed 0 together): for the labeller, acting on the representativeness test
@@ -170,6 +174,7 @@ class FeaturesConfig:
     centroid_offset_ok: float = num(0.25, 0.0, 10.0)
     unrepresentative: str = "rotational"
     exceeds_reach_score: float = num(0.01, 0.0, 1.0)
+    flat_parts: bool = False
     top_face: bool = True
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
@@ -635,24 +640,22 @@ class FeaturesPlanner:
         t0 = time.perf_counter()
         rgb = common.scene_rgb(scene)
         mask, seg_source, seg_info = common.planner_object_mask(scene)
-        top_info, height_m = None, None
-        if (cfg.top_face or cfg.distance_from_depth) and mask is not None and mask.any():
+        from toolkit.data import scene_camera
+
+        camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
+        focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
+        mask_info, height_m = {}, None
+        if (cfg.top_face or cfg.flat_parts or cfg.distance_from_depth) and mask is not None and mask.any():
             depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
             depth = depth_fn() if callable(depth_fn) else None
-            if cfg.top_face:
-                mask, top_info = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
-                height_m = top_info.get("height_m")
-            else:
-                height_m = common.object_height_m(depth, mask)
+            mask, height_m, mask_info = common.planning_mask(
+                depth, mask, flat_parts=cfg.flat_parts, top_face=cfg.top_face, tall_min_m=cfg.tall_min_m,
+                top_band_frac=cfg.top_band_frac, px_per_m=focal / cfg.camera_distance_m)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
         t2 = time.perf_counter()
         timing["detection"] = (t2 - t1) * 1e3
-        from toolkit.data import scene_camera
-
-        camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
-        focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
         distance = (common.object_distance_m(cfg.camera_distance_m, height_m) if cfg.distance_from_depth
                     else cfg.camera_distance_m)
         result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]), focal_px=focal,
@@ -660,8 +663,7 @@ class FeaturesPlanner:
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source,
                     focal_px=focal, focal_source="config" if cfg.focal_px is not None else cam_source)
-        if top_info is not None:
-            info["top_face"] = top_info
+        info.update(mask_info)
         if seg_info.get("error"):
             info["segmentation_error"] = seg_info["error"]
         return PlanResult(result.grasps, result.extras, result.reason, timing, info)

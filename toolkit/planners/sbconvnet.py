@@ -80,6 +80,8 @@ class SBConvNetConfig:
             cords are no grasp), the weight of narrowness against nearness to the centre, and
             the width change allowed over the jaw
             (:func:`toolkit.planners.common.local_width_grasp`).
+        flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
+            a raised body, :func:`toolkit.planners.common.without_flat_parts`; depth needed).
         top_face: plan on the top face of tall objects (depth needed).
         tall_min_m / top_band_frac: an object is tall above this height; its top face is the
             mask where the height is within ``top_band_frac`` of the top.
@@ -119,7 +121,8 @@ class SBConvNetConfig:
     brush handle a third as wide as its head, real hairbrushes' proportion, the known-answer
     test), ``segmentation`` ``auto`` over
     ``grabcut`` for the geometric base. ``min_width_px``, ``parallel_tol``, ``tall_min_m`` and
-    ``top_band_frac`` were not varied (set from the object sizes they separate);
+    ``top_band_frac`` were not varied; ``flat_parts`` on (5 of 5 folds; synthetic seed 0 92.5 vs
+    85.1 % off, the sample unchanged: goggles 12 -> 88 % at seed 1234) (set from the object sizes they separate);
     ``max_opening_m`` is the features paper's 10 cm gripper. ``jaw_m`` / ``margin_m`` come from
     neither paper: they were 20 px / 10 px, set on the Cornell sample when the planner was
     written, and are now in metres (issue 14): 24 mm and 12 mm are those pixels at the sample's
@@ -135,6 +138,7 @@ class SBConvNetConfig:
     min_width_frac: float = num(0.25, 0.0, 1.0)
     width_weight: float = num(1.0, 0.0, 100.0)
     parallel_tol: float = num(0.25, 0.0, 1.0)
+    flat_parts: bool = True
     top_face: bool = True
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
@@ -530,6 +534,12 @@ class SBConvNetPlanner:
     name: ClassVar[str] = "sbconvnet"
     Config = SBConvNetConfig
 
+    @staticmethod
+    def _planning_mask(depth, mask, cfg: SBConvNetConfig, px_per_m: float):
+        return common.planning_mask(depth, mask, flat_parts=cfg.flat_parts, top_face=cfg.top_face,
+                                    tall_min_m=cfg.tall_min_m, top_band_frac=cfg.top_band_frac,
+                                    px_per_m=px_per_m)
+
     def plan_scene(self, scene, config: SBConvNetConfig | None = None) -> PlanResult:
         """Plan one Cornell-layout scene; timing per stage (segmentation, detection, planning)."""
         cfg = config or SBConvNetConfig()
@@ -547,23 +557,21 @@ class SBConvNetPlanner:
             seg_mode = "grabcut" if (model_path is not None or cfg.detector) else "scene"
         info["segmentation"] = seg_mode
         height_m = None
+        from toolkit.data import scene_camera
+
+        focal = scene_camera(scene, image_wh)[0].fx
+        px_per_m = focal / cfg.camera_distance_m
         if model_path is None or seg_mode == "scene":
             scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
             info["scene_segmentation"] = seg_source
             if seg_info.get("error"):
                 info["segmentation_error"] = seg_info["error"]
-            if cfg.top_face and scene_mask is not None and scene_mask.any():
-                scene_mask, info["top_face"] = common.top_face_mask(depth, scene_mask, cfg.tall_min_m,
-                                                                    cfg.top_band_frac)
-                height_m = info["top_face"].get("height_m")
-            elif scene_mask is not None and scene_mask.any():
-                height_m = common.object_height_m(depth, scene_mask)
+            if scene_mask is not None and scene_mask.any():
+                scene_mask, height_m, mask_info = self._planning_mask(depth, scene_mask, cfg, px_per_m)
+                info.update(mask_info)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
         # the hand in pixels at the object's distance (the scene camera; the height from the depth)
-        from toolkit.data import scene_camera
-
-        focal = scene_camera(scene, image_wh)[0].fx
         cfg = in_pixels(cfg, focal, common.object_distance_m(cfg.camera_distance_m, height_m))
         info.update(reach_px=cfg.max_opening_px, jaw_px=cfg.jaw_px, margin_px=cfg.margin_px, focal_px=focal)
         # detection: base rectangles (and the detector box)
@@ -607,8 +615,8 @@ class SBConvNetPlanner:
                         scene_mask = common.planner_object_mask(scene)[0]
                     mask = scene_mask
                     info["grabcut_fallbacks"] = info.get("grabcut_fallbacks", 0) + 1
-                elif cfg.top_face:
-                    mask, _ = common.top_face_mask(depth, mask, cfg.tall_min_m, cfg.top_band_frac)
+                else:
+                    mask = self._planning_mask(depth, mask, cfg, px_per_m)[0]
             tp = time.perf_counter()
             timing["segmentation"] += (tp - ts) * 1e3
             r = plan_sbconvnet(rgb, mask, base, depth, cfg)

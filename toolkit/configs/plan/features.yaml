@@ -22,6 +22,7 @@ area_ratio_ok: [0.4, 1.2]   # A_e / A_g range for "features represent the object
 centroid_offset_ok: 0.25    # and centroid offset <= this * sqrt(A_g)
 unrepresentative: rotational  # poor features: rotational | edges (see FeaturesConfig; object-wise CV)
 exceeds_reach_score: 0.01   # no chord fits: Alg. 3's shortest chord, flagged exceeds_reach, score x this
+flat_parts: false           # drop flat appendages first (a strap lying on the table): off, object-wise CV (sbconvnet has it on)
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
 top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)

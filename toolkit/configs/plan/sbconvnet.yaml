@@ -7,6 +7,7 @@ min_width_px: 6.0           # local-width base: narrower chords are not graspabl
 min_width_frac: 0.25        # ... nor chords under this share of the thickest part (straps, cords; 0.35 would refuse brush handles)
 width_weight: 1.0           # narrowness vs nearness to the centre (object-wise CV: chosen on 5 of 5 folds)
 parallel_tol: 0.25          # width change allowed over the jaw
+flat_parts: true            # drop flat appendages first: a strap or cord lying on the table (depth needed)
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
 top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
