@@ -176,7 +176,10 @@ def test_positive_centres_on_mask_jaw_ends_off(synth_root):
         for g in pos:
             assert on_mask(mask, [g.center])[0], (image_id, g)
             assert not on_mask(mask, g.contacts()).any(), (image_id, g)
-            assert 0.3 - 1e-6 <= g.height / g.width <= 0.5 + 1e-3
+            # jaw = 0.3-0.5 x opening, or the 18 mm floor for a thin object (at most ~24 px at
+            # the nearest grasp depth of the camera's range)
+            assert g.height / g.width >= 0.3 - 1e-6
+            assert g.height / g.width <= 0.5 + 1e-3 or g.height <= 0.018 * 600 / 0.45, (image_id, g)
     assert with_pos >= 22  # nearly every scene has positives
 
 

@@ -90,6 +90,7 @@ grasps:
   margin_frac: [0.15, 0.35]
   margin_min_px: 4.0
   jaw_ratio: [0.3, 0.5]
+  jaw_min_m: 0.018           # never a smaller jaw (Cornell draws jaws about the gripper's size)
   parallel_tol_deg: 12.0
   positives_per_scene: [3, 8]
   variant_angle_deg: 10.0

@@ -137,6 +137,11 @@ class GraspConfig:
     margin_frac: list[float] = num([0.15, 0.35], 0.0, 1.0, pair=True)  # of the object width, per side
     margin_min_px: float = num(4.0, 0.0, 1000.0)
     jaw_ratio: list[float] = num([0.3, 0.5], 0.01, 10.0, pair=True)  # jaw size / opening
+    # ... but never a smaller jaw than this (metres at the grasp's depth): Cornell's labellers
+    # draw the jaw about the gripper's size whatever the opening (the sample's jaws are 15-31 px,
+    # median 22 px, 10th percentile 15.5 px), so a pen's or a toothbrush's rectangle is no
+    # 5 px sliver; 0 keeps the ratio alone (before 2026-12-16)
+    jaw_min_m: float = num(0.018, 0.0, 1.0)
     parallel_tol_deg: float = num(12.0, 0.0, 90.0)  # faces this close to antiparallel count as parallel
     positives_per_scene: list[int] = num([3, 8], 1, 1000, pair=True)  # drawn per scene
     variant_angle_deg: float = num(10.0, 0.0, 90.0)  # extra positives: a candidate turned by up to this

@@ -312,7 +312,8 @@ def grasp_truth(model: ObjectModel, T_wo: np.ndarray, camera: Camera, poly, mask
     Positives: for each candidate, the silhouette chord along its closing direction through its
     projected centre; centre = chord middle; opening = chord + a margin per side
     (``margin_frac`` of the chord, at least ``margin_min_px``), capped at the gripper's stroke in
-    pixels at that depth; jaw size = ``jaw_ratio`` x opening. Kept only when the centre is on the
+    pixels at that depth; jaw size = ``jaw_ratio`` x opening, at least ``jaw_min_m`` at that
+    depth (Cornell's jaws are about the gripper's size). Kept only when the centre is on the
     mask and both jaw edges are off it and inside the image. Variants
     (turned by up to ``variant_angle_deg``, slid along the jaw, re-fitted to the silhouette and
     checked the same way) fill up to a per-scene count drawn from ``positives_per_scene``.
@@ -349,7 +350,7 @@ def grasp_truth(model: ObjectModel, T_wo: np.ndarray, camera: Camera, poly, mask
         if length + 2 * cfg.margin_min_px > max_px:  # wider than the stroke: a gripper-sized jaw
             return None, Grasp2D(m[0], m[1], angle, opening, max_px * float(rng.uniform(*cfg.jaw_ratio)))
         opening = min(opening, max_px)
-        jaw = min(jaw, opening * cfg.jaw_ratio[1])
+        jaw = max(min(jaw, opening * cfg.jaw_ratio[1]), cfg.jaw_min_m * fx / z)
         return Grasp2D(m[0], m[1], angle, opening, jaw), None
 
     def rect_across(cand: GraspCandidate):
