@@ -44,7 +44,13 @@ VARIATIONS = {
                 "segment.low_height_m": [0.002, 0.0025, 0.004],
                 "segment.min_height_m": [0.005, 0.006, 0.008],
                 "segment.sure_height_m": [0.008, 0.010, 0.014],
-                "segment.rgb_thresh": [18.0, 22.0, 26.0]},
+                "segment.rgb_thresh": [18.0, 22.0, 26.0],
+                "segment.table_hole_rim_px": [4, 8, 12],
+                "segment.max_hole_px": [-1, 400],
+                "segment.background_thresh": [14.0, 18.0, 24.0],
+                "segment.border_penalty": [0.05, 0.2],
+                "segment.centre_sigma_frac": [0.25, 0.35, 0.5],
+                "segment.merge_dist_px": [3, 6, 12]},
 }
 TUNE_SEED, REPORT_SEED = 0, 1234
 

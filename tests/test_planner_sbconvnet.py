@@ -25,6 +25,8 @@ from toolkit.planners.sbconvnet import (
 )
 
 H, W = 480, 640
+MARGIN_M = SBConvNetConfig().margin_m
+MARGIN_PX = MARGIN_M * 580.0 / 0.70  # at Cornell's assumed camera and the configured distance
 
 
 def rect_mask(x0, y0, x1, y1) -> np.ndarray:
@@ -74,7 +76,7 @@ def test_centre_is_balanced_between_the_extreme_points():
     g = r.grasps[0]
     assert g.x == pytest.approx(320.0, abs=0.6) and g.y == pytest.approx(240.0, abs=0.6)
     assert angle_diff(g.angle_rad, 0.0) < 1e-9
-    assert g.width == pytest.approx(40 + 10, abs=1.5)  # contacts on both sides + margin
+    assert g.width == pytest.approx(40 + MARGIN_PX, abs=1.5)  # contacts on both sides + margin
     assert g.score == pytest.approx(0.9)
     c = [p for p in r.extras[0]["contacts"] if p is not None]
     assert min(p[0] for p in c) == pytest.approx(300.0, abs=1.0)
@@ -166,7 +168,7 @@ def test_geometric_base_closes_along_the_minor_axis():
     cv2.fillPoly(m, [np.round(pts).astype(np.int32)], 1)
     g = geometric_base(m.astype(bool), SBConvNetConfig())
     assert math.degrees(angle_diff(g.angle_rad, math.radians(120))) < 2.0
-    assert g.width == pytest.approx(40 + 10, abs=3.0)
+    assert g.width == pytest.approx(40 + MARGIN_PX, abs=3.0)
 
 
 def test_grabcut_recovers_a_dark_box_on_a_light_table():
@@ -277,7 +279,7 @@ def test_run_extent_grasps_one_wall_of_a_ring():
     base = Grasp2D(365.0, 240.0, 0.0, 30.0, 20.0)
     run = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="run"))
     outer = plan_sbconvnet(None, m.astype(bool), base, None, SBConvNetConfig(extent="outer"))
-    assert run.grasps[0].width == pytest.approx(11 + 10, abs=2.5)  # the wall only
+    assert run.grasps[0].width == pytest.approx(11 + MARGIN_PX, abs=2.5)  # the wall only
     assert outer.grasps[0].width > 100  # the whole ring
 
 
@@ -327,7 +329,7 @@ def test_local_width_base_grasps_a_brush_across_its_handle():
     g = geometric_base(mask, SBConvNetConfig())
     assert 150 < g.x < 330 and abs(g.y - 240) < 3  # on the handle
     assert angle_diff(g.angle_rad, math.pi / 2) < math.radians(3)  # closing across it
-    assert g.width == pytest.approx(24 + 10, abs=2.0)
+    assert g.width == pytest.approx(24 + MARGIN_PX, abs=2.0)
 
 
 def test_local_width_base_avoids_a_thin_strap_loop():
@@ -336,7 +338,7 @@ def test_local_width_base_avoids_a_thin_strap_loop():
     cv2.ellipse(m, (320, 265), (35, 60), 0, 0, 180, 1, 4)  # a 4 px strap looping below it
     g = geometric_base(m.astype(bool), SBConvNetConfig())
     assert 280 <= g.x <= 360 and 215 <= g.y <= 265  # on the body
-    assert g.width == pytest.approx(50 + 10, abs=3.0)  # across its narrow side
+    assert g.width == pytest.approx(50 + MARGIN_PX, abs=3.0)  # across its narrow side
 
 
 def goggles_scene(noise_m: float = 0.001):
@@ -490,10 +492,10 @@ def test_reach_follows_the_scene_camera_at_the_object_distance(monkeypatch):
 
 
 def test_jaw_and_margin_follow_the_scene_camera_at_the_object_distance(monkeypatch):
-    # 24 mm jaw and 12 mm margin at f = 580 px: 19.9 / 9.9 px at the table, 23.2 / 11.6 px at
-    # the top of a 0.1 m object, twice that with twice the focal length
+    # 24 mm jaw and the margin at f = 580 px: 19.9 px jaw at the table, 23.2 px at the top of
+    # a 0.1 m object, twice that with twice the focal length
     cfg = in_pixels(SBConvNetConfig(), 580.0, 0.60)
-    assert (cfg.jaw_px, cfg.margin_px) == pytest.approx((0.024 * 580 / 0.60, 0.012 * 580 / 0.60))
+    assert (cfg.jaw_px, cfg.margin_px) == pytest.approx((0.024 * 580 / 0.60, MARGIN_M * 580 / 0.60))
     kept = in_pixels(SBConvNetConfig(jaw_px=20.0, margin_px=10.0), 1160.0, 0.60)
     assert (kept.jaw_px, kept.margin_px) == (20.0, 10.0)  # set in pixels: kept
     bar = rect_mask(300, 180, 340, 300)  # 40 px across: a grasp across it, 40 px + margin wide
@@ -508,7 +510,7 @@ def test_jaw_and_margin_follow_the_scene_camera_at_the_object_distance(monkeypat
         r = SBConvNetPlanner().plan_scene(scene, SBConvNetConfig(top_face=False))
         g = r.grasps[0]
         assert g.height == pytest.approx(0.024 * fx / 0.60, rel=0.02)
-        assert g.width == pytest.approx(40.0 + 0.012 * fx / 0.60, abs=2.0)
+        assert g.width == pytest.approx(40.0 + MARGIN_M * fx / 0.60, abs=2.0)
         assert r.info["jaw_px"] == pytest.approx(g.height)
     # called without a scene (a mask and a config): Cornell's assumed camera at camera_distance_m
     from toolkit.data import assumed_camera

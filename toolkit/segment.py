@@ -162,8 +162,15 @@ class SegmentConfig:
     largest table-coloured lens region is about 590 px, the synthetic strap loops 1570 px and
     more), and kept: ``table_hole_rim_max_m`` 2 cm (over 1 / 4 cm), ``low_height_m`` 2.5 mm
     (over 2 / 4 mm), ``sure_height_m`` 10 mm (over 8 / 14 mm), ``rgb_thresh`` 22 (over 18 / 26).
-    ``max_hole_px``, ``background_thresh`` and the component-choice values were set on the
-    Cornell sample alone and are kept as they were.
+    A third round (2026-12-16, the synthetic truth's jaws at least 18 mm and the goggles' truth
+    across the lenses) put the values that had been set on the Cornell sample alone through the
+    same CV, and each default was kept on 5 of 5 folds: ``max_hole_px`` -1 (over 400: sample
+    91.7 vs 90.0 %, synthetic seed 0 93.2 vs 86.2 %), ``background_thresh`` 18 (over 14 / 24:
+    seed 0 93.2 vs 91.7 / 92.2 %, the sample equal); ``border_penalty`` 0.05 (over 0.2),
+    ``centre_sigma_frac`` 0.35 (over 0.25 / 0.5), ``merge_dist_px`` 6 (over 3 / 12) and
+    ``table_hole_rim_px`` 8 (over 4 / 12) scored alike on both sets (the CV cannot tell them
+    apart; the rim width is set from the rim heights it separates, see its attribute). The
+    earlier choices held in that round too.
     """
 
     sources: tuple[str, ...] = ("background", "depth", "cloud", "rgb")

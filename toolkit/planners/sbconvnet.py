@@ -127,8 +127,10 @@ class SBConvNetConfig:
     neither paper: they were 20 px / 10 px, set on the Cornell sample when the planner was
     written, and are now in metres (issue 14): 24 mm and 12 mm are those pixels at the sample's
     0.69 m and 580 px, kept by the same CV over 20 / 24 / 28 mm (24 chosen on 4 of 5 folds) and
-    8 / 12 / 16 mm (12 on 5 of 5), the features planner's grid; Table I and eq. 1 values are the
-    paper's.
+    8 / 12 / 16 mm (12 on 5 of 5), the features planner's grid. Once the synthetic truth drew
+    Cornell-sized jaws (at least 18 mm) and the goggles' grasps across the lenses, the CV chose
+    ``margin_m`` 16 mm on 5 of 5 folds (the sample equal, synthetic seed 0 99.2 vs 98.8 %, one
+    scene) and kept the jaw. Table I and eq. 1 values are the paper's.
     """
 
     source: str = "geometric"
@@ -159,7 +161,7 @@ class SBConvNetConfig:
     pivot_step_deg: float = num(10.0, 0.1, 180.0)
     pivot_max_deg: float = num(90.0, 0.0, 180.0)
     normal_half_window: int = num(4, 1, 1000)
-    margin_m: float = num(0.012, 0.0, 1.0)
+    margin_m: float = num(0.016, 0.0, 1.0)
     jaw_m: float = num(0.024, 0.001, 1.0)
     margin_px: float | None = num(None, 0.0, 1e5)
     jaw_px: float | None = num(None, 1.0, 1e5)
