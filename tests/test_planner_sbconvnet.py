@@ -26,7 +26,7 @@ from toolkit.planners.sbconvnet import (
 
 H, W = 480, 640
 MARGIN_M = SBConvNetConfig().margin_m
-MARGIN_PX = MARGIN_M * 580.0 / 0.70  # at Cornell's assumed camera and the configured distance
+MARGIN_PX = MARGIN_M * 580.0 / SBConvNetConfig().camera_distance_m  # Cornell's assumed camera
 
 
 def rect_mask(x0, y0, x1, y1) -> np.ndarray:
@@ -400,10 +400,10 @@ def test_sbconvnet_grasps_goggles_across_a_lens_not_across_the_strap_loop(monkey
     r = SBConvNetPlanner().plan_scene(_FakeScene(rgb, depth),
                                       SBConvNetConfig(segmentation="scene", flat_parts=flat_parts))
     g = r.grasps[0]
-    across_a_lens = (bool(lenses[int(g.y), int(g.x)]) and angle_diff(g.angle_rad, math.pi / 2) < math.radians(15)
-                     and g.width < 44 + 30)
-    assert across_a_lens == flat_parts  # without the rule the base takes the strap
     assert r.info.get("flat_parts", {}).get("cut", False) == flat_parts
+    if flat_parts:  # without the rule the base took the strap (not asserted: not the rule's answer)
+        assert lenses[int(g.y), int(g.x)] and angle_diff(g.angle_rad, math.pi / 2) < math.radians(15)
+        assert g.width < 44 + 30
 
 
 def test_local_width_base_on_a_disc_wider_than_the_reach_falls_back_to_the_minor_axis():

@@ -180,6 +180,7 @@ def test_positive_centres_on_mask_jaw_ends_off(synth_root):
             # the nearest grasp depth of the camera's range)
             assert g.height / g.width >= 0.3 - 1e-6
             assert g.height / g.width <= 0.5 + 1e-3 or g.height <= 0.018 * 600 / 0.45, (image_id, g)
+            assert g.height >= 0.018 * 570 / 0.9 - 1e-3, (image_id, g)  # the floor, farthest depth
     assert with_pos >= 22  # nearly every scene has positives
 
 

@@ -71,7 +71,7 @@ def test_handle_and_strap_classes_have_grasps_on_the_graspable_part(tmp_path, na
     assert sil.convex_hull.area > 1.15 * sil.area  # not convex: the head, the strap loop
 
 
-def test_goggles_truth_closes_across_the_lenses_and_may_rest_over_the_strap(tmp_path):
+def test_goggles_truth_closes_across_the_lenses(tmp_path):
     # the strap lies flat: the truth's chords are on the raised parts, so each lens has its
     # grasp even where a jaw comes down over the strap (before, jaws had to miss the strap and
     # most scenes fell back to a searched grasp across the bridge)

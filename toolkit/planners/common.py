@@ -828,15 +828,16 @@ def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: 
     body. A pixel lies flat where its height above the table (:func:`height_map_m`, 5 x 5
     median) is at most ``flat_max_m`` and below ``height_frac`` of the object's height (its
     95th percentile); pixels without depth never do. The flat part and the raised body are
-    each opened (5 x 5, so depth noise makes neither), and a flat part (8-connected) is dropped
-    when it reaches at least ``reach_m`` from the raised body, measured through the mask (a
-    strap loops away from the body, while the foot of a side face seen in perspective, a
-    shoe's sole or a bowl's floor lie along it and stay, as does every flat pixel within
-    ``keep_m`` of the body, the body's own edge). Only objects at least ``min_object_m`` tall
-    are cut (a flat object, a pen lying down, has no raised body), and never so that the body
-    keeps less than half of the mask. The lengths come from the object sizes they separate
-    (synthetic straps are 3 mm thick and reach 5-9 cm; a Kinect's depth noise is about 2-3 mm
-    a pixel); on the Cornell sample no mask is cut.
+    each opened (5 x 5, so depth noise makes neither; a flat part must be about 5 px wide, a
+    strap, not a thin cable), and a flat part (8-connected) is dropped when it reaches more
+    than ``reach_m`` beyond the body's ``keep_m`` surround, counted in 8-connected pixel
+    steps through the mask (a strap loops away from the body, while the foot of a side face
+    seen in perspective, a shoe's sole or a bowl's floor lie along it and stay, as does every
+    flat pixel within ``keep_m`` of the body, the body's own edge). Only objects at least
+    ``min_object_m`` tall are cut (a flat object, a pen lying down, has no raised body), and
+    never so that the body keeps less than half of the mask. The lengths come from the object
+    sizes they separate (synthetic straps are 3 mm thick and reach 5-9 cm; a Kinect's depth
+    noise is about 2-3 mm a pixel); on the Cornell sample no mask is cut.
 
     Args:
         depth: ``(H, W)`` float metres, or None (the mask is returned unchanged).
@@ -845,7 +846,8 @@ def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: 
             Cornell's assumed 580 px at 0.7 m).
 
     Returns:
-        ``(mask (H, W) bool, info)`` with ``height_m`` and, when cut, ``cut`` and ``flat_px``.
+        ``(mask (H, W) bool, info)``: ``cut`` (bool), ``height_m`` (None without depth) and,
+        once a raised body is found, ``flat_px`` (the pixels dropped, 0 when not cut).
     """
     import cv2
 
@@ -890,17 +892,19 @@ def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: 
     return out, info
 
 
-def planning_mask(depth: np.ndarray | None, mask: np.ndarray, *, flat_parts: bool, top_face: bool,
-                  tall_min_m: float, top_band_frac: float,
+def planning_mask(depth: np.ndarray | None, mask: np.ndarray, config,
                   px_per_m: float = 580.0 / 0.7) -> tuple[np.ndarray, float | None, dict]:
     """The part of an object mask a top-down gripper plans on, shared by the 2D planners.
 
-    First the flat appendages go (:func:`without_flat_parts`, when ``flat_parts``), then a tall
-    object keeps its top face (:func:`top_face_mask`, when ``top_face``).
+    First the flat appendages go (:func:`without_flat_parts`, when ``config.flat_parts``),
+    then a tall object keeps its top face (:func:`top_face_mask`, when ``config.top_face``,
+    with its ``tall_min_m`` and ``top_band_frac``).
 
     Args:
         depth: ``(H, W)`` float metres, or None (the mask is returned unchanged).
         mask: ``(H, W)`` bool object mask.
+        config: a planner config with ``flat_parts``, ``top_face``, ``tall_min_m`` and
+            ``top_band_frac``.
         px_per_m: pixels per metre at the object (the scene camera's focal length over the
             camera-to-table distance).
 
@@ -910,12 +914,12 @@ def planning_mask(depth: np.ndarray | None, mask: np.ndarray, *, flat_parts: boo
     """
     m = np.asarray(mask, dtype=bool)
     info: dict[str, Any] = {}
-    if depth is None or not m.any():
+    if not m.any():
         return m, None, info
-    if flat_parts:
+    if config.flat_parts:
         m, info["flat_parts"] = without_flat_parts(depth, m, px_per_m=px_per_m)
-    if top_face:
-        m, info["top_face"] = top_face_mask(depth, m, tall_min_m, top_band_frac)
+    if config.top_face:
+        m, info["top_face"] = top_face_mask(depth, m, config.tall_min_m, config.top_band_frac)
         return m, info["top_face"].get("height_m"), info
     return m, object_height_m(depth, m), info
 

@@ -134,7 +134,7 @@ class FeaturesConfig:
             its top.
         flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
             a raised body, :func:`toolkit.planners.common.without_flat_parts`). Off: object-wise
-            CV chose off on 4 of 5 folds (same sample accuracy, synthetic seed 0 81.5 vs 78.3 %:
+            CV kept off on 5 of 5 folds (same sample accuracy, synthetic seed 0 87.7 vs 84.6 %:
             the edge pairs miss a goggles' lenses either way); sbconvnet has it on.
 
     Tuning (object-wise 5-fold CV, ``scripts/cv_planners.py``, sample training folds and
@@ -648,9 +648,7 @@ class FeaturesPlanner:
         if (cfg.top_face or cfg.flat_parts or cfg.distance_from_depth) and mask is not None and mask.any():
             depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
             depth = depth_fn() if callable(depth_fn) else None
-            mask, height_m, mask_info = common.planning_mask(
-                depth, mask, flat_parts=cfg.flat_parts, top_face=cfg.top_face, tall_min_m=cfg.tall_min_m,
-                top_band_frac=cfg.top_band_frac, px_per_m=focal / cfg.camera_distance_m)
+            mask, height_m, mask_info = common.planning_mask(depth, mask, cfg, focal / cfg.camera_distance_m)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)

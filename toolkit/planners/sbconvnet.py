@@ -121,8 +121,9 @@ class SBConvNetConfig:
     brush handle a third as wide as its head, real hairbrushes' proportion, the known-answer
     test), ``segmentation`` ``auto`` over
     ``grabcut`` for the geometric base. ``min_width_px``, ``parallel_tol``, ``tall_min_m`` and
-    ``top_band_frac`` were not varied; ``flat_parts`` on (5 of 5 folds; synthetic seed 0 92.5 vs
-    85.1 % off, the sample unchanged: goggles 12 -> 88 % at seed 1234) (set from the object sizes they separate);
+    ``top_band_frac`` were not varied (set from the object sizes they separate); ``flat_parts``
+    on (never chosen off; synthetic seed 0 98.8 vs 91.4 % off, the sample unchanged: goggles
+    25 -> 88 % at seed 1234, on the truth across the lenses);
     ``max_opening_m`` is the features paper's 10 cm gripper. ``jaw_m`` / ``margin_m`` come from
     neither paper: they were 20 px / 10 px, set on the Cornell sample when the planner was
     written, and are now in metres (issue 14): 24 mm and 12 mm are those pixels at the sample's
@@ -536,12 +537,6 @@ class SBConvNetPlanner:
     name: ClassVar[str] = "sbconvnet"
     Config = SBConvNetConfig
 
-    @staticmethod
-    def _planning_mask(depth, mask, cfg: SBConvNetConfig, px_per_m: float):
-        return common.planning_mask(depth, mask, flat_parts=cfg.flat_parts, top_face=cfg.top_face,
-                                    tall_min_m=cfg.tall_min_m, top_band_frac=cfg.top_band_frac,
-                                    px_per_m=px_per_m)
-
     def plan_scene(self, scene, config: SBConvNetConfig | None = None) -> PlanResult:
         """Plan one Cornell-layout scene; timing per stage (segmentation, detection, planning)."""
         cfg = config or SBConvNetConfig()
@@ -569,7 +564,7 @@ class SBConvNetPlanner:
             if seg_info.get("error"):
                 info["segmentation_error"] = seg_info["error"]
             if scene_mask is not None and scene_mask.any():
-                scene_mask, height_m, mask_info = self._planning_mask(depth, scene_mask, cfg, px_per_m)
+                scene_mask, height_m, mask_info = common.planning_mask(depth, scene_mask, cfg, px_per_m)
                 info.update(mask_info)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
@@ -615,10 +610,12 @@ class SBConvNetPlanner:
                     # scene segmentation instead
                     if scene_mask is None:
                         scene_mask = common.planner_object_mask(scene)[0]
+                        if scene_mask is not None:
+                            scene_mask = common.planning_mask(depth, scene_mask, cfg, px_per_m)[0]
                     mask = scene_mask
                     info["grabcut_fallbacks"] = info.get("grabcut_fallbacks", 0) + 1
                 else:
-                    mask = self._planning_mask(depth, mask, cfg, px_per_m)[0]
+                    mask = common.planning_mask(depth, mask, cfg, px_per_m)[0]
             tp = time.perf_counter()
             timing["segmentation"] += (tp - ts) * 1e3
             r = plan_sbconvnet(rgb, mask, base, depth, cfg)

@@ -40,7 +40,7 @@ from toolkit.synth.truth import (
 )
 
 STREAM_OBJECT, STREAM_SESSION, STREAM_SCENE, STREAM_BACKGROUND = 11, 22, 33, 44
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: goggles truth on the raised parts, jaws at least grasps.jaw_min_m
 
 
 def _rng(seed: int, stream: int, k: int) -> np.random.Generator:

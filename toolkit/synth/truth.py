@@ -71,14 +71,16 @@ def polygon_mask(geom, hw: tuple[int, int]) -> np.ndarray:
     """``(H, W)`` bool raster of a shapely Polygon or MultiPolygon in pixels (holes cleared)."""
     import cv2
 
-    mask = np.zeros(hw, np.uint8)
-    for g in getattr(geom, "geoms", [geom]):
+    out = np.zeros(hw, bool)
+    for g in getattr(geom, "geoms", [geom]):  # each polygon on its own (an island in a hole stays)
         if g.is_empty:
             continue
-        cv2.fillPoly(mask, [np.round(np.asarray(g.exterior.coords) * 16).astype(np.int32)], 1, shift=4)
+        one = np.zeros(hw, np.uint8)
+        cv2.fillPoly(one, [np.round(np.asarray(g.exterior.coords) * 16).astype(np.int32)], 1, shift=4)
         for hole in g.interiors:
-            cv2.fillPoly(mask, [np.round(np.asarray(hole.coords) * 16).astype(np.int32)], 0, shift=4)
-    return mask.astype(bool)
+            cv2.fillPoly(one, [np.round(np.asarray(hole.coords) * 16).astype(np.int32)], 0, shift=4)
+        out |= one.astype(bool)
+    return out
 
 
 def _clean(geom, min_hole_px2: float = 2.0):
