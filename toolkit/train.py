@@ -499,12 +499,13 @@ def f1_optimal_conf(px, f1_curve) -> dict:
     px, f1 = np.asarray(px, float), np.asarray(f1_curve, float)
     if f1.ndim != 2 or f1.shape[0] == 0 or f1.shape[1] != px.size or px.size == 0:
         return {"conf_f1": None, "f1": None}
+    from toolkit.models.ultralytics_adapter import import_ultralytics
+
+    import_ultralytics()
+    from ultralytics.utils.metrics import smooth
+
     mean = f1.mean(0)
-    nf = round(px.size * 0.1 * 2) // 2 + 1  # ultralytics.utils.metrics.smooth(y, 0.1): an odd box filter, edge-padded
-    p = nf // 2
-    padded = np.concatenate((np.full(p, mean[0]), mean, np.full(p, mean[-1])))
-    smooth = np.convolve(padded, np.ones(nf) / nf, mode="valid")
-    i = int(smooth.argmax())
+    i = int(smooth(mean, 0.1).argmax())
     peak = _f(mean[i])
     if peak is None or peak < MIN_USEFUL_F1:
         return {"conf_f1": None, "f1": peak}

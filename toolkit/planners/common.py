@@ -877,7 +877,7 @@ def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: 
     reached, inside_u8 = keep & mc, mc.astype(np.uint8)
     for _ in range(max(1, round(reach_m * px_per_m))):
         reached = (cv2.dilate(reached.astype(np.uint8), k3) & inside_u8) > 0
-    n, labels = cv2.connectedComponents((flat & ~keep).astype(np.uint8), connectivity=8)
+    _, labels = cv2.connectedComponents((flat & ~keep).astype(np.uint8), connectivity=8)
     far_ids = np.unique(labels[flat & ~keep & ~reached])
     drop = np.isin(labels, far_ids[far_ids > 0])
     # with the part's edge pixels that the opening left neither flat nor body
