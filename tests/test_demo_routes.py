@@ -103,7 +103,8 @@ def test_route_specs_and_table_know_the_answer(tmp_path):
 
     runs = [_run("features/labeller", {0: 0.5, 1: 1.0, 2: 0.0}, branches={"parallel_edges": 7, "rotational_search": 2}),
             _run("features/model:edges-obb-real-f0", {0: 0.25}, branches={"rotational_search": 6}),
-            _run("features/model:edges-obb-real-f1", {1: 0.75}, branches={"single_edge": 2, "rotational_search": 4}),
+            _run("features/model:edges-obb-real-f1", {1: 0.75}, branches={"single_edge": 2, "rotational_search": 4,
+                                                                          "parallel_edges (fallback: labeller)": 3}),
             _run("features/model:edges-obb-synth", {0: 1.0, 1: 1.0}),
             _run("features/model:edges-obb-synth-real-f0", {0: 0.5}),
             _run("features/model:edges-obb-synth-real-f1", {1: 0.5})]
@@ -113,7 +114,8 @@ def test_route_specs_and_table_know_the_answer(tmp_path):
     real = rows[("features + edge/corner model", "real")]
     assert real["accuracy_mean"] == 0.5 and real["accuracy_std"] == pytest.approx(np.std([0.25, 0.75], ddof=1))
     assert real["train_s"] == 20.0 and real["images"] == 12
-    assert real["source_scenes"] == 2 and free["source_scenes"] == 7  # the rotational search owes nothing to them
+    # neither the rotational search nor the labeller standing in for the model owes anything to it
+    assert real["source_scenes"] == 2 and free["source_scenes"] == 7
     assert rows[("features + edge/corner model", "synth")]["train_s"] == 100.0
     assert rows[("features + edge/corner model", "synth-real")]["train_s"] == 100.0 + 2 * 11.0  # pre-training once
     assert ("sbconvnet + grasp OBBs + detector", "real") not in rows  # no run scored

@@ -98,3 +98,19 @@ def test_eval_planner_errors(cornell_sample, tmp_path, oracle, capsys):
                  "--out", str(tmp_path / "o")]) == 2
     assert main(["eval", "--planner", "oracle", "--folds", "9", "--cornell", str(cornell_sample),
                  "--out", str(tmp_path / "o")]) == 2
+
+
+def test_branch_rates_count_fallback_grasps_apart():
+    from types import SimpleNamespace
+
+    from toolkit.evaluation import branch_rates
+
+    g = Grasp2D(10, 10, 20, 10, 0.0, score=1.0)
+    plans = {"a": PlanResult([g], [{"branch": "parallel_edges"}]),
+             "b": PlanResult([g], [{"branch": "parallel_edges", "fallback": "labeller"}]),
+             "c": PlanResult([g], [{"branch": "parallel_edges", "fallback": "labeller"}]),
+             "d": PlanResult([], [], reason="nothing")}
+    verdicts = {k: SimpleNamespace(success=k != "c") for k in plans}
+    assert branch_rates(plans, verdicts) == {
+        "parallel_edges": {"images": 1, "accuracy": 1.0},
+        "parallel_edges (fallback: labeller)": {"images": 2, "accuracy": 0.5}}

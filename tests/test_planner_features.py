@@ -28,6 +28,9 @@ from toolkit.planners.features import (
 H, W = 480, 640
 # the default gripper in pixels at Cornell's assumed camera (580 px at 640 wide) and 0.7 m
 MARGIN_PX = gripper_px(FeaturesConfig(), 580.0, 0.70)["margin_px"]
+# hand-made detections planned as given, by the paper's branches (by default a model's poor
+# detections, or fewer than 3, hand over to the labeller's features of the mask)
+AS_DETECTED = {"unrepresentative": "edges"}
 
 
 def edge(p, q, thickness=4.0):
@@ -142,7 +145,7 @@ def test_unrepresentative_features_put_the_rotational_search_first():
     mask = poly_mask(pts)
     far = [OrientedBox(300, 220, 8, 4, 0.0, class_name="edge"), OrientedBox(300, 260, 8, 4, 0.0, class_name="edge"),
            OrientedBox(292, 240, 4, 4, 0.0, class_name="corner")]
-    cfg = FeaturesConfig()
+    cfg = FeaturesConfig(unrepresentative="rotational")
     r = plan_features(mask, far, cfg)
     assert r.info["shape"]["features_representative"] is False
     assert r.extras[0]["branch"] == "rotational_search"
@@ -175,14 +178,14 @@ def test_misaligned_parallel_pair_is_rejected():
     # two horizontal edges offset along their length (Fig. 8c): centre line at ~17 degrees
     mask = poly_mask(box_points(350, 215, 200, 30))
     feats = [edge((250, 200), (350, 200)), edge((350, 230), (450, 230))]
-    r = plan_features(mask, feats, FeaturesConfig(rotational_fallback=False))
+    r = plan_features(mask, feats, FeaturesConfig(rotational_fallback=False, **AS_DETECTED))
     assert r.grasps and r.extras[0]["branch"] == "longest_edge_projection"
 
 
 def test_optimisation_projects_the_shorter_centre_onto_the_longer_edge():
     mask = poly_mask(box_points(320, 220, 120, 40))
     feats = [edge((290, 200), (310, 200)), edge((270, 240), (370, 240))]  # short above, long below
-    r = plan_features(mask, feats, FeaturesConfig())
+    r = plan_features(mask, feats, FeaturesConfig(**AS_DETECTED))
     c = np.array(r.extras[0]["contacts"])
     np.testing.assert_allclose(c, [[300, 200], [300, 240]], atol=1e-9)  # K straight below
     assert angle_diff(r.grasps[0].angle_rad, math.pi / 2) < 1e-9
@@ -209,7 +212,7 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     np.testing.assert_allclose(c[0], o + (30, 40), atol=1e-9)
     assert np.linalg.norm(c[1] - c[0]) == pytest.approx(37.5, abs=1.5)
     tight = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=330.0,
-                           camera_distance_m=1.0, square_max_deg=0.0)  # d_max 33: hypotenuse fails, 80 px leg next
+                           camera_distance_m=1.0, square_max_deg=0.0, **AS_DETECTED)  # d_max 33: hypotenuse fails, 80 px leg next
     r2 = plan_features(poly_mask(pts), feats, tight)
     c2 = np.array(r2.extras[0]["contacts"])
     np.testing.assert_allclose(c2[0], o + (0, 40), atol=1e-9)
@@ -221,7 +224,7 @@ def test_stick_with_one_edge_uses_single_edge():
     stick_dir = math.radians(-20.0)
     u = np.array([math.cos(stick_dir), math.sin(stick_dir)])
     top = np.array([320, 240]) - 5 * np.array([-u[1], u[0]])
-    r = plan_features(poly_mask(pts), [edge(top - 55 * u, top + 55 * u)], FeaturesConfig())
+    r = plan_features(poly_mask(pts), [edge(top - 55 * u, top + 55 * u)], FeaturesConfig(**AS_DETECTED))
     assert r.extras[0]["branch"] == "single_edge"
     g = r.grasps[0]
     assert math.degrees(angle_diff(g.angle_rad, stick_dir + math.pi / 2)) < 1e-6
@@ -254,7 +257,7 @@ def _mug():
 def test_mug_handle_corner_is_avoided():
     mask = _mug()
     handle_box = OrientedBox(362, 240, 16, 56, 0.0, 1, 1.0, "corner")
-    cfg = FeaturesConfig(rotation_step_deg=2.0, gripper_max_opening_m=0.15)
+    cfg = FeaturesConfig(rotation_step_deg=2.0, gripper_max_opening_m=0.15, **AS_DETECTED)
     free = plan_features(mask, [], cfg)
     boxes = handle_box.corners()[None]
     chord = np.array(free.extras[0]["contacts"])
@@ -355,6 +358,54 @@ def test_model_source_uses_the_loaded_predictor(monkeypatch):
     common.clear_predictor_cache()
 
 
+def _plan_with_model_features(monkeypatch, mask, model_features, **cfg):
+    import sys
+    import types
+
+    class FakePredictor:
+        def predict(self, image_rgb, conf=0.25):
+            return list(model_features)
+
+    monkeypatch.setitem(sys.modules, "toolkit.models", types.SimpleNamespace(load=lambda path: FakePredictor()))
+    monkeypatch.setitem(sys.modules, "toolkit.segment", types.SimpleNamespace(
+        segment_image_mask=lambda scene, config=None: types.SimpleNamespace(mask=mask, source="fake", info={})))
+    common.clear_predictor_cache()
+    try:
+        return FeaturesPlanner().plan_scene(_FakeScene(np.full((H, W, 3), 255, np.uint8)),
+                                            FeaturesConfig(source="model:m.onnx", **cfg))
+    finally:
+        common.clear_predictor_cache()
+
+
+def test_poor_model_features_fall_back_to_the_labeller(monkeypatch):
+    # a 160 x 50 bar; the model saw only a few features at its far end (their hull is a sliver
+    # of the bar): the labeller's edges of the mask decide (unrepresentative: labeller), so the
+    # grasp closes across the bar at its middle, flagged as the fallback's
+    pts = box_points(320, 240, 160, 50)
+    mask = poly_mask(pts)
+    far = [OrientedBox(396, 220, 6, 4, 0.0, class_name="edge"), OrientedBox(396, 260, 6, 4, 0.0, class_name="edge"),
+           OrientedBox(400, 240, 4, 4, 0.0, class_name="corner")]
+    r = _plan_with_model_features(monkeypatch, mask, far)
+    assert r.info["fallback"] == "labeller" and r.info["model_features"]["shape"]["features_representative"] is False
+    assert all(e["fallback"] == "labeller" for e in r.extras)
+    g = r.grasps[0]
+    assert r.extras[0]["branch"] == "parallel_edges"
+    assert (g.x, g.y) == pytest.approx((320.5, 240.5), abs=3.0)
+    assert angle_diff(g.angle_rad, math.pi / 2) < math.radians(3)
+    # too few detections for an abstract shape count as poor too
+    two = _plan_with_model_features(monkeypatch, mask, far[:2])
+    assert two.info["fallback"] == "labeller" and two.extras[0]["branch"] == "parallel_edges"
+    # features that outline the bar are the model's own, not flagged
+    good = _plan_with_model_features(monkeypatch, mask, polygon_features(pts))
+    assert "fallback" not in good.info and not any("fallback" in e for e in good.extras)
+    # the default; the rotational search on the mask instead on request
+    assert FeaturesConfig().unrepresentative == "labeller"
+    direct = plan_features(mask, far, FeaturesConfig())
+    assert direct.info["fallback"] == "labeller" and direct.grasps[0] == r.grasps[0]
+    rot = _plan_with_model_features(monkeypatch, mask, far, unrepresentative="rotational")
+    assert "fallback" not in rot.info and rot.extras[0]["branch"] == "rotational_search"
+
+
 def test_labeller_source_on_a_drawn_box():
     mask = poly_mask(box_points(320, 240, 140, 40))
     feats = detect_features("labeller", mask, None)
@@ -397,9 +448,9 @@ def test_alignment_on_contacts_accepts_partial_edges_that_face_each_other():
     # offset by 25 px along the bar (centre line at ~50 degrees to the edges: fails eq. 8)
     mask = poly_mask(box_points(320, 240, 30, 120))
     feats = [edge((305, 240), (305, 300)), edge((335, 180), (335, 300))]
-    centres = plan_features(mask, feats, FeaturesConfig())
+    centres = plan_features(mask, feats, FeaturesConfig(**AS_DETECTED))
     assert centres.extras[0]["branch"] != "parallel_edges"
-    contacts = plan_features(mask, feats, FeaturesConfig(align_on="contacts"))
+    contacts = plan_features(mask, feats, FeaturesConfig(align_on="contacts", **AS_DETECTED))
     assert contacts.extras[0]["branch"] == "parallel_edges"
     np.testing.assert_allclose(contacts.extras[0]["contacts"], [[305, 270], [335, 270]], atol=1e-9)
 
@@ -465,8 +516,8 @@ def test_features_turns_a_pair_from_a_skewed_edge_square_to_the_bar():
     t = math.radians(15.0)
     half = 40.0 * np.array([math.cos(t), math.sin(t)])
     feats = [edge((240, 220), (400, 220)), edge(np.array([320.0, 260.0]) - half, np.array([320.0, 260.0]) + half)]
-    paper = plan_features(mask, feats, FeaturesConfig(square_max_deg=0.0))
-    squared = plan_features(mask, feats, FeaturesConfig())
+    paper = plan_features(mask, feats, FeaturesConfig(square_max_deg=0.0, **AS_DETECTED))
+    squared = plan_features(mask, feats, FeaturesConfig(**AS_DETECTED))
     assert paper.extras[0]["branch"] == squared.extras[0]["branch"] == "parallel_edges"
     assert angle_diff(paper.grasps[0].angle_rad, math.pi / 2) > math.radians(10.0)
     assert angle_diff(squared.grasps[0].angle_rad, math.pi / 2) <= math.radians(3.0)

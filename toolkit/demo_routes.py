@@ -358,9 +358,11 @@ def _fold_accuracies(run: dict, folds: list[int]) -> dict[int, dict]:
 
 
 def _source_scenes(run: dict) -> int:
-    """Scenes whose top-1 grasp came from the run's source: planned, and not on a source-free branch."""
+    """Scenes whose top-1 grasp came from the run's source: planned, and neither on a source-free
+    branch nor from a training-free fallback (:func:`toolkit.evaluation.branch_rates`)."""
     free = SOURCE_FREE_BRANCHES.get(run["planner"], ())
-    return sum(v["images"] for b, v in _mode(run).get("per_branch", {}).items() if b not in free)
+    return sum(v["images"] for b, v in _mode(run).get("per_branch", {}).items()
+               if b not in free and "(fallback: " not in b)
 
 
 def route_table(metrics: dict, index: dict, trained: list[Trained], folds: list[int]) -> list[dict]:
@@ -418,7 +420,9 @@ ROUTE_TITLE = "Training routes (object-wise folds, full image, exact IoU, top-1)
 ROUTE_HEADER = ("planner + source", "route", "accuracy (mean ± std over folds)", "folds", "images",
                 "top-1 from the source", "training min")
 ROUTE_NOTE = ("Top-1 from the source: scenes whose top-1 grasp the source produced (planned, and not by a "
-              "source-free fallback: the features planner's rotational search on the mask alone). Training minutes: "
+              "source-free fallback: the features planner's rotational search on the mask alone, or its labeller standing "
+              "in for a model's poor features; sbconvnet's geometric base standing in for model rectangles off the "
+              "object). Training minutes: "
               "every model behind the row, all folds; the synthetic pre-training (shared by every fold) is counted "
               "once, in both synthetic rows. ")
 

@@ -121,7 +121,9 @@ def predictions_of(plans: dict[str, Any]) -> dict[str, GraspArray]:
 
 
 def branch_rates(plans: dict[str, Any], verdicts: dict[str, Any]) -> dict[str, dict[str, float]]:
-    """Success rate per planner branch of the top-1 grasp (planners that report ``branch``)."""
+    """Success rate per planner branch of the top-1 grasp (planners that report ``branch``); a grasp
+    from a planner's training-free fallback (extra ``fallback``, e.g. the features planner's
+    labeller standing in for a model's poor features) counts under ``"BRANCH (fallback: NAME)"``."""
     out: dict[str, list[bool]] = {}
     for i, r in plans.items():
         if not r.grasps or i not in verdicts:
@@ -129,6 +131,8 @@ def branch_rates(plans: dict[str, Any], verdicts: dict[str, Any]) -> dict[str, d
         order = np.argsort([-g.score for g in r.grasps], kind="stable")
         extra = r.extras[int(order[0])] if len(r.extras) > int(order[0]) else {}
         b = extra.get("branch") or extra.get("kind") or extra.get("grasp_type")
+        if b and extra.get("fallback"):
+            b = f"{b} (fallback: {extra['fallback']})"
         if b:
             out.setdefault(str(b), []).append(bool(verdicts[i].success))
     return {b: {"images": len(v), "accuracy": float(np.mean(v))} for b, v in sorted(out.items())}

@@ -13,7 +13,9 @@ Algorithm (:func:`plan_features`), in the paper's order:
 1. **Abstract shape** (eq. 3, Alg. 1): the concave hull of all feature centres (needs >= 3
    features) gives P_e, A_e and (x_ce, y_ce); it is compared with the segmented shape (area ratio,
    centroid offset, recorded in ``info["shape"]``). When segmentation failed, the hull (filled)
-   stands in for the object and its centroid for the centroid.
+   stands in for the object and its centroid for the centroid. A model's detections that poorly
+   represent the segmented object are replaced by the labeller's features of the mask (the
+   paper leaves this open; ``unrepresentative``).
 2. **Parallel edges** (eqs. 6-9, Alg. 2): edges sorted by distance from the centroid; pairs
    ``(i, j > i)`` tried in that order under a moving angle threshold (``angle_start_deg`` by
    ``angle_step_deg`` up to ``angle_max_deg``): angle difference <= threshold, alignment check
@@ -68,6 +70,8 @@ __all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape
            "pose_cm"]
 
 BRANCHES = ("parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
+#: what the planner does when a model's features poorly represent the segmented object
+UNREPRESENTATIVE = ("rotational", "labeller", "edges")
 
 
 @dataclass(frozen=True)
@@ -120,10 +124,15 @@ class FeaturesConfig:
             features are a poor representation of the segmented object: ``rotational`` (the
             segmentation is trusted over the detections: the rotational search about the
             segmented centroid gives the first grasp, the edge branches' grasps follow it),
-            ``edges`` (recorded only, the edge branches as usual). It applies to ``model:PATH``
-            detections; the ``labeller`` extracts its features from the mask itself, so there
-            the test is recorded only (object-wise CV over the Cornell sample and synthetic
-            seed 0 preferred that for the labeller: see README).
+            ``labeller`` (the default: the segmentation is trusted and the labeller's features,
+            extracted from the mask, replace the detections, so a weak model falls back to the
+            training-free source; its grasps are flagged ``fallback: labeller`` and the
+            detections' test is kept in ``info["model_features"]``; fewer than 3 detections,
+            no abstract shape to test, count as poor here) or ``edges`` (recorded only, the
+            edge branches as usual). It applies to ``model:PATH`` detections; the ``labeller``
+            extracts its features from the mask itself, so there the test is recorded only
+            (object-wise CV over the Cornell sample and synthetic seed 0 preferred that for the
+            labeller: see README).
         exceeds_reach_score: when no chord of any branch fits the gripper, Alg. 3's shortest
             chord is returned flagged ``exceeds_reach``, its score multiplied by this (ranked
             below every feasible grasp).
@@ -138,7 +147,11 @@ class FeaturesConfig:
             the edge pairs miss a goggles' lenses either way); sbconvnet has it on.
 
     Tuning (object-wise 5-fold CV, ``scripts/cv_planners.py``, sample training folds and
-    synthetic seed 0 together): for the labeller, acting on the representativeness test
+    synthetic seed 0 together): for poor model features, ``labeller`` over ``rotational``: the
+    two training-free answers compared on the mask alone (the labeller's features against none,
+    i.e. the rotational search), the labeller chosen on 5 of 5 folds (sample 90.0 vs 83.3 %,
+    synthetic seed 0 87.7 vs 79.7 %: hairbrushes 100 vs 0 %, the default mix 76.7 vs 100 %);
+    for the labeller, acting on the representativeness test
     (``rotational``) lost to recording it (chosen on 4 of 5 folds: sample 80.0 vs 76.7 %,
     synthetic 67.5 vs 76.5 %), so the labeller records it; ``tall_min_m`` 0.05 over 0.07 (5 of 5
     folds). Issue 14 (same protocol, one value varied at a time, two rounds): ``margin_m`` 8 mm
@@ -172,7 +185,7 @@ class FeaturesConfig:
     min_mask_area_px: float = num(50.0, 0.0, 1e10)
     area_ratio_ok: tuple[float, float] = num((0.4, 1.2), 0.0, 100.0, pair=True)
     centroid_offset_ok: float = num(0.25, 0.0, 10.0)
-    unrepresentative: str = "rotational"
+    unrepresentative: str = "labeller"
     exceeds_reach_score: float = num(0.01, 0.0, 1.0)
     flat_parts: bool = False
     top_face: bool = True
@@ -196,8 +209,9 @@ class FeaturesConfig:
             raise ValueError(f"align_on must be centres or contacts, got {self.align_on!r}")
         if not 0 < self.rotation_step_deg <= 90:
             raise ValueError("rotation_step_deg must be in (0, 90]")
-        if self.unrepresentative not in ("rotational", "edges"):
-            raise ValueError(f"unrepresentative must be rotational or edges, got {self.unrepresentative!r}")
+        if self.unrepresentative not in UNREPRESENTATIVE:
+            raise ValueError(f"unrepresentative must be one of {', '.join(UNREPRESENTATIVE)}, "
+                             f"got {self.unrepresentative!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -516,6 +530,16 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                                   and off <= cfg.centroid_offset_ok * math.sqrt(shape.area_px))
             info["shape"] = {"area_ratio": ratio, "centroid_offset_px": off,
                              "features_representative": representative}
+        if cfg.unrepresentative == "labeller" and not features_from_mask and (abstract is None or not representative):
+            # the detections do not outline the segmented object (or are too few to test): the
+            # labeller's features of the mask stand in for them
+            result = plan_features(mask, detect_features("labeller", mask, None), cfg, image_wh, focal,
+                                   features_from_mask=True, distance_m=dist)
+            model_info = {k: info[k] for k in ("n_edges", "n_corners", "shape") if k in info}
+            result.info.update(model_features=model_info, fallback="labeller")
+            for extra in result.extras:
+                extra["fallback"] = "labeller"
+            return result
     elif abstract is not None:
         import cv2
 

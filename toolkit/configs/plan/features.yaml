@@ -20,7 +20,7 @@ rotational_fallback: true   # rotational search when every edge branch fails
 concave_ratio: 0.3          # shapely.concave_hull ratio for the abstract shape
 area_ratio_ok: [0.4, 1.2]   # A_e / A_g range for "features represent the object"
 centroid_offset_ok: 0.25    # and centroid offset <= this * sqrt(A_g)
-unrepresentative: rotational  # poor features: rotational | edges (see FeaturesConfig; object-wise CV)
+unrepresentative: labeller  # a model's poor features: labeller (its features of the mask) | rotational | edges (object-wise CV)
 exceeds_reach_score: 0.01   # no chord fits: Alg. 3's shortest chord, flagged exceeds_reach, score x this
 flat_parts: false           # drop flat appendages first (a strap lying on the table): off, object-wise CV (sbconvnet has it on)
 top_face: true              # tall objects: plan on the top face (depth needed)
