@@ -539,3 +539,57 @@ def test_a_detector_box_off_the_object_falls_back_to_the_scene_segmentation(monk
     common.clear_predictor_cache()
     assert r.info["grabcut_fallbacks"] == 1
     assert r.grasps and r.grasps[0].x == pytest.approx(320.0, abs=1.5)  # calibrated on the object
+
+
+def _plan_with_model_bases(monkeypatch, bases, **cfg):
+    scene, truth = _scene_and_seg(monkeypatch)
+
+    class FakePredictor:
+        def predict_grasps(self, image_rgb, conf=0.25, depth=None, center_xy=None):
+            return list(bases)
+
+    monkeypatch.setitem(sys.modules, "toolkit.models", types.SimpleNamespace(load=lambda path: FakePredictor()))
+    common.clear_predictor_cache()
+    try:
+        return SBConvNetPlanner().plan_scene(scene, SBConvNetConfig(source="model:/m/grasp.onnx", **cfg)), truth
+    finally:
+        common.clear_predictor_cache()
+
+
+def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geometric_base(monkeypatch):
+    # the object: a 40 x 120 px bar (x 300-340, y 180-300); the hand reaches 10 cm, 83 px at 0.7 m
+    off = Grasp2D(100.0, 400.0, 0.0, 45.0, 20.0, 0.9)  # on the bare table
+    along = Grasp2D(320.0, 240.0, math.pi / 2, 45.0, 20.0, 0.8)  # closing along the 120 px bar
+    r, _ = _plan_with_model_bases(monkeypatch, [off, along])
+    assert r.info["model_bases"] == 2 and r.info["model_bases_rejected"] == 2
+    assert r.info["fallback"] == "geometric" and r.extras[0]["fallback"] == "geometric"
+    g = r.grasps[0]
+    assert angle_diff(g.angle_rad, 0.0) < math.radians(3)  # the geometric base: across the 40 px side
+    assert (g.x, g.y) == pytest.approx((320.0, 240.0), abs=2.0)
+    # no model output at all: the same fallback
+    none, _ = _plan_with_model_bases(monkeypatch, [])
+    assert none.info["fallback"] == "geometric" and none.grasps[0] == g
+    # a feasible rectangle is the model's own, ahead of the rejected ones
+    across = Grasp2D(318.0, 260.0, 0.1, 45.0, 20.0, 0.4)
+    mixed, _ = _plan_with_model_bases(monkeypatch, [off, along, across])
+    assert len(mixed.grasps) == 1 and "fallback" not in mixed.info and "fallback" not in mixed.extras[0]
+    assert mixed.grasps[0].score == pytest.approx(0.4) and mixed.info["model_bases_rejected"] == 2
+    # the paper's route takes the network's rectangles as they come
+    raw, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False)
+    assert "fallback" not in raw.info and raw.grasps[0].score == pytest.approx(0.9)
+
+
+def test_feasible_on_object_names_what_is_wrong():
+    from toolkit.planners.sbconvnet import feasible_on_object, in_pixels
+
+    mask = rect_mask(300, 180, 340, 300)
+    cfg = in_pixels(SBConvNetConfig(), 580.0, 0.70)  # jaw 19.9 px, reach 82.9 px, margin 13.3 px
+    ok = Grasp2D(320.0, 240.0, 0.0, 40.0 + cfg.margin_px, cfg.jaw_px, 1.0)
+    assert feasible_on_object(ok, ok, mask, cfg) is None
+    near = Grasp2D(340.0 + 0.5 * cfg.jaw_px, 240.0, 0.0, 40.0, 20.0, 1.0)  # just beside the bar's side
+    assert feasible_on_object(near, ok, mask, cfg) is None
+    far = Grasp2D(340.0 + 0.5 * cfg.jaw_px + 3.0, 240.0, 0.0, 40.0, 20.0, 1.0)
+    assert feasible_on_object(far, ok, mask, cfg).startswith("off the object")
+    wide = Grasp2D(320.0, 240.0, math.pi / 2, 120.0 + cfg.margin_px, cfg.jaw_px, 1.0)
+    assert feasible_on_object(ok, wide, mask, cfg).startswith("wider than the reach (120 > 83 px)")
+    assert feasible_on_object(far, ok, None, cfg) is None  # nothing segmented: not checked

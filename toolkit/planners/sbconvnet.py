@@ -11,7 +11,10 @@ through the centroid); an object mask: a **GrabCut** seeded by a household-detec
 (``segmentation: scene``; ``auto``, the default, is GrabCut for a model or a detector and the
 scene segmentation, already cross-checked between depth and colour, for the geometric base).
 Where the depth says the object is tall, the mask is cut to the face the hand meets from above
-(:func:`toolkit.planners.common.top_face_mask`). Then :func:`plan_sbconvnet`:
+(:func:`toolkit.planners.common.top_face_mask`). A model's calibrated rectangles are checked
+against the scene segmentation (``model_check``, :func:`feasible_on_object`: on the object,
+within reach); when none passes, the geometric base stands in (``fallback: geometric``).
+Then :func:`plan_sbconvnet`:
 
 1. **Centre tuning** (Sec. IV-A, Fig. 6), in the rectangle's frame (u = closing direction,
    v = across it): x - the centre moves to the middle of the object's extreme points on the line
@@ -57,7 +60,7 @@ from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
 __all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
-           "grabcut_mask", "geometric_base", "fingertip_offset_px", "in_pixels", "reach_px"]
+           "grabcut_mask", "geometric_base", "feasible_on_object", "fingertip_offset_px", "in_pixels", "reach_px"]
 
 HANDS = ("parallel", "three_finger")
 
@@ -90,6 +93,12 @@ class SBConvNetConfig:
             default): each model's own validated one, where its validation F1 peaked
             (:func:`common.model_conf`); ``0`` keeps every output.
         base_top_k: base rectangles calibrated per scene (model source).
+        model_check: a model's calibrated rectangles must be feasible (:func:`feasible_on_object`):
+            the base's centre on the scene's segmented object (within half a jaw) and the
+            contact span within the hand's reach; those that are not are dropped, and when
+            none is left the geometric base on the scene segmentation stands in (its grasps
+            flagged ``fallback: geometric``), so a weak model falls back to the training-free
+            source. False: the network's rectangles as they come (the paper).
         segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
             ``auto`` (grabcut with a model source or a detector, else scene).
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
@@ -148,6 +157,7 @@ class SBConvNetConfig:
     detector: str | None = None
     conf: float | None = num(None, 0.0, 1.0)
     base_top_k: int = num(5, 1, 1000)
+    model_check: bool = True
     segmentation: str = "auto"
     extent: str = "outer"
     grabcut_iters: int = num(3, 1, 50)
@@ -452,6 +462,33 @@ def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig,
     return g
 
 
+def feasible_on_object(base: Grasp2D, calibrated: Grasp2D, object_mask: np.ndarray | None,
+                       config: SBConvNetConfig) -> str | None:
+    """Why a model's rectangle is no grasp of the segmented object, or None when it is one.
+
+    Args:
+        base: the model's base rectangle.
+        calibrated: :func:`plan_sbconvnet`'s rectangle from it (its width = contact span +
+            ``config.margin_px``).
+        object_mask: ``(H, W)`` bool, the scene's segmented object (None or empty: not checked).
+        config: in pixels (:func:`in_pixels`): ``jaw_px``, ``margin_px``, ``max_opening_px``.
+
+    Returns:
+        ``"off the object (N px)"`` when the base's centre lies more than half a jaw from the
+        object, ``"wider than the reach (S > R px)"`` when the contacts span more than the hand
+        opens, else None.
+    """
+    if object_mask is not None and object_mask.any():
+        ys, xs = np.nonzero(object_mask)
+        d = float(np.min(np.hypot(xs + 0.5 - base.x, ys + 0.5 - base.y)))
+        if d > 0.5 * config.jaw_px + 0.71:  # a pixel centre's half-diagonal
+            return f"off the object ({d:.0f} px)"
+    span = calibrated.width - config.margin_px
+    if span > config.max_opening_px:
+        return f"wider than the reach ({span:.0f} > {config.max_opening_px:.0f} px)"
+    return None
+
+
 def _seed_box(base: Grasp2D, expand: float, image_wh, extra_xyxy=None) -> tuple[int, ...]:
     side = expand * max(base.width, base.height)
     x0, y0, x1, y1 = base.x - side / 2, base.y - side / 2, base.x + side / 2, base.y + side / 2
@@ -546,7 +583,7 @@ class SBConvNetPlanner:
         image_wh = (rgb.shape[1], rgb.shape[0])
         depth_fn = getattr(scene, "depth_or_derived", None) or scene.depth
         depth = depth_fn()
-        scene_mask = None
+        scene_mask = object_mask = None
         t0 = time.perf_counter()
         model_path = common.parse_model_source(cfg.source, ("model",))
         seg_mode = cfg.segmentation
@@ -558,8 +595,9 @@ class SBConvNetPlanner:
 
         focal = scene_camera(scene, image_wh)[0].fx
         px_per_m = focal / cfg.camera_distance_m
-        if model_path is None or seg_mode == "scene":
+        if model_path is None or seg_mode == "scene" or cfg.model_check:
             scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
+            object_mask = scene_mask  # the whole segmented object, before the planning cuts
             info["scene_segmentation"] = seg_source
             if seg_info.get("error"):
                 info["segmentation_error"] = seg_info["error"]
@@ -575,6 +613,7 @@ class SBConvNetPlanner:
         if model_path is not None:
             bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf, scene_mask)
             bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
+            info["model_bases"] = len(bases)
         else:
             g = geometric_base(scene_mask, cfg)
             bases = [] if g is None else [g]
@@ -585,7 +624,7 @@ class SBConvNetPlanner:
             info["detector_box"] = None if det_box is None else list(det_box)
         t2 = time.perf_counter()
         timing["detection"] = (t2 - t1) * 1e3
-        if not bases:
+        if not bases and not (model_path is not None and cfg.model_check):
             timing["planning"] = 0.0
             return PlanResult([], [], reason="no base grasp rectangle (empty segmentation or no "
                               "model output)", timing_ms=timing, info=info)
@@ -619,6 +658,11 @@ class SBConvNetPlanner:
             tp = time.perf_counter()
             timing["segmentation"] += (tp - ts) * 1e3
             r = plan_sbconvnet(rgb, mask, base, depth, cfg)
+            if r.grasps and model_path is not None and cfg.model_check:
+                why = feasible_on_object(base, r.grasps[0], object_mask, cfg)
+                if why:
+                    r = PlanResult([], [], reason=f"model rectangle {why}")
+                    info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
             plan_ms += (time.perf_counter() - tp) * 1e3
             if r.grasps:
                 grasps += r.grasps
@@ -626,6 +670,15 @@ class SBConvNetPlanner:
                 info.setdefault("calibration", r.info)
             elif r.reason:
                 reasons.append(r.reason)
+        if not grasps and model_path is not None and cfg.model_check and scene_mask is not None:
+            # no feasible model rectangle: the training-free base on the scene segmentation
+            tp = time.perf_counter()
+            g = geometric_base(scene_mask, cfg)
+            r = plan_sbconvnet(rgb, scene_mask, g, depth, cfg) if g is not None else PlanResult([], [])
+            plan_ms += (time.perf_counter() - tp) * 1e3
+            if r.grasps:
+                grasps, extras = r.grasps, [dict(e, fallback="geometric") for e in r.extras]
+                info.update(calibration=r.info, fallback="geometric")
         timing["planning"] = plan_ms
         if not grasps:
             return PlanResult([], [], reason="; ".join(sorted(set(reasons))) or "no grasp",

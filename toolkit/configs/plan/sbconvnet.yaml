@@ -14,6 +14,7 @@ top_band_frac: 0.1          # top face = height within this share of the top (>=
 detector: null              # household detector seeding GrabCut: PATH or detector:PATH
 conf: null                  # model outputs' confidence threshold; null: each model's validated one (its F1 peak), else 0.25; 0: keep all
 base_top_k: 5               # base rectangles calibrated per scene (model source)
+model_check: true           # model rectangles off the segmented object or wider than the reach dropped; none left: the geometric base
 segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)
 grabcut_iters: 3
