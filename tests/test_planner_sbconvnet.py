@@ -233,7 +233,8 @@ def test_plan_scene_model_source_and_detector(monkeypatch):
     monkeypatch.setitem(sys.modules, "toolkit.models",
                         types.SimpleNamespace(load=lambda path: FakePredictor()))
     common.clear_predictor_cache()
-    cfg = SBConvNetConfig(source="model:/m/grasp.onnx", detector="detector:/m/household.onnx")
+    cfg = SBConvNetConfig(source="model:/m/grasp.onnx", detector="detector:/m/household.onnx",
+                          geometric_candidate=False)  # the paper's route: the network's rectangles by confidence
     r = SBConvNetPlanner().plan_scene(scene, cfg)
     common.clear_predictor_cache()
     assert len(r.grasps) == 2 and r.grasps[0].score == pytest.approx(0.8)
@@ -560,22 +561,22 @@ def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geomet
     # the object: a 40 x 120 px bar (x 300-340, y 180-300); the hand reaches 10 cm, 83 px at 0.7 m
     off = Grasp2D(100.0, 400.0, 0.0, 45.0, 20.0, 0.9)  # on the bare table
     along = Grasp2D(320.0, 240.0, math.pi / 2, 45.0, 20.0, 0.8)  # closing along the 120 px bar
-    r, _ = _plan_with_model_bases(monkeypatch, [off, along])
+    r, _ = _plan_with_model_bases(monkeypatch, [off, along], geometric_candidate=False)
     assert r.info["model_bases"] == 2 and r.info["model_bases_rejected"] == 2
     assert r.info["fallback"] == "geometric" and r.extras[0]["fallback"] == "geometric"
     g = r.grasps[0]
     assert angle_diff(g.angle_rad, 0.0) < math.radians(3)  # the geometric base: across the 40 px side
     assert (g.x, g.y) == pytest.approx((320.0, 240.0), abs=2.0)
     # no model output at all: the same fallback
-    none, _ = _plan_with_model_bases(monkeypatch, [])
+    none, _ = _plan_with_model_bases(monkeypatch, [], geometric_candidate=False)
     assert none.info["fallback"] == "geometric" and none.grasps[0] == g
     # a feasible rectangle is the model's own, ahead of the rejected ones
     across = Grasp2D(318.0, 260.0, 0.1, 45.0, 20.0, 0.4)
-    mixed, _ = _plan_with_model_bases(monkeypatch, [off, along, across])
+    mixed, _ = _plan_with_model_bases(monkeypatch, [off, along, across], geometric_candidate=False)
     assert len(mixed.grasps) == 1 and "fallback" not in mixed.info and "fallback" not in mixed.extras[0]
     assert mixed.grasps[0].score == pytest.approx(0.4) and mixed.info["model_bases_rejected"] == 2
     # the paper's route takes the network's rectangles as they come
-    raw, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False)
+    raw, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False, geometric_candidate=False)
     assert "fallback" not in raw.info and raw.grasps[0].score == pytest.approx(0.9)
 
 
@@ -593,3 +594,29 @@ def test_feasible_on_object_names_what_is_wrong():
     wide = Grasp2D(320.0, 240.0, math.pi / 2, 120.0 + cfg.margin_px, cfg.jaw_px, 1.0)
     assert feasible_on_object(ok, wide, mask, cfg).startswith("wider than the reach (120 > 83 px)")
     assert feasible_on_object(far, ok, None, cfg) is None  # nothing segmented: not checked
+
+
+def test_the_geometric_base_competes_with_model_rectangles_by_alignment_cost(monkeypatch):
+    from toolkit.planners.sbconvnet import alignment_score
+
+    # a model rectangle on the 40 x 120 px bar closing 20 degrees off its sides: the fingers meet
+    # the outline obliquely, so the geometric base (square across the bar) ranks first
+    skew = Grasp2D(320.0, 220.0, math.radians(20), 45.0, 20.0, 0.9)
+    r, _ = _plan_with_model_bases(monkeypatch, [skew])
+    assert [e.get("fallback") for e in r.extras] == ["geometric", None]
+    assert r.grasps[0].score == pytest.approx(alignment_score(r.extras[0]["alignment_cost_rad"]))
+    assert r.extras[0]["alignment_cost_rad"] < r.extras[1]["alignment_cost_rad"]
+    assert r.extras[1]["base_score"] == pytest.approx(0.9) and r.grasps[0].score > r.grasps[1].score
+    assert angle_diff(r.grasps[0].angle_rad, 0.0) < math.radians(3)
+    assert "fallback" not in r.info  # a model rectangle was feasible: the base competed, it did not stand in
+    # square across the bar but 20 px from its end: a pivoting finger meets the end's corner
+    near_end = Grasp2D(320.0, 200.0, 0.0, 45.0, 20.0, 0.9)
+    end, _ = _plan_with_model_bases(monkeypatch, [near_end])
+    costs = {e.get("fallback", "model"): e["alignment_cost_rad"] for e in end.extras}
+    assert costs["geometric"] < 0.05 < costs["model"] and end.extras[0]["fallback"] == "geometric"
+    # square across the bar's straight part: as square as the base, and ranked with it
+    square = Grasp2D(320.0, 255.0, 0.0, 45.0, 20.0, 0.9)
+    both, _ = _plan_with_model_bases(monkeypatch, [square])
+    costs = {e.get("fallback", "model"): e["alignment_cost_rad"] for e in both.extras}
+    assert set(costs) == {"model", "geometric"} and max(costs.values()) < 0.05
+    assert alignment_score(0.0) == 1.0 and alignment_score(math.pi) == pytest.approx(1 / (1 + math.pi))

@@ -421,8 +421,8 @@ ROUTE_HEADER = ("planner + source", "route", "accuracy (mean ± std over folds)"
                 "top-1 from the source", "training min")
 ROUTE_NOTE = ("Top-1 from the source: scenes whose top-1 grasp the source produced (planned, and not by a "
               "source-free fallback: the features planner's rotational search on the mask alone, or its labeller standing "
-              "in for a model's poor features; sbconvnet's geometric base standing in for model rectangles off the "
-              "object). Training minutes: "
+              "in for a model's poor features; sbconvnet's geometric base, ranked with the model's rectangles by "
+              "alignment cost or standing in for them when none is on the object). Training minutes: "
               "every model behind the row, all folds; the synthetic pre-training (shared by every fold) is counted "
               "once, in both synthetic rows. ")
 

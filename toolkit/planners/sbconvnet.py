@@ -60,7 +60,7 @@ from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
 __all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
-           "grabcut_mask", "geometric_base", "feasible_on_object", "fingertip_offset_px", "in_pixels", "reach_px"]
+           "grabcut_mask", "geometric_base", "feasible_on_object", "alignment_score", "fingertip_offset_px", "in_pixels", "reach_px"]
 
 HANDS = ("parallel", "three_finger")
 
@@ -99,6 +99,15 @@ class SBConvNetConfig:
             none is left the geometric base on the scene segmentation stands in (its grasps
             flagged ``fallback: geometric``), so a weak model falls back to the training-free
             source. False: the network's rectangles as they come (the paper).
+        geometric_candidate: with a model source, the geometric base is calibrated beside the
+            model's rectangles (flagged ``fallback: geometric``) and every calibrated rectangle
+            is ranked by its alignment cost, the pivot search's own criterion (eqs. 2-3):
+            score ``1 / (1 + cost)`` (:func:`alignment_score`), the model's confidence kept as
+            ``base_score``. False: the model's rectangles ranked by its confidence (the paper).
+            Chosen on 5 of 5 object-wise folds over the confidence ranking with or without the
+            geometric base and over the cost among the model's rectangles alone, each fold
+            choosing on the other folds' scenes with the synthetic-only models (which never saw
+            a real scene; 2026-12-16: 23-24 of 25 scenes against 17-20).
         segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
             ``auto`` (grabcut with a model source or a detector, else scene).
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
@@ -158,6 +167,7 @@ class SBConvNetConfig:
     conf: float | None = num(None, 0.0, 1.0)
     base_top_k: int = num(5, 1, 1000)
     model_check: bool = True
+    geometric_candidate: bool = True
     segmentation: str = "auto"
     extent: str = "outer"
     grabcut_iters: int = num(3, 1, 50)
@@ -462,6 +472,14 @@ def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig,
     return g
 
 
+def alignment_score(cost_rad: float) -> float:
+    """A calibrated rectangle's score when candidates are ranked by alignment
+    (``geometric_candidate``): ``1 / (1 + cost)``, cost the pivot search's summed angle between
+    the fingers and the outline's inward normals (eqs. 2-3), in radians; 1 for a perfectly square
+    grasp."""
+    return 1.0 / (1.0 + max(float(cost_rad), 0.0))
+
+
 def feasible_on_object(base: Grasp2D, calibrated: Grasp2D, object_mask: np.ndarray | None,
                        config: SBConvNetConfig) -> str | None:
     """Why a model's rectangle is no grasp of the segmented object, or None when it is one.
@@ -670,19 +688,27 @@ class SBConvNetPlanner:
                 info.setdefault("calibration", r.info)
             elif r.reason:
                 reasons.append(r.reason)
-        if not grasps and model_path is not None and cfg.model_check and scene_mask is not None:
-            # no feasible model rectangle: the training-free base on the scene segmentation
+        by_alignment = model_path is not None and cfg.geometric_candidate and scene_mask is not None
+        if by_alignment or (not grasps and model_path is not None and cfg.model_check and scene_mask is not None):
+            # the training-free base on the scene segmentation: beside the model's rectangles, or
+            # in place of them when none was feasible
             tp = time.perf_counter()
             g = geometric_base(scene_mask, cfg)
             r = plan_sbconvnet(rgb, scene_mask, g, depth, cfg) if g is not None else PlanResult([], [])
             plan_ms += (time.perf_counter() - tp) * 1e3
             if r.grasps:
-                grasps, extras = r.grasps, [dict(e, fallback="geometric") for e in r.extras]
-                info.update(calibration=r.info, fallback="geometric")
+                if not grasps:
+                    info.update(calibration=r.info, fallback="geometric")
+                grasps += r.grasps
+                extras += [dict(e, fallback="geometric") for e in r.extras]
         timing["planning"] = plan_ms
         if not grasps:
             return PlanResult([], [], reason="; ".join(sorted(set(reasons))) or "no grasp",
                               timing_ms=timing, info=info)
+        if by_alignment:
+            # every calibrated rectangle ranked by how squarely its fingers meet the outline
+            extras = [dict(e, base_score=g.score) for g, e in zip(grasps, extras)]
+            grasps = [replace(g, score=alignment_score(e["alignment_cost_rad"])) for g, e in zip(grasps, extras)]
         order = sorted(range(len(grasps)), key=lambda i: -grasps[i].score)
         return PlanResult([grasps[i] for i in order], [extras[i] for i in order], None, timing, info)
 

@@ -15,6 +15,7 @@ detector: null              # household detector seeding GrabCut: PATH or detect
 conf: null                  # model outputs' confidence threshold; null: each model's validated one (its F1 peak), else 0.25; 0: keep all
 base_top_k: 5               # base rectangles calibrated per scene (model source)
 model_check: true           # model rectangles off the segmented object or wider than the reach dropped; none left: the geometric base
+geometric_candidate: true   # model source: the geometric base competes; all ranked by alignment cost (eqs. 2-3; object-wise CV)
 segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)
 grabcut_iters: 3
