@@ -105,12 +105,13 @@ class SBConvNetConfig:
             score ``1 / (1 + cost)`` (:func:`alignment_score`), the model's confidence kept as
             ``base_score``. False: the model's rectangles ranked by its confidence (the paper).
             Chosen on 4 of 5 object-wise folds of the Cornell sample, each fold choosing on the
-            other folds' scenes with the synthetic-only models (which never saw a real scene;
-            2026-12-16: 23-24 of 24-25 scenes), over the model's confidence ranking (15-20),
-            the cost among the model's rectangles alone (14-19), the base replacing only the
-            model's top rectangle when squarer (19-23), the summed cost and centroid distance
-            (20-22) and a model rectangle kept only when both squarer and nearer the centroid
-            than the base (chosen on fold 0: 20 against 19; 23 elsewhere).
+            other folds' scenes (20 or 25) with the synthetic-only models, which never saw a
+            real scene (2026-12-16; correct top-1 per fold 19 / 24 / 23 / 23 / 23), over the
+            model's confidence ranking (15-20), the cost among the model's rectangles alone
+            (14-19), the base replacing only the model's top rectangle when squarer (19-23),
+            the summed cost and centroid distance over the object's size (20-22), and a model
+            rectangle kept only when both squarer and nearer the centroid than the base
+            (20 / 23 / 23 / 23 / 23: fold 0 chose it, ties going to the earlier entry).
         segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
             ``auto`` (grabcut with a model source or a detector, else scene).
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
