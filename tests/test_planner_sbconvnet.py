@@ -578,6 +578,10 @@ def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geomet
     # the paper's route takes the network's rectangles as they come
     raw, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False, geometric_candidate=False)
     assert "fallback" not in raw.info and raw.grasps[0].score == pytest.approx(0.9)
+    # unchecked, the rectangles still compete with the geometric base on alignment
+    ranked, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False)
+    assert [e.get("fallback") for e in ranked.extras].count("geometric") == 1 and "model_bases_rejected" not in ranked.info
+    assert [g.score for g in ranked.grasps] == sorted(g.score for g in ranked.grasps)[::-1]
 
 
 def test_feasible_on_object_names_what_is_wrong():

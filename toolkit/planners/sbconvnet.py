@@ -59,8 +59,9 @@ from toolkit.geometry import Grasp2D
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
-__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers",
-           "grabcut_mask", "geometric_base", "feasible_on_object", "alignment_score", "fingertip_offset_px", "in_pixels", "reach_px"]
+__all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers", "grabcut_mask",
+           "geometric_base", "feasible_on_object", "alignment_score", "fingertip_offset_px", "in_pixels",
+           "reach_px"]
 
 HANDS = ("parallel", "three_finger")
 
@@ -617,7 +618,7 @@ class SBConvNetPlanner:
 
         focal = scene_camera(scene, image_wh)[0].fx
         px_per_m = focal / cfg.camera_distance_m
-        if model_path is None or seg_mode == "scene" or cfg.model_check:
+        if model_path is None or seg_mode == "scene" or cfg.model_check or cfg.geometric_candidate:
             scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
             object_mask = scene_mask  # the whole segmented object, before the planning cuts
             info["scene_segmentation"] = seg_source
