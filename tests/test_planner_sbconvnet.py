@@ -561,8 +561,14 @@ def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geomet
     # the object: a 40 x 120 px bar (x 300-340, y 180-300); the hand reaches 10 cm, 83 px at 0.7 m
     off = Grasp2D(100.0, 400.0, 0.0, 45.0, 20.0, 0.9)  # on the bare table
     along = Grasp2D(320.0, 240.0, math.pi / 2, 45.0, 20.0, 0.8)  # closing along the 120 px bar
+    import toolkit.planners.sbconvnet as sb
+
+    seeds = []
+    real_grabcut = sb.grabcut_mask
+    monkeypatch.setattr(sb, "grabcut_mask", lambda rgb, box, *a: seeds.append(box) or real_grabcut(rgb, box, *a))
     r, _ = _plan_with_model_bases(monkeypatch, [off, along], geometric_candidate=False)
     assert r.info["model_bases"] == 2 and r.info["model_bases_rejected"] == 2
+    assert len(seeds) == 1  # the rectangle off the object was dropped before its GrabCut
     assert r.info["fallback"] == "geometric" and r.extras[0]["fallback"] == "geometric"
     g = r.grasps[0]
     assert angle_diff(g.angle_rad, 0.0) < math.radians(3)  # the geometric base: across the 40 px side

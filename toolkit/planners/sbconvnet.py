@@ -485,14 +485,14 @@ def alignment_score(cost_rad: float) -> float:
     return 1.0 / (1.0 + max(float(cost_rad), 0.0))
 
 
-def feasible_on_object(base: Grasp2D, calibrated: Grasp2D, object_mask: np.ndarray | None,
+def feasible_on_object(base: Grasp2D, calibrated: Grasp2D | None, object_mask: np.ndarray | None,
                        config: SBConvNetConfig) -> str | None:
     """Why a model's rectangle is no grasp of the segmented object, or None when it is one.
 
     Args:
         base: the model's base rectangle.
         calibrated: :func:`plan_sbconvnet`'s rectangle from it (its width = contact span +
-            ``config.margin_px``).
+            ``config.margin_px``); None: the reach is not checked (before calibration).
         object_mask: ``(H, W)`` bool, the scene's segmented object (None or empty: not checked).
         config: in pixels (:func:`in_pixels`): ``jaw_px``, ``margin_px``, ``max_opening_px``.
 
@@ -506,8 +506,8 @@ def feasible_on_object(base: Grasp2D, calibrated: Grasp2D, object_mask: np.ndarr
         d = float(np.min(np.hypot(xs + 0.5 - base.x, ys + 0.5 - base.y)))
         if d > 0.5 * config.jaw_px + 0.71:  # a pixel centre's half-diagonal
             return f"off the object ({d:.0f} px)"
-    span = calibrated.width - config.margin_px
-    if span > config.max_opening_px:
+    span = None if calibrated is None else calibrated.width - config.margin_px
+    if span is not None and span > config.max_opening_px:
         return f"wider than the reach ({span:.0f} > {config.max_opening_px:.0f} px)"
     return None
 
@@ -656,8 +656,14 @@ class SBConvNetPlanner:
         reasons = []
         plan_ms = 0.0
         shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
+        check = model_path is not None and cfg.model_check
         for base in bases:
             ts = time.perf_counter()
+            why = feasible_on_object(base, None, object_mask, cfg) if check else None
+            if why:  # off the object: no GrabCut for it
+                reasons.append(f"model rectangle {why}")
+                info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
+                continue
             if seg_mode == "scene":
                 mask = scene_mask
             else:
@@ -681,8 +687,8 @@ class SBConvNetPlanner:
             tp = time.perf_counter()
             timing["segmentation"] += (tp - ts) * 1e3
             r = plan_sbconvnet(rgb, mask, base, depth, cfg)
-            if r.grasps and model_path is not None and cfg.model_check:
-                why = feasible_on_object(base, r.grasps[0], object_mask, cfg)
+            if r.grasps and check:
+                why = feasible_on_object(base, r.grasps[0], None, cfg)
                 if why:
                     r = PlanResult([], [], reason=f"model rectangle {why}")
                     info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
