@@ -127,14 +127,14 @@ def test_disc_wider_than_reach_gets_its_diameter_flagged_exceeds_reach():
 
     m = np.zeros((480, 640), np.uint8)
     cv2.circle(m, (320, 240), 60, 1, -1)  # diameter 121 px > d_max 83.6 px
-    r = plan_features(m.astype(bool), [], FeaturesConfig())
+    r = plan_features(m.astype(bool), [], FeaturesConfig(**AS_DETECTED))
     assert len(r.grasps) == 1 and r.extras[0]["exceeds_reach"]
     g = r.grasps[0]
     assert (g.x, g.y) == pytest.approx((320.5, 240.5), abs=1.0)
     assert g.width - MARGIN_PX == pytest.approx(121, abs=2.0)
     small = np.zeros((480, 640), np.uint8)
     cv2.circle(small, (320, 240), 30, 1, -1)  # fits: an ordinary grasp, not flagged
-    r2 = plan_features(small.astype(bool), [], FeaturesConfig())
+    r2 = plan_features(small.astype(bool), [], FeaturesConfig(**AS_DETECTED))
     assert not any(e["exceeds_reach"] for e in r2.extras) and "exceeds_reach" not in r2.info
 
 
@@ -239,7 +239,7 @@ def test_stick_with_one_edge_uses_single_edge():
 def test_disc_is_grasped_through_its_centre():
     m = np.zeros((H, W), np.uint8)
     cv2.circle(m, (300, 200), 35, 1, -1)
-    r = plan_features(m.astype(bool), [], FeaturesConfig())
+    r = plan_features(m.astype(bool), [], FeaturesConfig(**AS_DETECTED))
     assert r.extras[0]["branch"] == "rotational_search"
     g = r.grasps[0]
     assert np.linalg.norm(np.array([g.x, g.y]) - (300.5, 200.5)) < 1.0  # pixel centres
@@ -575,7 +575,7 @@ def test_a_holed_object_is_grasped_on_one_piece_not_across_its_loop():
     ring = np.zeros((H, W), np.uint8)
     cv2.circle(ring, (320, 240), 54, 1, 12)
     mask = ring.astype(bool)
-    r = plan_features(mask, [], FeaturesConfig())
+    r = plan_features(mask, [], FeaturesConfig(**AS_DETECTED))
     g = r.grasps[0]
     assert r.info["rotational"]["holed"] and r.info["branch"] == "rotational_search"
     assert g.width - MARGIN_PX == pytest.approx(13.0, abs=2.0)  # the wall (cv2: 13 px), not the diameter
@@ -586,6 +586,6 @@ def test_a_holed_object_is_grasped_on_one_piece_not_across_its_loop():
     assert not common.crosses_hole(common.mask_shape(mask), *np.array(r.extras[0]["contacts"]))
     # filled (no hole), the paper's rotational search spans the disc
     solid = plan_features(poly_mask(cv2.ellipse2Poly((320, 240), (60, 60), 0, 0, 360, 5)), [], FeaturesConfig(
-        gripper_max_opening_m=0.2))
+        gripper_max_opening_m=0.2, **AS_DETECTED))
     assert solid.grasps[0].width - MARGIN_PX > 100.0
     assert common.crosses_hole(common.mask_shape(mask), (266, 240), (374, 240))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import sys
 import types
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -558,6 +559,8 @@ def _plan_with_model_bases(monkeypatch, bases, **cfg):
 
 
 def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geometric_base(monkeypatch):
+    from toolkit.planners.sbconvnet import alignment_score
+
     # the object: a 40 x 120 px bar (x 300-340, y 180-300); the hand reaches 10 cm, 83 px at 0.7 m
     off = Grasp2D(100.0, 400.0, 0.0, 45.0, 20.0, 0.9)  # on the bare table
     along = Grasp2D(320.0, 240.0, math.pi / 2, 45.0, 20.0, 0.8)  # closing along the 120 px bar
@@ -587,7 +590,14 @@ def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geomet
     # unchecked, the rectangles still compete with the geometric base on alignment
     ranked, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False)
     assert [e.get("fallback") for e in ranked.extras].count("geometric") == 1 and "model_bases_rejected" not in ranked.info
-    assert [g.score for g in ranked.grasps] == sorted(g.score for g in ranked.grasps)[::-1]
+    assert all(g.score == pytest.approx(alignment_score(e["alignment_cost_rad"])) for g, e in zip(ranked.grasps, ranked.extras))
+    assert sorted(e["base_score"] for e in ranked.extras if "fallback" not in e) == pytest.approx([0.8, 0.9])
+    # the defaults (both rules on), every model rectangle rejected: the base alone, as the fallback
+    dflt, _ = _plan_with_model_bases(monkeypatch, [off, along])
+    assert len(dflt.grasps) == 1 and dflt.info["fallback"] == "geometric"
+    assert replace(dflt.grasps[0], score=g.score) == g  # the same rectangle, scored by its alignment
+    assert dflt.grasps[0].score == pytest.approx(alignment_score(dflt.extras[0]["alignment_cost_rad"]))
+    assert dflt.info["calibration"]["extent_px"] == pytest.approx(40.0, abs=2.0)
 
 
 def test_feasible_on_object_names_what_is_wrong():
@@ -630,3 +640,25 @@ def test_the_geometric_base_competes_with_model_rectangles_by_alignment_cost(mon
     costs = {e.get("fallback", "model"): e["alignment_cost_rad"] for e in both.extras}
     assert set(costs) == {"model", "geometric"} and max(costs.values()) < 0.05
     assert alignment_score(0.0) == 1.0 and alignment_score(math.pi) == pytest.approx(1 / (1 + math.pi))
+
+
+def test_without_a_scene_segmentation_the_model_rectangles_keep_their_confidence_order(monkeypatch):
+    scene, truth = _scene_and_seg(monkeypatch)
+    monkeypatch.setitem(sys.modules, "toolkit.segment", types.SimpleNamespace(
+        segment_image_mask=lambda scene, config=None: types.SimpleNamespace(mask=None, source="none", info={})))
+
+    class FakePredictor:
+        def predict_grasps(self, image_rgb, conf=0.25, depth=None, center_xy=None):
+            return [Grasp2D(322.0, 230.0, 0.1, 45.0, 20.0, 0.7), Grasp2D(318.0, 260.0, 0.0, 45.0, 20.0, 0.6)]
+
+    monkeypatch.setitem(sys.modules, "toolkit.models", types.SimpleNamespace(load=lambda path: FakePredictor()))
+    common.clear_predictor_cache()
+    try:
+        r = SBConvNetPlanner().plan_scene(scene, SBConvNetConfig(source="model:/m/grasp.onnx"))
+    finally:
+        common.clear_predictor_cache()
+    # nothing to check against or to plan the base on: GrabCut alone, scored by the model's
+    # confidence (one seed box cuts the bar at its ends and its GrabCut comes back empty)
+    assert r.grasps and {g.score for g in r.grasps} <= {0.7, 0.6} and r.info["model_bases"] == 2
+    assert not any("fallback" in e or "base_score" in e for e in r.extras) and "model_bases_rejected" not in r.info
+    assert r.grasps[0].x == pytest.approx(320.0, abs=2.0)  # calibrated on the GrabCut of the dark bar

@@ -97,7 +97,7 @@ def _timing_rows(inputs, repeat: int) -> list[dict]:
     f_ms, s_ms = [], []
     for _, rgb, depth, mask in inputs:
         feats = extract_features(mask)
-        f_ms.append(median_ms(lambda m=mask, f=feats: plan_features(m, f, fcfg), repeat))
+        f_ms.append(median_ms(lambda m=mask, f=feats: plan_features(m, f, fcfg, features_from_mask=True), repeat))
         base = geometric_base(mask, scfg)
         s_ms.append(median_ms(lambda r=rgb, m=mask, b=base, d=depth: plan_sbconvnet(r, m, b, d, scfg),
                                repeat))

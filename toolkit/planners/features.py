@@ -150,7 +150,8 @@ class FeaturesConfig:
     synthetic seed 0 together): for poor model features, ``labeller`` over ``rotational``: the
     two training-free answers compared on the mask alone (the labeller's features against none,
     i.e. the rotational search), the labeller chosen on 5 of 5 folds (sample 90.0 vs 83.3 %,
-    synthetic seed 0 87.7 vs 79.7 %: hairbrushes 100 vs 0 %, the default mix 76.7 vs 100 %);
+    synthetic seed 0 87.7 vs 79.7 %, the mean over its sets: the labeller wins the hairbrushes,
+    100 vs 0 %, and loses the default mix, 76.7 vs 100 %);
     for the labeller, acting on the representativeness test
     (``rotational``) lost to recording it (chosen on 4 of 5 folds: sample 80.0 vs 76.7 %,
     synthetic 67.5 vs 76.5 %), so the labeller records it; ``tall_min_m`` 0.05 over 0.07 (5 of 5

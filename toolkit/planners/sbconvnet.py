@@ -104,8 +104,14 @@ class SBConvNetConfig:
             model's rectangles (flagged ``fallback: geometric``) and every calibrated rectangle
             is ranked by its alignment cost, the pivot search's own criterion (eqs. 2-3):
             score ``1 / (1 + cost)`` (:func:`alignment_score`), the model's confidence kept as
-            ``base_score``. False: the model's rectangles ranked by its confidence (the paper).
-            Chosen on 4 of 5 object-wise folds of the Cornell sample, each fold choosing on the
+            ``base_score``. Each cost is taken on its candidate's own mask (a model rectangle's
+            GrabCut, the base's scene segmentation; calibrating the model's rectangles on the
+            scene segmentation too scored lower, 90 vs 94 % with the synthetic-only models).
+            Without a scene segmentation the model's rectangles are ranked by confidence.
+            False: the model's rectangles ranked by its confidence (the paper). With either
+            check on, the scene segmentation is at hand, and each model rectangle's GrabCut
+            seed box spans the segmented object's box too (as for the geometric base with
+            ``segmentation: grabcut``). Chosen on 4 of 5 object-wise folds of the Cornell sample, each fold choosing on the
             other folds' scenes (20 or 25) with the synthetic-only models, which never saw a
             real scene (2026-12-16; correct top-1 per fold 19 / 24 / 23 / 23 / 23), over the
             model's confidence ranking (15-20), the cost among the model's rectangles alone
@@ -618,7 +624,9 @@ class SBConvNetPlanner:
 
         focal = scene_camera(scene, image_wh)[0].fx
         px_per_m = focal / cfg.camera_distance_m
-        if model_path is None or seg_mode == "scene" or cfg.model_check or cfg.geometric_candidate:
+        with_base = model_path is not None and (cfg.model_check or cfg.geometric_candidate)
+        segmented = model_path is None or seg_mode == "scene" or with_base
+        if segmented:
             scene_mask, seg_source, seg_info = common.planner_object_mask(scene)
             object_mask = scene_mask  # the whole segmented object, before the planning cuts
             info["scene_segmentation"] = seg_source
@@ -634,7 +642,7 @@ class SBConvNetPlanner:
         info.update(reach_px=cfg.max_opening_px, jaw_px=cfg.jaw_px, margin_px=cfg.margin_px, focal_px=focal)
         # detection: base rectangles (and the detector box)
         if model_path is not None:
-            bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf, scene_mask)
+            bases = model_base_grasps(common.load_predictor(model_path), scene, rgb, cfg.conf, object_mask)
             bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
             info["model_bases"] = len(bases)
         else:
@@ -647,13 +655,13 @@ class SBConvNetPlanner:
             info["detector_box"] = None if det_box is None else list(det_box)
         t2 = time.perf_counter()
         timing["detection"] = (t2 - t1) * 1e3
-        if not bases and not (model_path is not None and cfg.model_check):
+        no_base = "no base grasp rectangle (empty segmentation or no model output)"
+        if not bases and not with_base:
             timing["planning"] = 0.0
-            return PlanResult([], [], reason="no base grasp rectangle (empty segmentation or no "
-                              "model output)", timing_ms=timing, info=info)
+            return PlanResult([], [], reason=no_base, timing_ms=timing, info=info)
         # segmentation for the post-processing
-        grasps, extras = [], []
-        reasons = []
+        grasps, extras, calibrations = [], [], []
+        reasons = [] if bases else [no_base]
         plan_ms = 0.0
         shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
         check = model_path is not None and cfg.model_check
@@ -663,6 +671,7 @@ class SBConvNetPlanner:
             if why:  # off the object: no GrabCut for it
                 reasons.append(f"model rectangle {why}")
                 info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
+                timing["segmentation"] += (time.perf_counter() - ts) * 1e3
                 continue
             if seg_mode == "scene":
                 mask = scene_mask
@@ -676,7 +685,8 @@ class SBConvNetPlanner:
                 if mask is None or mask.sum() < cfg.min_mask_area_px:
                     # GrabCut found nothing in its box (a detector box off the object): the
                     # scene segmentation instead
-                    if scene_mask is None:
+                    if scene_mask is None and not segmented:
+                        segmented = True
                         scene_mask = common.planner_object_mask(scene)[0]
                         if scene_mask is not None:
                             scene_mask = common.planning_mask(depth, scene_mask, cfg, px_per_m)[0]
@@ -696,11 +706,11 @@ class SBConvNetPlanner:
             if r.grasps:
                 grasps += r.grasps
                 extras += r.extras
-                info.setdefault("calibration", r.info)
+                calibrations += [r.info] * len(r.grasps)
             elif r.reason:
                 reasons.append(r.reason)
         by_alignment = model_path is not None and cfg.geometric_candidate and scene_mask is not None
-        if by_alignment or (not grasps and model_path is not None and cfg.model_check and scene_mask is not None):
+        if by_alignment or (not grasps and check and scene_mask is not None):
             # the training-free base on the scene segmentation: beside the model's rectangles, or
             # in place of them when none was feasible
             tp = time.perf_counter()
@@ -709,9 +719,10 @@ class SBConvNetPlanner:
             plan_ms += (time.perf_counter() - tp) * 1e3
             if r.grasps:
                 if not grasps:
-                    info.update(calibration=r.info, fallback="geometric")
+                    info["fallback"] = "geometric"
                 grasps += r.grasps
                 extras += [dict(e, fallback="geometric") for e in r.extras]
+                calibrations += [r.info] * len(r.grasps)
         timing["planning"] = plan_ms
         if not grasps:
             return PlanResult([], [], reason="; ".join(sorted(set(reasons))) or "no grasp",
@@ -721,5 +732,6 @@ class SBConvNetPlanner:
             extras = [dict(e, base_score=g.score) for g, e in zip(grasps, extras)]
             grasps = [replace(g, score=alignment_score(e["alignment_cost_rad"])) for g, e in zip(grasps, extras)]
         order = sorted(range(len(grasps)), key=lambda i: -grasps[i].score)
+        info["calibration"] = calibrations[order[0]]  # the top-1's
         return PlanResult([grasps[i] for i in order], [extras[i] for i in order], None, timing, info)
 
