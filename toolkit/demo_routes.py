@@ -360,9 +360,11 @@ def _fold_accuracies(run: dict, folds: list[int]) -> dict[int, dict]:
 def _source_scenes(run: dict) -> int:
     """Scenes whose top-1 grasp came from the run's source: planned, and neither on a source-free
     branch nor from a training-free fallback (:func:`toolkit.evaluation.branch_rates`)."""
+    from toolkit.evaluation import is_fallback_branch
+
     free = SOURCE_FREE_BRANCHES.get(run["planner"], ())
     return sum(v["images"] for b, v in _mode(run).get("per_branch", {}).items()
-               if b not in free and "(fallback: " not in b)
+               if b not in free and not is_fallback_branch(b))
 
 
 def route_table(metrics: dict, index: dict, trained: list[Trained], folds: list[int]) -> list[dict]:

@@ -120,6 +120,19 @@ def predictions_of(plans: dict[str, Any]) -> dict[str, GraspArray]:
     return {i: GraspArray.from_grasps(r.grasps) for i, r in plans.items()}
 
 
+FALLBACK_MARK = " (fallback: "
+
+
+def fallback_branch(branch: str, fallback: str) -> str:
+    """The ``per_branch`` key of a grasp from a planner's training-free fallback."""
+    return f"{branch}{FALLBACK_MARK}{fallback})"
+
+
+def is_fallback_branch(key: str) -> bool:
+    """Whether a ``per_branch`` key (:func:`branch_rates`) counts a fallback's grasps."""
+    return FALLBACK_MARK in key
+
+
 def branch_rates(plans: dict[str, Any], verdicts: dict[str, Any]) -> dict[str, dict[str, float]]:
     """Success rate per planner branch of the top-1 grasp (planners that report ``branch``); a grasp
     from a planner's training-free fallback (extra ``fallback``, e.g. the features planner's
@@ -132,7 +145,7 @@ def branch_rates(plans: dict[str, Any], verdicts: dict[str, Any]) -> dict[str, d
         extra = r.extras[int(order[0])] if len(r.extras) > int(order[0]) else {}
         b = extra.get("branch") or extra.get("kind") or extra.get("grasp_type")
         if b and extra.get("fallback"):
-            b = f"{b} (fallback: {extra['fallback']})"
+            b = fallback_branch(b, extra["fallback"])
         if b:
             out.setdefault(str(b), []).append(bool(verdicts[i].success))
     return {b: {"images": len(v), "accuracy": float(np.mean(v))} for b, v in sorted(out.items())}

@@ -508,10 +508,14 @@ def feasible_on_object(base: Grasp2D, calibrated: Grasp2D | None, object_mask: n
         opens, else None.
     """
     if object_mask is not None and object_mask.any():
-        ys, xs = np.nonzero(object_mask)
-        d = float(np.min(np.hypot(xs + 0.5 - base.x, ys + 0.5 - base.y)))
-        if d > 0.5 * config.jaw_px + 0.71:  # a pixel centre's half-diagonal
-            return f"off the object ({d:.0f} px)"
+        limit = 0.5 * config.jaw_px + 0.71  # half a jaw, plus a pixel centre's half-diagonal
+        # the object's pixels within the limit lie in this window about the centre
+        r = int(math.ceil(limit)) + 1
+        x0, y0 = max(0, int(base.x) - r), max(0, int(base.y) - r)
+        ys, xs = np.nonzero(object_mask[y0:int(base.y) + r + 1, x0:int(base.x) + r + 1])
+        d = float(np.min(np.hypot(xs + x0 + 0.5 - base.x, ys + y0 + 0.5 - base.y))) if len(xs) else math.inf
+        if d > limit:
+            return "off the object" + (f" ({d:.0f} px)" if math.isfinite(d) else "")
     span = None if calibrated is None else calibrated.width - config.margin_px
     if span is not None and span > config.max_opening_px:
         return f"wider than the reach ({span:.0f} > {config.max_opening_px:.0f} px)"
@@ -665,12 +669,16 @@ class SBConvNetPlanner:
         plan_ms = 0.0
         shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
         check = model_path is not None and cfg.model_check
+
+        def reject(why: str) -> None:
+            reasons.append(f"model rectangle {why}")
+            info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
+
         for base in bases:
             ts = time.perf_counter()
             why = feasible_on_object(base, None, object_mask, cfg) if check else None
             if why:  # off the object: no GrabCut for it
-                reasons.append(f"model rectangle {why}")
-                info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
+                reject(why)
                 timing["segmentation"] += (time.perf_counter() - ts) * 1e3
                 continue
             if seg_mode == "scene":
@@ -700,8 +708,8 @@ class SBConvNetPlanner:
             if r.grasps and check:
                 why = feasible_on_object(base, r.grasps[0], None, cfg)
                 if why:
-                    r = PlanResult([], [], reason=f"model rectangle {why}")
-                    info["model_bases_rejected"] = info.get("model_bases_rejected", 0) + 1
+                    reject(why)
+                    r = PlanResult([], [])
             plan_ms += (time.perf_counter() - tp) * 1e3
             if r.grasps:
                 grasps += r.grasps
