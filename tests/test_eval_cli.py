@@ -56,6 +56,20 @@ def test_eval_shifted_rectangles_score_zero(cornell_sample, tmp_path):
     assert m["accuracy"] == 0.0 and not any(m["per_image"].values())
 
 
+def test_eval_iou_threshold_flag_decides_a_small_shift(cornell_sample, tmp_path):
+    preds = tmp_path / "shifted.jsonl"
+    write_predictions_from_gt(cornell_sample, preds, shift_px=3.0)
+    accuracy = {}
+    for name, extra in (("loose", []), ("strict", ["--iou-threshold", "0.95"])):
+        out = tmp_path / name
+        assert main(["eval", "--predictions", str(preds), "--cornell", str(cornell_sample), "--out", str(out),
+                     *extra]) == 0
+        m = json.loads((out / "metrics.json").read_text())
+        accuracy[name] = m["accuracy"]
+        assert m["options"]["iou_threshold"] == (0.95 if extra else 0.25)
+    assert accuracy == {"loose": 1.0, "strict": 0.0}
+
+
 def test_eval_missing_images_fail_and_are_listed(cornell_sample, tmp_path):
     preds = tmp_path / "gt.jsonl"
     write_predictions_from_gt(cornell_sample, preds)

@@ -114,3 +114,33 @@ def test_branch_rates_count_fallback_grasps_apart():
     assert branch_rates(plans, verdicts) == {
         "parallel_edges": {"images": 1, "accuracy": 1.0},
         "parallel_edges (fallback: labeller)": {"images": 2, "accuracy": 0.5}}
+
+
+def test_eval_planner_metric_thresholds_from_the_command_line(cornell_sample, tmp_path, oracle):
+    """A 3 px shift keeps IoU well above 0.25 but below 0.95: --iou-threshold decides, and
+    metrics.json / summary.md state the thresholds used."""
+    split = tmp_path / "split.json"
+    assert main(["split", str(cornell_sample), "--kind", "image", "--folds", "2", "--seed", "1", "--out", str(split)]) == 0
+
+    def run(name, *extra):
+        out = tmp_path / name
+        assert main(["eval", "--planner", "oracle", "--cornell", str(cornell_sample), "--split", str(split),
+                     "--folds", "0", "--set", "shift_px=3", "--out", str(out), "--no-progress", *extra]) == 0
+        return json.loads((out / "metrics.json").read_text()), (out / "summary.md").read_text()
+
+    loose, _ = run("loose")
+    strict, summary = run("strict", "--iou-threshold", "0.95", "--angle-threshold", "10")
+    ids = sorted(loose["per_image"])
+    assert all(loose["per_image"][i] == (i != "pcd0105") for i in ids)
+    assert all(strict["per_image"][i] == expected_success(i) for i in ids)
+    assert (loose["iou_threshold"], loose["angle_threshold_deg"]) == (0.25, 30.0)
+    assert (strict["iou_threshold"], strict["angle_threshold_deg"]) == (0.95, 10.0)
+    assert strict["runs"][0]["modes"]["full/exact"]["iou_threshold"] == 0.95
+    assert "IoU > 0.95, angle <= 10 deg" in summary
+
+
+def test_eval_metric_threshold_out_of_range_exits_2_before_planning(cornell_sample, tmp_path, oracle, capsys):
+    assert main(["eval", "--planner", "oracle", "--cornell", str(cornell_sample), "--iou-threshold", "1.5",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "iou_threshold" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "metrics.json").exists()

@@ -350,7 +350,8 @@ def _score_run(rr: RunResult, combos, truth: SceneTruth, objects, top_k: int, me
         m, s = mean_std(accs)
         n = sum(v["n_images"] for v in per_fold.values())
         run["modes"][f"{protocol}/{iou_mode}"] = {
-            "protocol": protocol, "iou_mode": iou_mode, "accuracy_mean": m, "accuracy_std": s,
+            "protocol": protocol, "iou_mode": iou_mode, "iou_threshold": cfg.iou_threshold,
+            "angle_threshold_deg": cfg.angle_threshold_deg, "accuracy_mean": m, "accuracy_std": s,
             "n_images": n, "pooled_accuracy": float(np.mean([v.success for v in pooled_verdicts.values()])) if pooled_verdicts else 0.0,
             "folds": per_fold,
             "per_object": object_breakdown(pooled_verdicts, objects),
@@ -374,7 +375,8 @@ def _assemble(runs, skipped, root, split, folds, part, combos) -> dict[str, Any]
         for f in first["folds"].values():
             per_image.update(f["per_image"])
         head.update({"accuracy": first["pooled_accuracy"], "n_images": len(per_image), "per_image": per_image,
-                     "run": runs[0]["run"]})
+                     "run": runs[0]["run"], "iou_threshold": first["iou_threshold"],
+                     "angle_threshold_deg": first["angle_threshold_deg"]})
     head.update({
         "cornell": str(Path(root).resolve()), "split_kind": getattr(split, "kind", None), "folds": list(folds),
         "part": part, "runs": runs, "skipped": skipped, "toolkit_version": __version__,
@@ -410,7 +412,9 @@ def summary_markdown(metrics: dict) -> str:
                      f"{r['folds']} | {r['images']} | {lat} |")
     for s in metrics.get("skipped", []):
         lines.append(f"\nSkipped {s['run']}: {s['reason']}")
-    lines.append(f"\nCornell metric: top-1, IoU > 0.25, angle <= 30 deg; split {metrics.get('split_kind')}, "
+    iou_t = metrics.get("iou_threshold", MetricConfig.iou_threshold)
+    ang_t = metrics.get("angle_threshold_deg", MetricConfig.angle_threshold_deg)
+    lines.append(f"\nCornell metric: top-1, IoU > {iou_t:g}, angle <= {ang_t:g} deg; split {metrics.get('split_kind')}, "
                  f"folds {metrics.get('folds')}, part {metrics.get('part')}. Pooled: all the folds' images "
                  f"scored together (differs from the mean over folds when folds differ in size).")
     return "\n".join(lines) + "\n"

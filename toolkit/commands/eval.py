@@ -3,7 +3,8 @@
 Scoring a predictions file::
 
     grasptk eval --predictions P.jsonl --cornell ROOT [--split S --fold k --part test]
-                 [--iou exact|raster] [--top-k K] [--protocol full|crop] --out DIR
+                 [--iou exact|raster] [--top-k K] [--protocol full|crop]
+                 [--iou-threshold 0.25] [--angle-threshold 30] --out DIR
 
 writes ``DIR/metrics.json`` (DESIGN.md keys: accuracy, n_images, per_image, iou_mode, ... plus
 per-image detail, the resolved options and the inputs) and ``DIR/report.html``. A predictions file
@@ -14,12 +15,15 @@ Planning and scoring over cross-validation folds::
 
     grasptk eval --planner features,sbconvnet [--source features=labeller ...] --cornell ROOT
                  [--split S] [--folds all|K] [--protocol full|crop|both] [--iou exact|raster|both]
-                 [--set key=value ...] --out eval/NAME/
+                 [--iou-threshold 0.25] [--angle-threshold 30] [--set key=value ...] --out eval/NAME/
 
 plans each fold's test scenes with every planner/source, saves the predictions, scores every
 protocol x IoU mode, and writes ``metrics.json`` (per fold, mean and std over folds, per object,
 per branch, latency per stage), ``summary.md`` and ``report.html``. Without ``--split`` an
 object-wise 5-fold split (seed 0) of the root is made and saved as ``DIR/split.json``.
+Here ``--set`` goes to the planners' configs; the metric's thresholds are set by
+``--iou-threshold`` (a grasp succeeds when its IoU is above it) and ``--angle-threshold``
+(degrees, at most) in both modes, and metrics.json states them.
 """
 
 from __future__ import annotations
@@ -63,6 +67,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top-k", type=int, dest="top_k", help="also report any-of-top-k (default 1)")
     parser.add_argument("--protocol", choices=["full", "crop", "both"],
                         help="full image (default) or the reference 224 px crop (both: with --planner)")
+    parser.add_argument("--iou-threshold", type=float, dest="iou_threshold",
+                        help="IoU a grasp must exceed (default 0.25, the literature's)")
+    parser.add_argument("--angle-threshold", type=float, dest="angle_threshold_deg", metavar="DEG",
+                        help="largest angle difference, degrees (default 30, the literature's)")
     parser.add_argument("--out", help="output folder (metrics.json, report.html)")
     g = parser.add_argument_group("planning and scoring in one go")
     g.add_argument("--planner", help="comma-separated planners to run (features, sbconvnet, primitives, cutting_plane)")
@@ -76,7 +84,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def options_from_args(args: argparse.Namespace) -> EvalOptions:
-    keys = ("predictions", "cornell", "out", "split", "fold", "part", "iou", "top_k", "protocol")
+    keys = ("predictions", "cornell", "out", "split", "fold", "part", "iou", "top_k", "protocol", "iou_threshold",
+            "angle_threshold_deg")
     opts = resolve(EvalOptions, args, {k: getattr(args, k, None) for k in keys})
     for key in ("predictions", "cornell", "out"):
         if not getattr(opts, key):
@@ -89,6 +98,19 @@ def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[st
     return list(allowed) if v == "both" else [v]
 
 
+def metric_thresholds(args: argparse.Namespace) -> dict:
+    """The metric thresholds given on the command line (``--iou-threshold``,
+    ``--angle-threshold``) as MetricConfig fields; a value out of range is a UserError."""
+    from toolkit.metrics import MetricConfig
+
+    given = {k: v for k in ("iou_threshold", "angle_threshold_deg") if (v := getattr(args, k, None)) is not None}
+    try:
+        MetricConfig(**given)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return given
+
+
 def run_planners(args: argparse.Namespace) -> int:
     """``--planner`` mode: plan and score over folds (see the module docstring)."""
     from toolkit.cornell.splits import load_split, make_object_split, save_split
@@ -97,6 +119,7 @@ def run_planners(args: argparse.Namespace) -> int:
 
     if not args.cornell or not args.out:
         raise UserError("--cornell and --out are required")
+    thresholds = metric_thresholds(args)
     specs = parse_run_specs(args.planner, args.source)
     configs = resolve_run_configs(specs, args.config, args.overrides)
     out = Path(args.out)
@@ -123,7 +146,7 @@ def run_planners(args: argparse.Namespace) -> int:
         metrics = evaluate_planners(args.cornell, specs, split, folds, out, protocols=protocols, iou_modes=ious,
                                     overrides=args.overrides, workers=args.workers, progress=args.progress,
                                     part=args.part or "test", top_k=args.top_k or 1,
-                                    configs=configs, executor=executor)
+                                    metric_overrides=thresholds, configs=configs, executor=executor)
     from toolkit.commands.bench import format_table
 
     print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")
