@@ -456,6 +456,35 @@ def test_tall_box_top_face_is_what_both_planners_grasp():
         assert r.info["top_face"]["cut"]
 
 
+def open_glass_scene(h_m=0.10):
+    """An open glass 0.10 m tall seen in perspective: its rim, a circle of radius 30 px at (300, 240)
+    3 px wide, at the top; inside it the inner wall falls to a floor 4 mm high; beside it, on the
+    side facing the camera's centre, the outer wall (rows up to 40 px right of the rim) falls from
+    the top to the table."""
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    r = np.hypot(xx - 300, yy - 240)
+    opening = r <= 30
+    rim = opening & (r > 27)
+    inner = np.where(rim, h_m, 0.004 + (h_m - 0.004) * np.clip((r - 10) / 17, 0, 1) ** 2)
+    # the outer wall: the rim circle swept 40 px to the right, its height falling with the sweep
+    shift = np.clip(xx - 300 - np.sqrt(np.clip(900 - (yy - 240) ** 2, 0, None)), 0, 40)
+    wall = (~opening) & (np.abs(yy - 240) <= 30) & (xx > 300) & (np.hypot(xx - 300 - shift, yy - 240) <= 30) \
+        & (shift < 40)
+    height = np.where(opening, inner, 0.0) + np.where(wall, h_m * (1 - shift / 40), 0.0)
+    return opening, opening | wall, 0.9 - height
+
+
+def test_an_open_glass_top_face_is_its_rim_filled():
+    # the band near the top holds the rim and the inner and outer walls' top strips; twice the
+    # band reaches further down both walls, but the inner wall lies within the filled rim: the top
+    # is flat (the rim), and the face is the opening a hand closes across
+    opening, mask, depth = open_glass_scene()
+    face, info = common.top_face_mask(depth, mask)
+    assert info["tall"] and info["flat_top"] and info.get("cut")
+    iou = (face & opening).sum() / (face | opening).sum()
+    assert iou > 0.85
+
+
 def test_a_rounded_top_is_not_cut_to_a_strip():
     # a can lying down, 70 mm across: its height rises smoothly to the ridge, no flat face
     mask = rect_mask(260, 205, 380, 275)

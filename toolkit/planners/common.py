@@ -766,8 +766,10 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     (at least ``TOP_BAND_FLOOR_M``, about 3 sigma of a Kinect's depth noise at 0.7 m; largest
     component, holes filled: an open cup's rim gives its opening). It replaces the
     mask when it covers at least ``min_area_frac`` of it (a bottle's neck does not: the hand
-    takes the body), and only for a flat top (doubling the band adds at most ``FLAT_TOP_TOL`` of
-    its pixels: a box's top ends in an edge, a lying can's does not).
+    takes the body), and only for a flat top: doubling the band adds at most ``FLAT_TOP_TOL`` of
+    the face, both filled (a box's top ends in an edge, a lying can's does not; an open cup's or
+    glass's inner wall, which a wider band reaches, lies within its filled rim, so the rim is
+    its top face, as a top-down hand meets it).
 
     Args:
         depth: ``(H, W)`` float metres, or None.
@@ -792,22 +794,26 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     band = max(band_frac * top, TOP_BAND_FLOOR_M)
     info["band_m"] = band
     hv = np.nan_to_num(hc, nan=-1.0)
-    face = hv >= top - band
+
+    def filled_face(band_m: float) -> np.ndarray:
+        """(H, W) bool: the largest component of the mask within ``band_m`` of the top, holes filled."""
+        face = cv2.morphologyEx((hv >= top - band_m).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)) > 0
+        full = np.zeros_like(m)
+        full[y0:y1, x0:x1] = face & m[y0:y1, x0:x1]
+        full = largest_component(full)
+        contours, _ = cv2.findContours(full.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        filled = np.zeros(m.shape, np.uint8)
+        if contours:
+            cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+        return filled.astype(bool) & m | full
+
     # a flat top ends in an edge: twice the band adds only the sides' top strip. A rounded top
     # (a bottle or a can lying down, a shoe) keeps widening, and the whole mask is its grasp.
-    n1, n2 = int(face.sum()), int((hv >= top - 2.0 * band).sum())
+    face_mask = filled_face(band)
+    n1, n2 = int(face_mask.sum()), int(filled_face(2.0 * band).sum())
     info["flat_top"] = bool(n2 <= (1.0 + FLAT_TOP_TOL) * max(n1, 1))
     if not info["flat_top"]:
         return m, info
-    face = cv2.morphologyEx(face.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)) > 0
-    full = np.zeros_like(m)
-    full[y0:y1, x0:x1] = face & m[y0:y1, x0:x1]
-    full = largest_component(full)
-    contours, _ = cv2.findContours(full.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    filled = np.zeros(m.shape, np.uint8)
-    if contours:
-        cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
-    face_mask = filled.astype(bool) & m | full
     frac = float(face_mask.sum()) / max(float(m.sum()), 1.0)
     info["top_area_frac"] = frac
     if frac < min_area_frac:
