@@ -483,6 +483,37 @@ def test_an_open_glass_top_face_is_its_rim_filled():
     assert info["tall"] and info["flat_top"] and info.get("cut")
     iou = (face & opening).sum() / (face | opening).sum()
     assert iou > 0.85
+    whole, closed_info = common.top_face_mask(depth, mask, open_tops=False)  # sbconvnet's setting
+    assert not closed_info["flat_top"] and np.array_equal(whole, mask)
+
+
+def test_a_mugs_handle_left_out_of_its_top_face_still_blocks_the_jaws(monkeypatch):
+    # an open mug (rim radius 30 px at (300, 240), 0.10 m tall) with a handle stub 12 px wide
+    # at mid-height along +x; the top face cut leaves the disc, where every chord is as short, and
+    # the rotational search's first line closes along x, onto the handle. The whole outline's
+    # corners off the face (the handle's) block those jaws (the paper: chords avoid the corners
+    # detected on a mug's handle)
+    opening, mask, depth = open_glass_scene()
+    mask = opening.copy()
+    depth = np.where(opening, depth, 0.9)
+    handle = rect_mask(329, 234, 356, 246) & ~opening
+    mask |= handle
+    depth = np.where(handle, 0.9 - 0.05, depth)
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[mask] = (40, 60, 160)
+    import toolkit.planners.common as cm
+    from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
+
+    monkeypatch.setattr(cm, "planner_object_mask", lambda scene, config=None: (mask, "fake", {}))
+    angles = {}
+    for on in (True, False):
+        r = FeaturesPlanner().plan_scene(_FakeScene(rgb, depth), FeaturesConfig(face_obstacles=on))
+        assert r.info["top_face"]["cut"] and r.info["branch"] == "rotational_search"
+        g = r.grasps[0]
+        assert math.hypot(g.x - 300, g.y - 240) < 6  # across the opening
+        angles[on] = angle_diff(g.angle_rad, 0.0)
+    assert angles[True] >= math.radians(30)
+    assert angles[False] < math.radians(10)  # without the rule: closing onto the handle
 
 
 def test_a_rounded_top_is_not_cut_to_a_strip():

@@ -757,7 +757,8 @@ def object_height_m(depth: np.ndarray | None, mask: np.ndarray, ring_px: int = 1
 
 
 def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float = 0.05,
-                  band_frac: float = 0.1, min_area_frac: float = 0.3) -> tuple[np.ndarray, dict]:
+                  band_frac: float = 0.1, min_area_frac: float = 0.3,
+                  open_tops: bool = True) -> tuple[np.ndarray, dict]:
     """The face of a tall object that a hand coming from above meets.
 
     A tall object seen in perspective shows its side faces too, but a top-down grasp closes
@@ -767,9 +768,10 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     component, holes filled: an open cup's rim gives its opening). It replaces the
     mask when it covers at least ``min_area_frac`` of it (a bottle's neck does not: the hand
     takes the body), and only for a flat top: doubling the band adds at most ``FLAT_TOP_TOL`` of
-    the face, both filled (a box's top ends in an edge, a lying can's does not; an open cup's or
-    glass's inner wall, which a wider band reaches, lies within its filled rim, so the rim is
-    its top face, as a top-down hand meets it).
+    the face (a box's top ends in an edge, a lying can's does not). With ``open_tops`` both bands
+    are compared filled: an open cup's or glass's inner wall, which a wider band reaches, lies
+    within its filled rim, so the rim is its top face, as a top-down hand meets it (without,
+    the inner wall makes an open top not flat and the whole mask is kept).
 
     Args:
         depth: ``(H, W)`` float metres, or None.
@@ -810,7 +812,10 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     # a flat top ends in an edge: twice the band adds only the sides' top strip. A rounded top
     # (a bottle or a can lying down, a shoe) keeps widening, and the whole mask is its grasp.
     face_mask = filled_face(band)
-    n1, n2 = int(face_mask.sum()), int(filled_face(2.0 * band).sum())
+    if open_tops:
+        n1, n2 = int(face_mask.sum()), int(filled_face(2.0 * band).sum())
+    else:
+        n1, n2 = int((hv >= top - band).sum()), int((hv >= top - 2.0 * band).sum())
     info["flat_top"] = bool(n2 <= (1.0 + FLAT_TOP_TOL) * max(n1, 1))
     if not info["flat_top"]:
         return m, info
@@ -904,13 +909,13 @@ def planning_mask(depth: np.ndarray | None, mask: np.ndarray, config,
 
     First the flat appendages go (:func:`without_flat_parts`, when ``config.flat_parts``),
     then a tall object keeps its top face (:func:`top_face_mask`, when ``config.top_face``,
-    with its ``tall_min_m`` and ``top_band_frac``).
+    with its ``tall_min_m``, ``top_band_frac`` and ``open_tops``).
 
     Args:
         depth: ``(H, W)`` float metres, or None (the mask is returned unchanged).
         mask: ``(H, W)`` bool object mask.
-        config: a planner config with ``flat_parts``, ``top_face``, ``tall_min_m`` and
-            ``top_band_frac``.
+        config: a planner config with ``flat_parts``, ``top_face``, ``tall_min_m``,
+            ``top_band_frac`` and ``open_tops``.
         px_per_m: pixels per metre at the object (the scene camera's focal length over the
             camera-to-table distance).
 
@@ -925,7 +930,8 @@ def planning_mask(depth: np.ndarray | None, mask: np.ndarray, config,
     if config.flat_parts:
         m, info["flat_parts"] = without_flat_parts(depth, m, px_per_m=px_per_m)
     if config.top_face:
-        m, info["top_face"] = top_face_mask(depth, m, config.tall_min_m, config.top_band_frac)
+        m, info["top_face"] = top_face_mask(depth, m, config.tall_min_m, config.top_band_frac,
+                                            open_tops=config.open_tops)
         return m, info["top_face"].get("height_m"), info
     return m, object_height_m(depth, m), info
 

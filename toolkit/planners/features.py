@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -140,7 +141,16 @@ class FeaturesConfig:
             ``tall_min_m`` high, plan on its top face (the mask where the height is within
             ``top_band_frac`` of the top, :func:`toolkit.planners.common.top_face_mask`): a
             tall box seen in perspective shows its sides, but a top-down gripper closes across
-            its top.
+            its top. ``open_tops``: an open cup's or glass's rim is its top face
+            (:func:`toolkit.planners.common.top_face_mask`).
+        face_obstacles: when the top face replaced the mask, the edges and corners the labeller
+            finds on the whole object's outline off that face (a mug's handle: its sides and
+            where it meets the body) are obstacles of the rotational search: a chord whose jaws
+            (``jaw_m`` plates across it, ``margin_m`` beyond each contact) touch one is
+            discarded, as the paper's search discards chords through the corners it detects on
+            a mug's handle (its Sec. 4, Fig. 19); the cut face has no handle left to avoid.
+            Edges as well as corners: chosen on synthetic seed 0's default mix, 86.7 vs 93.3 %
+            (its mugs), every other set and the Cornell sample equal.
         flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
             a raised body, :func:`toolkit.planners.common.without_flat_parts`). Off: object-wise
             CV kept off on 5 of 5 folds (same sample accuracy, synthetic seed 0 87.7 vs 84.6 %:
@@ -192,6 +202,8 @@ class FeaturesConfig:
     top_face: bool = True
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
+    open_tops: bool = True
+    face_obstacles: bool = True
     square_max_deg: float = num(30.0, 0.0, 90.0)
     square_rotational: bool = False
     jaw_m: float = num(0.024, 0.001, 0.2)
@@ -423,8 +435,13 @@ def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float,
-                       holed: bool | None = None):
+                       holed: bool | None = None, obstacles=(), margin_px: float = 0.0,
+                       jaw_px: float = 0.0):
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
+
+    ``obstacles`` are feature boxes off the planning mask (a handle left out by the top face):
+    the jaws' plates (``jaw_px`` long, across the chord, ``margin_px`` beyond each end, where
+    they come down) must avoid them too.
 
     Returns:
         ``(pairs best first, info)``; info says whether corners had to be ignored.
@@ -442,9 +459,15 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
     info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
-    if corners:
-        boxes = np.stack([c.corners() for c in corners])
-        crosses = common.segments_hit_boxes(a, b, boxes).any(axis=1)
+    if corners or obstacles:
+        crosses = np.zeros(len(theta), dtype=bool)
+        if corners:
+            crosses |= common.segments_hit_boxes(a, b, np.stack([c.corners() for c in corners])).any(axis=1)
+        if obstacles:
+            boxes = np.stack([o.corners() for o in obstacles])
+            half_jaw = 0.5 * jaw_px * np.column_stack([-u[:, 1], u[:, 0]])
+            for end in (a - margin_px * u, b + margin_px * u):  # each jaw's plate, where it comes down
+                crosses |= common.segments_hit_boxes(end - half_jaw, end + half_jaw, boxes).any(axis=1)
         if np.any(valid & ~crosses):
             info["discarded_by_corners"] = int(np.sum(valid & crosses))
             valid &= ~crosses
@@ -485,7 +508,8 @@ def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px:
 def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                   config: FeaturesConfig | None = None,
                   image_wh: tuple[int, int] | None = None, focal_px: float | None = None,
-                  features_from_mask: bool = False, distance_m: float | None = None) -> PlanResult:
+                  features_from_mask: bool = False, distance_m: float | None = None,
+                  obstacles: Sequence[OrientedBox] = ()) -> PlanResult:
     """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
 
     Args:
@@ -499,6 +523,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
             and not acted on (a low area ratio only says the outline has few straight edges).
         distance_m: d of eqs. 9 and 15, the camera's distance to the object in metres (default
             ``config.camera_distance_m``).
+        obstacles: edge / corner boxes of the object off ``mask`` (``face_obstacles``): the
+            rotational search's jaws avoid them as well as ``features``' corners.
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -535,7 +561,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
             # the detections do not outline the segmented object (or are too few to test): the
             # labeller's features of the mask stand in for them
             result = plan_features(mask, detect_features("labeller", mask, None), cfg, image_wh, focal,
-                                   features_from_mask=True, distance_m=dist)
+                                   features_from_mask=True, distance_m=dist, obstacles=obstacles)
             model_info = {k: info[k] for k in ("n_edges", "n_corners", "shape") if k in info}
             result.info.update(model_features=model_info, fallback="labeller")
             for extra in result.extras:
@@ -559,6 +585,12 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     holed = common.hole_area_px(shape) >= cfg.hole_min_px
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
+    if obstacles:
+        info["face_obstacles"] = len(obstacles)
+
+    def rotational_search():
+        return _rotational_search(shape, centroid, corners, cfg, dmax, holed, obstacles, gpx["margin_px"],
+                                  gpx["jaw_px"])
 
     # (branch, contacts) candidates, best first
     ranked: list[tuple[str, tuple]] = []
@@ -566,7 +598,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                         and not features_from_mask)
     rinfo: dict[str, Any] | None = None
     if rotational_first:
-        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
+        pairs, rinfo = rotational_search()
         ranked += [("rotational_search", p) for p in pairs]
         info["rotational"] = rinfo
     branch, pairs = None, []
@@ -583,11 +615,11 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     # rotational first: its best chord leads, the edge branches' grasps follow, then its others
     ranked[1:1] = [(branch, p) for p in pairs]
     if not ranked and (not edges or cfg.rotational_fallback):
-        pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
+        pairs, rinfo = rotational_search()
         info["rotational"] = rinfo
         ranked += [("rotational_search", p) for p in pairs]
     if not ranked and rinfo is None:
-        rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)[1]
+        rinfo = rotational_search()[1]
     exceeds = not ranked
     if exceeds:
         chord = (rinfo or {}).pop("shortest_chord", None)
@@ -605,7 +637,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         info["pairs_across_hole"] = len(ranked) - len(one_piece)
         ranked = one_piece
         if not ranked:
-            pairs, rinfo = _rotational_search(shape, centroid, corners, cfg, dmax, holed)
+            pairs, rinfo = rotational_search()
             info["rotational"] = rinfo
             ranked = [("rotational_search", p) for p in pairs]
             if not ranked:
@@ -652,6 +684,19 @@ def detect_features(source: str, mask: np.ndarray | None, rgb: np.ndarray | None
     return list(edges_mod.extract_features(np.asarray(mask, dtype=bool)))
 
 
+def off_mask_features(whole: np.ndarray, mask: np.ndarray) -> list[OrientedBox]:
+    """The labeller's edge and corner boxes of ``whole`` (``(H, W)`` bool: the object before its
+    top face was cut) whose centre lies off ``mask`` (the face planned on): a handle's sides and
+    the corners where it meets the body."""
+    h, w = mask.shape
+    out = []
+    for f in detect_features("labeller", whole, None):
+        x, y = int(round(f.cx)), int(round(f.cy))
+        if not (0 <= y < h and 0 <= x < w and mask[y, x]):
+            out.append(f)
+    return out
+
+
 class FeaturesPlanner:
     """Registry entry ``features``: segmentation + feature source + :func:`plan_features`."""
 
@@ -669,11 +714,14 @@ class FeaturesPlanner:
 
         camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
         focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
-        mask_info, height_m = {}, None
+        mask_info, height_m, obstacles = {}, None, []
         if (cfg.top_face or cfg.flat_parts or cfg.distance_from_depth) and mask is not None and mask.any():
             depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
             depth = depth_fn() if callable(depth_fn) else None
+            whole = mask
             mask, height_m, mask_info = common.planning_mask(depth, mask, cfg, focal / cfg.camera_distance_m)
+            if cfg.face_obstacles and mask_info.get("top_face", {}).get("cut"):
+                obstacles = off_mask_features(whole, mask)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
@@ -682,7 +730,8 @@ class FeaturesPlanner:
         distance = (common.object_distance_m(cfg.camera_distance_m, height_m) if cfg.distance_from_depth
                     else cfg.camera_distance_m)
         result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]), focal_px=focal,
-                               features_from_mask=cfg.source == "labeller", distance_m=distance)
+                               features_from_mask=cfg.source == "labeller", distance_m=distance,
+                               obstacles=obstacles)
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source,
                     focal_px=focal, focal_source="config" if cfg.focal_px is not None else cam_source)

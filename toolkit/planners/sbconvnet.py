@@ -89,6 +89,11 @@ class SBConvNetConfig:
         top_face: plan on the top face of tall objects (depth needed).
         tall_min_m / top_band_frac: an object is tall above this height; its top face is the
             mask where the height is within ``top_band_frac`` of the top.
+        open_tops: an open cup's rim is its top face
+            (:func:`toolkit.planners.common.top_face_mask`). Off here: on the rim alone the
+            local-width base has no handle to turn from and closes onto it (synthetic mugs at
+            seed 0: 88 % with it off, 38 % on; the features planner, whose rotational search
+            avoids the handle's features, has it on).
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
         conf: confidence threshold for model outputs (the base model and the detector); None (the
             default): each model's own validated one, where its validation F1 peaked
@@ -174,6 +179,7 @@ class SBConvNetConfig:
     top_face: bool = True
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
+    open_tops: bool = False
     detector: str | None = None
     conf: float | None = num(None, 0.0, 1.0)
     base_top_k: int = num(5, 1, 1000)
