@@ -811,14 +811,16 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
 
     # a flat top ends in an edge: twice the band adds only the sides' top strip. A rounded top
     # (a bottle or a can lying down, a shoe) keeps widening, and the whole mask is its grasp.
-    face_mask = filled_face(band)
     if open_tops:
+        face_mask = filled_face(band)
         n1, n2 = int(face_mask.sum()), int(filled_face(2.0 * band).sum())
     else:
         n1, n2 = int((hv >= top - band).sum()), int((hv >= top - 2.0 * band).sum())
     info["flat_top"] = bool(n2 <= (1.0 + FLAT_TOP_TOL) * max(n1, 1))
     if not info["flat_top"]:
         return m, info
+    if not open_tops:
+        face_mask = filled_face(band)
     frac = float(face_mask.sum()) / max(float(m.sum()), 1.0)
     info["top_area_frac"] = frac
     if frac < min_area_frac:
