@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 
 import pytest
@@ -16,6 +17,7 @@ from toolkit.planners.base import PlanResult
 @dataclass(frozen=True)
 class OracleConfig:
     shift_px: float = 150.0
+    rotate_deg: float = 0.0
     source: str = "oracle"
 
 
@@ -28,7 +30,7 @@ class OraclePlanner:
     def plan_scene(self, scene, config):
         g = scene.positives()[0]
         if int(scene.id[3:]) % 2 == 0:
-            g = Grasp2D(g.x + config.shift_px, g.y, g.angle_rad, g.width, g.height)
+            g = Grasp2D(g.x + config.shift_px, g.y, g.angle_rad + math.radians(config.rotate_deg), g.width, g.height)
             extra = {"branch": "shifted"}
         else:
             extra = {"branch": "exact"}
@@ -122,10 +124,11 @@ def test_eval_planner_metric_thresholds_from_the_command_line(cornell_sample, tm
     split = tmp_path / "split.json"
     assert main(["split", str(cornell_sample), "--kind", "image", "--folds", "2", "--seed", "1", "--out", str(split)]) == 0
 
-    def run(name, *extra):
+    def run(name, *extra, oracle=("shift_px=3",)):
         out = tmp_path / name
+        sets = [a for o in oracle for a in ("--set", o)]
         assert main(["eval", "--planner", "oracle", "--cornell", str(cornell_sample), "--split", str(split),
-                     "--folds", "0", "--set", "shift_px=3", "--out", str(out), "--no-progress", *extra]) == 0
+                     "--folds", "0", *sets, "--out", str(out), "--no-progress", *extra]) == 0
         return json.loads((out / "metrics.json").read_text()), (out / "summary.md").read_text()
 
     loose, _ = run("loose")
@@ -137,6 +140,14 @@ def test_eval_planner_metric_thresholds_from_the_command_line(cornell_sample, tm
     assert (strict["iou_threshold"], strict["angle_threshold_deg"]) == (0.95, 10.0)
     assert strict["runs"][0]["modes"]["full/exact"]["iou_threshold"] == 0.95
     assert "IoU > 0.95, angle <= 10 deg" in summary
+    # a 15 degree turn (no shift) passes at 30 degrees and fails at 10
+    turned = {deg: run(f"turned{deg}", "--angle-threshold", str(deg), oracle=("shift_px=0", "rotate_deg=15"))[0]
+              for deg in (30, 10)}
+    even = [i for i in ids if int(i[3:]) % 2 == 0]
+    assert all(turned[30]["per_image"][i] == (i != "pcd0105") for i in ids)
+    assert all(turned[10]["per_image"][i] for i in ids if expected_success(i))
+    # (an even scene may hold another labelled rectangle within 10 degrees of the turned one)
+    assert sum(turned[10]["per_image"][i] for i in even) <= len(even) // 4
 
 
 def test_eval_metric_threshold_out_of_range_exits_2_before_planning(cornell_sample, tmp_path, oracle, capsys):

@@ -225,7 +225,8 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
             rr.folds[k] = {"ids": ids, "plans": plans, "wall_s": wall, "predictions_file": str(pred_path)}
         run_results.append(rr)
         runs_json.append(_score_run(rr, combos, truth, ds.objects, top_k, metric_overrides or {}))
-    metrics = _assemble(runs_json, skipped, root, split, folds, part, combos)
+    metrics = _assemble(runs_json, skipped, root, split, folds, part, combos,
+                        _metric_config(combos[0][0], combos[0][1], top_k, metric_overrides or {}))
     atomic_write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "summary.md", summary_markdown(metrics))
     from toolkit.report import write_evaluation_report
@@ -366,17 +367,17 @@ def _score_run(rr: RunResult, combos, truth: SceneTruth, objects, top_k: int, me
     return run
 
 
-def _assemble(runs, skipped, root, split, folds, part, combos) -> dict[str, Any]:
+def _assemble(runs, skipped, root, split, folds, part, combos, metric: MetricConfig) -> dict[str, Any]:
     head: dict[str, Any] = {"accuracy": 0.0, "n_images": 0, "per_image": {}, "iou_mode": combos[0][1],
-                            "protocol": combos[0][0]}
+                            "protocol": combos[0][0], "iou_threshold": metric.iou_threshold,
+                            "angle_threshold_deg": metric.angle_threshold_deg}
     if runs:
         first = runs[0]["modes"][f"{combos[0][0]}/{combos[0][1]}"]
         per_image = {}
         for f in first["folds"].values():
             per_image.update(f["per_image"])
         head.update({"accuracy": first["pooled_accuracy"], "n_images": len(per_image), "per_image": per_image,
-                     "run": runs[0]["run"], "iou_threshold": first["iou_threshold"],
-                     "angle_threshold_deg": first["angle_threshold_deg"]})
+                     "run": runs[0]["run"]})
     head.update({
         "cornell": str(Path(root).resolve()), "split_kind": getattr(split, "kind", None), "folds": list(folds),
         "part": part, "runs": runs, "skipped": skipped, "toolkit_version": __version__,

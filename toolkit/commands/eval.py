@@ -51,7 +51,7 @@ class EvalOptions:
     iou: str = "exact"
     top_k: int = num(1, 1, 1000)
     protocol: str = "full"
-    iou_threshold: float = num(0.25, 0.0, 1.0)
+    iou_threshold: float = num(0.25, 0.0, 0.999)
     angle_threshold_deg: float = num(30.0, 0.0, 90.0)
     crop_size_px: int = num(224, 1, 100_000)
 
@@ -67,10 +67,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top-k", type=int, dest="top_k", help="also report any-of-top-k (default 1)")
     parser.add_argument("--protocol", choices=["full", "crop", "both"],
                         help="full image (default) or the reference 224 px crop (both: with --planner)")
+    from toolkit.metrics import MetricConfig
+
     parser.add_argument("--iou-threshold", type=float, dest="iou_threshold",
-                        help="IoU a grasp must exceed (default 0.25, the literature's)")
+                        help=f"IoU a grasp must exceed (default {MetricConfig.iou_threshold:g}, the literature's)")
     parser.add_argument("--angle-threshold", type=float, dest="angle_threshold_deg", metavar="DEG",
-                        help="largest angle difference, degrees (default 30, the literature's)")
+                        help=f"largest angle difference, degrees (default {MetricConfig.angle_threshold_deg:g}, "
+                             "the literature's)")
     parser.add_argument("--out", help="output folder (metrics.json, report.html)")
     g = parser.add_argument_group("planning and scoring in one go")
     g.add_argument("--planner", help="comma-separated planners to run (features, sbconvnet, primitives, cutting_plane)")

@@ -776,6 +776,9 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
     Args:
         depth: ``(H, W)`` float metres, or None.
         mask: ``(H, W)`` bool object mask.
+        tall_min_m / band_frac / min_area_frac: see above.
+        open_tops: compare the bands filled (the planners' ``open_tops``: features on,
+            sbconvnet off).
 
     Returns:
         ``(mask (H, W) bool, info)`` with ``tall``, ``height_m``, ``flat_top`` and, when cut,

@@ -146,7 +146,8 @@ class FeaturesConfig:
         face_obstacles: when the top face replaced the mask, the edges and corners the labeller
             finds on the whole object's outline off that face (a mug's handle: its sides and
             where it meets the body) are obstacles of the rotational search: a chord whose jaws
-            (``jaw_m`` plates across it, ``margin_m`` beyond each contact) touch one is
+            (``jaw_m`` plates across it, half of ``margin_m`` beyond each contact, where the
+            opening puts them) touch one is
             discarded, as the paper's search discards chords through the corners it detects on
             a mug's handle (its Sec. 4, Fig. 19); the cut face has no handle left to avoid.
             Edges as well as corners: chosen on synthetic seed 0's default mix, 86.7 vs 93.3 %
@@ -440,8 +441,9 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
 
     ``obstacles`` are feature boxes off the planning mask (a handle left out by the top face):
-    the jaws' plates (``jaw_px`` long, across the chord, ``margin_px`` beyond each end, where
-    they come down) must avoid them too.
+    the jaws' plates (``jaw_px`` long, across the chord, half of ``margin_px`` beyond each end,
+    where the grasp's opening puts them) must avoid them too, after the corners, while some
+    chord is left.
 
     Returns:
         ``(pairs best first, info)``; info says whether corners had to be ignored.
@@ -459,20 +461,26 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
     info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
-    if corners or obstacles:
-        crosses = np.zeros(len(theta), dtype=bool)
-        if corners:
-            crosses |= common.segments_hit_boxes(a, b, np.stack([c.corners() for c in corners])).any(axis=1)
-        if obstacles:
-            boxes = np.stack([o.corners() for o in obstacles])
-            half_jaw = 0.5 * jaw_px * np.column_stack([-u[:, 1], u[:, 0]])
-            for end in (a - margin_px * u, b + margin_px * u):  # each jaw's plate, where it comes down
-                crosses |= common.segments_hit_boxes(end - half_jaw, end + half_jaw, boxes).any(axis=1)
+    if corners:
+        boxes = np.stack([c.corners() for c in corners])
+        crosses = common.segments_hit_boxes(a, b, boxes).any(axis=1)
         if np.any(valid & ~crosses):
             info["discarded_by_corners"] = int(np.sum(valid & crosses))
             valid &= ~crosses
         else:
             info["corners_unavoidable"] = True
+    if obstacles:  # then the parts off the face, while some chord is left
+        boxes = np.stack([o.corners() for o in obstacles])
+        half_jaw = 0.5 * jaw_px * np.column_stack([-u[:, 1], u[:, 0]])
+        blocked = np.zeros(len(theta), dtype=bool)
+        # each jaw's plate comes down half the margin beyond its contact (Grasp2D.from_contacts)
+        for end in (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u):
+            blocked |= common.segments_hit_boxes(end - half_jaw, end + half_jaw, boxes).any(axis=1)
+        if np.any(valid & ~blocked):
+            info["discarded_by_obstacles"] = int(np.sum(valid & blocked))
+            valid &= ~blocked
+        else:
+            info["obstacles_unavoidable"] = True
     reach = valid & (length <= d_max)
     if not reach.any():
         info["shortest_chord_px"] = float(np.nanmin(np.where(valid, length, np.nan))) if valid.any() else None
