@@ -43,8 +43,12 @@ def test_bench_labels_quick(cornell_sample, monkeypatch):
     rows = {r["name"]: r for r in run(Namespace(quick=True))}
     assert {"synth_mask_iou_median", "synth_edges_precision", "synth_edges_recall", "synth_corners_precision",
             "synth_corners_recall", "cornell_grasp_centres_in_mask", "convert_edges_scenes_per_s"} <= set(rows)
+    hard = {name for name in rows if name.startswith("hard_")}
+    from toolkit.synth.config import HARD_CATEGORIES
+
+    assert hard == {f"hard_{k.replace(' ', '_')}_labels" for k in HARD_CATEGORIES}  # 2 scenes a class
     for name, r in rows.items():
-        assert isinstance(r["ok"], bool), name
+        assert r["ok"] is None if name in hard else isinstance(r["ok"], bool), name
         if not name.startswith("convert"):
             assert 0.0 <= r["value"] <= 1.0, (name, r["value"])
     assert rows["synth_mask_iou_median"]["n_scenes"] == 12

@@ -15,6 +15,12 @@ Rows:
   (:func:`toolkit.synth.truth.nearly_straight`: a mug handle's side); the note gives the
   figure counting them. 120 scenes of seed ``SYNTH_SEED``, which no threshold was set on.
   The same figures on the *true* masks (``*_truemask``) separate extraction from segmentation.
+* ``hard_<class>_labels``: the same on the hard classes of issue 14 (``HARD_CATEGORIES``: tall
+  boxes, pale / clear / thin objects, straps and handles; 8 scenes a class, 2 with ``--quick``,
+  of seed ``SYNTH_SEED``): the value is the segmented masks' median IoU, the note gives the
+  edges' and corners' precision / recall on them. Reported without a target (``ok`` is None):
+  they say where the labels are weak (a goggles' concave corners, a clear glass's edges), they
+  are not a gate.
 * ``cornell_grasp_centres_in_mask``: share of the real sample's cpos centres inside the mask
   (``../shared/data/cornell-sample``; target >= 0.95).
 * ``convert_edges_scenes_per_s``: the whole ``convert edges`` (read, segment, extract, write) on the
@@ -208,6 +214,29 @@ def convert_speed(sample: Path, workers: int = 2) -> dict:
             "load": load}
 
 
+def hard_class_rows(n_per_class: int) -> list[dict]:
+    """One info row per hard class (module docstring): mask IoU, edge and corner P/R, each class
+    a set of its own (``n_per_class`` scenes)."""
+    from toolkit.synth import generate_dataset
+    from toolkit.synth.config import HARD_CATEGORIES, SynthConfig
+
+    rows = []
+    for name in HARD_CATEGORIES:
+        cfg = SynthConfig()
+        cfg.output.write_clouds = False
+        cfg.objects.category_weights = {name: 1.0}
+        with tempfile.TemporaryDirectory() as tmp:
+            root = generate_dataset(Path(tmp) / "hard", n_scenes=n_per_class, seed=SYNTH_SEED, config=cfg, workers=1)
+            q = synth_quality(root)
+        t = q["seg"]
+        rows.append({"name": f"hard_{name.replace(' ', '_')}_labels", "value": q["iou_median"],
+                     "n_scenes": q["n"], "target": "info", "ok": None,
+                     "note": "mask IoU median (segmented); "
+                             + ", ".join(f"{kind}s matched {t[kind + '_tp']} of {t[kind + '_pred']} found, "
+                                         f"of {t[kind + '_true']} true" for kind in ("edge", "corner"))})
+    return rows
+
+
 def _shared_data() -> Path:
     return Path(os.environ.get("GRASPTK_SHARED_DATA", Path(__file__).resolve().parents[3] / "shared" / "data"))
 
@@ -245,6 +274,7 @@ def run(args) -> list[dict]:
                              "target": ">= 0.9", "ok": r >= 0.9,
                              "note": f"tp {t[kind + '_tp']} / true {t[kind + '_true']}"
                                      + (f"; lowest (segmented masks): {worst_txt}" if which == "seg" else "")})
+        rows += hard_class_rows(2 if quick else 8)
     else:
         rows.append({"name": "synth_quality", "value": float("nan"), "target": "", "ok": None,
                      "note": "toolkit.synth not available"})
