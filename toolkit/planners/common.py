@@ -31,6 +31,8 @@ __all__ = [
     "piece_middle",
     "ray_first_exit",
     "segments_hit_boxes",
+    "jaw_plates_hit",
+    "off_mask_features",
     "minor_axis_grasp",
     "local_width_grasp",
     "square_to_sides",
@@ -391,6 +393,48 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     half = _SAMPLE_STEP_PX / 2.0
     out = np.column_stack([t[lo] - half, t[hi] + half])
     out[~hit[:, n]] = np.nan
+    return out
+
+
+def jaw_plates_hit(a, b, u, boxes_corners, jaw_px: float, margin_px: float) -> np.ndarray:
+    """Whether the jaws of grasps with contacts ``a[i]``, ``b[i]`` touch any of the boxes.
+
+    Each jaw's plate lies across the closing direction ``u[i]``, ``jaw_px`` long, half the
+    margin beyond its contact, where :meth:`Grasp2D.from_contacts` puts it.
+
+    Args:
+        a, b: ``(N, 2)`` contacts; u: ``(N, 2)`` unit closing directions (``a -> b``).
+        boxes_corners: ``(M, 4, 2)`` convex quads (obstacles' corners).
+        jaw_px / margin_px: the jaw's length and the opening's margin, px.
+
+    Returns:
+        ``(N,)`` bool.
+    """
+    a = np.asarray(a, np.float64).reshape(-1, 2)
+    b = np.asarray(b, np.float64).reshape(-1, 2)
+    u = np.asarray(u, np.float64).reshape(-1, 2)
+    hit = np.zeros(len(a), dtype=bool)
+    if len(boxes_corners) == 0:
+        return hit
+    half_jaw = 0.5 * jaw_px * np.column_stack([-u[:, 1], u[:, 0]])
+    for end in (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u):
+        hit |= segments_hit_boxes(end - half_jaw, end + half_jaw, boxes_corners).any(axis=1)
+    return hit
+
+
+def off_mask_features(whole: np.ndarray, mask: np.ndarray):
+    """The labeller's edge and corner boxes (:func:`toolkit.labels.edges.extract_features`) of
+    ``whole`` (``(H, W)`` bool: the object before its top face was cut) whose centre lies off
+    ``mask`` (the face planned on): a handle's sides and the corners where it meets the body.
+    The jaws of a grasp on the face must stay clear of them."""
+    from toolkit.labels.edges import extract_features
+
+    h, w = mask.shape
+    out = []
+    for f in extract_features(np.asarray(whole, dtype=bool)):
+        x, y = int(round(f.cx)), int(round(f.cy))
+        if not (0 <= y < h and 0 <= x < w and mask[y, x]):
+            out.append(f)
     return out
 
 

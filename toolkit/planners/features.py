@@ -472,11 +472,7 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
             info["corners_unavoidable"] = True
     if obstacles:  # then the parts off the face, while some chord is left
         boxes = np.stack([o.corners() for o in obstacles])
-        half_jaw = 0.5 * jaw_px * np.column_stack([-u[:, 1], u[:, 0]])
-        blocked = np.zeros(len(theta), dtype=bool)
-        # each jaw's plate comes down half the margin beyond its contact (Grasp2D.from_contacts)
-        for end in (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u):
-            blocked |= common.segments_hit_boxes(end - half_jaw, end + half_jaw, boxes).any(axis=1)
+        blocked = common.jaw_plates_hit(a, b, u, boxes, jaw_px, margin_px)
         if np.any(valid & ~blocked):
             info["discarded_by_obstacles"] = int(np.sum(valid & blocked))
             valid &= ~blocked
@@ -693,19 +689,6 @@ def detect_features(source: str, mask: np.ndarray | None, rgb: np.ndarray | None
     return list(edges_mod.extract_features(np.asarray(mask, dtype=bool)))
 
 
-def off_mask_features(whole: np.ndarray, mask: np.ndarray) -> list[OrientedBox]:
-    """The labeller's edge and corner boxes of ``whole`` (``(H, W)`` bool: the object before its
-    top face was cut) whose centre lies off ``mask`` (the face planned on): a handle's sides and
-    the corners where it meets the body."""
-    h, w = mask.shape
-    out = []
-    for f in detect_features("labeller", whole, None):
-        x, y = int(round(f.cx)), int(round(f.cy))
-        if not (0 <= y < h and 0 <= x < w and mask[y, x]):
-            out.append(f)
-    return out
-
-
 class FeaturesPlanner:
     """Registry entry ``features``: segmentation + feature source + :func:`plan_features`."""
 
@@ -730,7 +713,7 @@ class FeaturesPlanner:
             whole = mask
             mask, height_m, mask_info = common.planning_mask(depth, mask, cfg, focal / cfg.camera_distance_m)
             if cfg.face_obstacles and mask_info.get("top_face", {}).get("cut"):
-                obstacles = off_mask_features(whole, mask)
+                obstacles = common.off_mask_features(whole, mask)
         t1 = time.perf_counter()
         timing["segmentation"] = (t1 - t0) * 1e3
         features = detect_features(cfg.source, mask, rgb, cfg.conf)
