@@ -618,6 +618,12 @@ def _plan_with_model_bases(monkeypatch, bases, **cfg):
         common.clear_predictor_cache()
 
 
+def _ranked_cost(extra: dict) -> float:
+    """The cost a rectangle is scored by: the geometric base's less the default margin."""
+    margin = SBConvNetConfig().model_margin_rad if extra.get("fallback") == "geometric" else 0.0
+    return extra["alignment_cost_rad"] - margin
+
+
 def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geometric_base(monkeypatch):
     from toolkit.planners.sbconvnet import alignment_score
 
@@ -650,13 +656,13 @@ def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geomet
     # unchecked, the rectangles still compete with the geometric base on alignment
     ranked, _ = _plan_with_model_bases(monkeypatch, [off, along], model_check=False)
     assert [e.get("fallback") for e in ranked.extras].count("geometric") == 1 and "model_bases_rejected" not in ranked.info
-    assert all(g.score == pytest.approx(alignment_score(e["alignment_cost_rad"])) for g, e in zip(ranked.grasps, ranked.extras))
+    assert all(g.score == pytest.approx(alignment_score(_ranked_cost(e))) for g, e in zip(ranked.grasps, ranked.extras))
     assert sorted(e["base_score"] for e in ranked.extras if "fallback" not in e) == pytest.approx([0.8, 0.9])
     # the defaults (both rules on), every model rectangle rejected: the base alone, as the fallback
     dflt, _ = _plan_with_model_bases(monkeypatch, [off, along])
     assert len(dflt.grasps) == 1 and dflt.info["fallback"] == "geometric"
     assert replace(dflt.grasps[0], score=g.score) == g  # the same rectangle, scored by its alignment
-    assert dflt.grasps[0].score == pytest.approx(alignment_score(dflt.extras[0]["alignment_cost_rad"]))
+    assert dflt.grasps[0].score == pytest.approx(alignment_score(_ranked_cost(dflt.extras[0])))
     assert dflt.info["calibration"]["extent_px"] == pytest.approx(40.0, abs=2.0)
 
 
@@ -684,7 +690,7 @@ def test_the_geometric_base_competes_with_model_rectangles_by_alignment_cost(mon
     skew = Grasp2D(320.0, 220.0, math.radians(20), 45.0, 20.0, 0.9)
     r, _ = _plan_with_model_bases(monkeypatch, [skew])
     assert [e.get("fallback") for e in r.extras] == ["geometric", None]
-    assert r.grasps[0].score == pytest.approx(alignment_score(r.extras[0]["alignment_cost_rad"]))
+    assert r.grasps[0].score == pytest.approx(alignment_score(_ranked_cost(r.extras[0])))
     assert r.extras[0]["alignment_cost_rad"] < r.extras[1]["alignment_cost_rad"]
     assert r.extras[1]["base_score"] == pytest.approx(0.9) and r.grasps[0].score > r.grasps[1].score
     assert angle_diff(r.grasps[0].angle_rad, 0.0) < math.radians(3)
@@ -722,3 +728,22 @@ def test_without_a_scene_segmentation_the_model_rectangles_keep_their_confidence
     assert r.grasps and {g.score for g in r.grasps} <= {0.7, 0.6} and r.info["model_bases"] == 2
     assert not any("fallback" in e or "base_score" in e for e in r.extras) and "model_bases_rejected" not in r.info
     assert r.grasps[0].x == pytest.approx(320.0, abs=2.0)  # calibrated on the GrabCut of the dark bar
+
+
+def test_rank_by_alignment_the_base_needs_the_margin_to_lose():
+    from toolkit.planners.sbconvnet import rank_by_alignment
+
+    g = Grasp2D(100, 100, 0.0, 40, 20, score=0.9)
+    base = Grasp2D(120, 100, 0.0, 40, 20, score=1.0)
+    extras = [{"alignment_cost_rad": 0.3}, {"alignment_cost_rad": 0.8, "fallback": "geometric"}]
+
+    def top(margin):
+        ranked, ex = rank_by_alignment([g, base], extras, margin)
+        k = max(range(2), key=lambda i: ranked[i].score)
+        assert [e["base_score"] for e in ex] == [0.9, 1.0]  # the model's confidence kept
+        return ex[k].get("fallback", "model")
+
+    assert top(0.0) == "model"  # squarer by 0.5 rad
+    assert top(0.4) == "model"
+    assert top(0.6) == "geometric"  # the margin exceeds the model's lead
+    assert top(1.0) == "geometric"

@@ -124,6 +124,16 @@ class SBConvNetConfig:
             the summed cost and centroid distance over the object's size (20-22), and a model
             rectangle kept only when both squarer and nearer the centroid than the base
             (20 / 23 / 23 / 23 / 23: fold 0 chose it, ties going to the earlier entry).
+        model_margin_rad: in that ranking the geometric base's cost counts this much less
+            (:func:`rank_by_alignment`): a model rectangle must be squarer by more than this to
+            out-rank it. 1.0 rad, chosen by nested object-wise CV on the Cornell sample with
+            the synthetic-then-real (fine-tuned) models, the recipe's route (2026-12-17): each
+            fold chose among 0 / 0.05 / 0.1 / 0.2 / 0.3 / 0.5 / 1.0 / never on the other
+            folds' scenes (ties to the smaller), 1.0 on 4 folds and 0.1 on one; held-out top-1
+            92.0 % against 86.0 % with 0, the geometric source's 96.0 %. With the
+            synthetic-only models the same nesting chose 0 on 4 folds (by one scene in 20-25).
+            With CPU-trained models the base then wins on every sample scene; set 0 for models
+            that do better than it (a GPU run).
         segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
             ``auto`` (grabcut with a model source or a detector, else scene).
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
@@ -185,6 +195,7 @@ class SBConvNetConfig:
     base_top_k: int = num(5, 1, 1000)
     model_check: bool = True
     geometric_candidate: bool = True
+    model_margin_rad: float = num(1.0, 0.0, 10.0)
     segmentation: str = "auto"
     extent: str = "outer"
     grabcut_iters: int = num(3, 1, 50)
@@ -497,6 +508,21 @@ def alignment_score(cost_rad: float) -> float:
     return 1.0 / (1.0 + max(float(cost_rad), 0.0))
 
 
+def rank_by_alignment(grasps: list[Grasp2D], extras: list[dict],
+                      model_margin_rad: float = 0.0) -> tuple[list[Grasp2D], list[dict]]:
+    """Scores for ``geometric_candidate``: every calibrated rectangle scored by its alignment
+    cost (:func:`alignment_score`), the geometric base's (``extras[i]["fallback"] ==
+    "geometric"``) less ``model_margin_rad``, so a model rectangle out-ranks the base only when
+    its fingers meet the outline squarer by more than that. The model's confidence is kept as
+    ``base_score``. Returns new lists, in the given order."""
+    out_g, out_e = [], []
+    for g, e in zip(grasps, extras):
+        cost = float(e["alignment_cost_rad"]) - (model_margin_rad if e.get("fallback") == "geometric" else 0.0)
+        out_g.append(replace(g, score=alignment_score(cost)))
+        out_e.append(dict(e, base_score=g.score))
+    return out_g, out_e
+
+
 def feasible_on_object(base: Grasp2D, calibrated: Grasp2D | None, object_mask: np.ndarray | None,
                        config: SBConvNetConfig) -> str | None:
     """Why a model's rectangle is no grasp of the segmented object, or None when it is one.
@@ -742,9 +768,7 @@ class SBConvNetPlanner:
             return PlanResult([], [], reason="; ".join(sorted(set(reasons))) or "no grasp",
                               timing_ms=timing, info=info)
         if by_alignment:
-            # every calibrated rectangle ranked by how squarely its fingers meet the outline
-            extras = [dict(e, base_score=g.score) for g, e in zip(grasps, extras)]
-            grasps = [replace(g, score=alignment_score(e["alignment_cost_rad"])) for g, e in zip(grasps, extras)]
+            grasps, extras = rank_by_alignment(grasps, extras, cfg.model_margin_rad)
         order = sorted(range(len(grasps)), key=lambda i: -grasps[i].score)
         info["calibration"] = calibrations[order[0]]  # the top-1's
         return PlanResult([grasps[i] for i in order], [extras[i] for i in order], None, timing, info)
