@@ -147,9 +147,9 @@ class FeaturesConfig:
             finds on the whole object's outline off that face (a mug's handle: its sides and
             where it meets the body) are obstacles of the rotational search: a chord whose jaws
             (``jaw_m`` plates across it, half of ``margin_m`` beyond each contact, where the
-            opening puts them) touch one is
-            discarded, as the paper's search discards chords through the corners it detects on
-            a mug's handle (its Sec. 4, Fig. 19); the cut face has no handle left to avoid.
+            opening puts them) touch one is discarded, as the paper's search discards chords
+            through the corners it detects on a mug's handle (its Sec. 4, Fig. 19); the cut face
+            has no handle left to avoid.
             Edges as well as corners: chosen on synthetic seed 0's default mix, 86.7 vs 93.3 %
             (its mugs; with the plates then a whole margin out), every other set and the Cornell
             sample equal.
