@@ -619,9 +619,9 @@ def _plan_with_model_bases(monkeypatch, bases, **cfg):
 
 
 def _ranked_cost(extra: dict) -> float:
-    """The cost a rectangle is scored by: the geometric base's less the default margin."""
-    margin = SBConvNetConfig().model_margin_rad if extra.get("fallback") == "geometric" else 0.0
-    return extra["alignment_cost_rad"] - margin
+    """The cost a rectangle is scored by: a model rectangle's plus the default margin."""
+    margin = 0.0 if extra.get("fallback") == "geometric" else SBConvNetConfig().model_margin_rad
+    return extra["alignment_cost_rad"] + margin
 
 
 def test_model_rectangles_off_the_object_or_beyond_reach_hand_over_to_the_geometric_base(monkeypatch):
@@ -747,3 +747,5 @@ def test_rank_by_alignment_the_base_needs_the_margin_to_lose():
     assert top(0.4) == "model"
     assert top(0.6) == "geometric"  # the margin exceeds the model's lead
     assert top(1.0) == "geometric"
+    base_score = rank_by_alignment([g, base], extras, 1.0)[0][1].score
+    assert base_score == pytest.approx(1.0 / 1.8)  # the base keeps its own alignment score

@@ -124,9 +124,9 @@ class SBConvNetConfig:
             the summed cost and centroid distance over the object's size (20-22), and a model
             rectangle kept only when both squarer and nearer the centroid than the base
             (20 / 23 / 23 / 23 / 23: fold 0 chose it, ties going to the earlier entry).
-        model_margin_rad: in that ranking the geometric base's cost counts this much less
-            (:func:`rank_by_alignment`): a model rectangle must be squarer by more than this to
-            out-rank it. 1.0 rad, chosen by nested object-wise CV on the Cornell sample with
+        model_margin_rad: in that ranking a model rectangle's cost counts this much more
+            (:func:`rank_by_alignment`): it must be squarer than the geometric base by more
+            than this to out-rank it. 1.0 rad, chosen by nested object-wise CV on the Cornell sample with
             the synthetic-then-real (fine-tuned) models, the recipe's route (2026-12-17): each
             fold chose among 0 / 0.05 / 0.1 / 0.2 / 0.3 / 0.5 / 1.0 / never on the other
             folds' scenes (ties to the smaller), 1.0 on 4 folds and 0.1 on one; held-out top-1
@@ -511,13 +511,13 @@ def alignment_score(cost_rad: float) -> float:
 def rank_by_alignment(grasps: list[Grasp2D], extras: list[dict],
                       model_margin_rad: float = 0.0) -> tuple[list[Grasp2D], list[dict]]:
     """Scores for ``geometric_candidate``: every calibrated rectangle scored by its alignment
-    cost (:func:`alignment_score`), the geometric base's (``extras[i]["fallback"] ==
-    "geometric"``) less ``model_margin_rad``, so a model rectangle out-ranks the base only when
-    its fingers meet the outline squarer by more than that. The model's confidence is kept as
+    cost (:func:`alignment_score`), a model rectangle's (not ``extras[i]["fallback"] ==
+    "geometric"``) plus ``model_margin_rad``, so it out-ranks the geometric base only when its
+    fingers meet the outline squarer by more than that. The model's confidence is kept as
     ``base_score``. Returns new lists, in the given order."""
     out_g, out_e = [], []
     for g, e in zip(grasps, extras):
-        cost = float(e["alignment_cost_rad"]) - (model_margin_rad if e.get("fallback") == "geometric" else 0.0)
+        cost = float(e["alignment_cost_rad"]) + (0.0 if e.get("fallback") == "geometric" else model_margin_rad)
         out_g.append(replace(g, score=alignment_score(cost)))
         out_e.append(dict(e, base_score=g.score))
     return out_g, out_e
