@@ -91,9 +91,10 @@ class SBConvNetConfig:
             mask where the height is within ``top_band_frac`` of the top.
         open_tops: an open cup's rim is its top face
             (:func:`toolkit.planners.common.top_face_mask`). Off here: on the rim alone the
-            local-width base has no handle to turn from and closes onto it (synthetic mugs at
-            seed 0: 88 % with it off, 38 % on; the features planner, whose rotational search
-            avoids the handle's features, has it on).
+            local-width base has no handle to turn from and closes onto it (8 synthetic mugs
+            of seed 0: 88 % with it off, 38 % on); the object-wise CV's tuning sets tie (sample
+            93.3 %, synthetic seed 0 99.2 % either way, 2026-12-17). The features planner,
+            whose rotational search avoids the handle's features, has it on.
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
         conf: confidence threshold for model outputs (the base model and the detector); None (the
             default): each model's own validated one, where its validation F1 peaked
