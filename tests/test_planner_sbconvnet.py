@@ -749,3 +749,19 @@ def test_rank_by_alignment_the_base_needs_the_margin_to_lose():
     assert top(1.0) == "geometric"
     base_score = rank_by_alignment([g, base], extras, 1.0)[0][1].score
     assert base_score == pytest.approx(1.0 / 1.8)  # the base keeps its own alignment score
+
+
+def test_jaw_plates_sit_half_the_margin_beyond_the_contacts():
+    # contacts 40 px apart along x, margin 10 px, jaw 20 px: the plates are the segments x = 95
+    # and x = 145, y 90..110 (where Grasp2D.from_contacts puts the rectangle's short sides)
+    a, b, u = np.array([[100.0, 100.0]]), np.array([[140.0, 100.0]]), np.array([[1.0, 0.0]])
+
+    def box(x0, x1, y0=95.0, y1=105.0):
+        return np.array([[[x0, y0], [x1, y0], [x1, y1], [x0, y1]]])
+
+    hit = lambda bx: bool(common.jaw_plates_hit(a, b, u, bx, 20.0, 10.0)[0])  # noqa: E731
+    assert hit(box(93.0, 96.0)) and hit(box(144.0, 147.0))
+    assert not hit(box(96.5, 99.0)) and not hit(box(89.0, 94.0)) and not hit(box(141.0, 144.5))
+    assert not hit(box(93.0, 96.0, 111.0, 115.0))  # beyond the jaw's end
+    g = Grasp2D.from_contacts(a[0], b[0], height=20.0, margin_px=10.0)
+    assert g.width == pytest.approx(50.0)  # the plates are the rectangle's short sides
