@@ -46,7 +46,8 @@ def test_bench_labels_quick(cornell_sample, monkeypatch):
     hard = {name for name in rows if name.startswith("hard_")}
     from toolkit.synth.config import HARD_CATEGORIES
 
-    assert hard == {f"hard_{k.replace(' ', '_')}_labels" for k in HARD_CATEGORIES}  # 2 scenes a class
+    assert hard == {f"hard_{k.replace(' ', '_')}_labels" for k in HARD_CATEGORIES}
+    assert all(rows[n]["n_scenes"] == 2 for n in hard)  # --quick: 2 scenes a class
     for name, r in rows.items():
         assert r["ok"] is None if name in hard else isinstance(r["ok"], bool), name
         if not name.startswith("convert"):

@@ -747,6 +747,10 @@ def test_rank_by_alignment_the_base_needs_the_margin_to_lose():
     assert top(0.4) == "model"
     assert top(0.6) == "geometric"  # the margin exceeds the model's lead
     assert top(1.0) == "geometric"
+    # a tie (the model's cost plus the margin equal to the base's): equal scores, and the
+    # planner's sort ranks the base first
+    tied, _ = rank_by_alignment([g, base], extras, 0.5)
+    assert tied[0].score == pytest.approx(tied[1].score)
     base_score = rank_by_alignment([g, base], extras, 1.0)[0][1].score
     assert base_score == pytest.approx(1.0 / 1.8)  # the base keeps its own alignment score
 

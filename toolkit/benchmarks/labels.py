@@ -18,7 +18,8 @@ Rows:
 * ``hard_<class>_labels``: the same on the hard classes of issue 14 (``HARD_CATEGORIES``: tall
   boxes, pale / clear / thin objects, straps and handles; 8 scenes a class, 2 with ``--quick``,
   of seed ``SYNTH_SEED``): the value is the segmented masks' median IoU, the note gives the
-  edges' and corners' precision / recall on them. Reported without a target (``ok`` is None):
+  edges' and corners' counts on them (matched, found, true; edges found on nearly straight
+  stretches left out, as above). Reported without a target (``ok`` is None):
   they say where the labels are weak (a goggles' concave corners, a clear glass's edges), they
   are not a gate.
 * ``cornell_grasp_centres_in_mask``: share of the real sample's cpos centres inside the mask

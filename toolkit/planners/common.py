@@ -422,13 +422,15 @@ def jaw_plates_hit(a, b, u, boxes_corners, jaw_px: float, margin_px: float) -> n
     return hit
 
 
-def off_mask_features(whole: np.ndarray, mask: np.ndarray):
+def off_mask_features(whole: np.ndarray, mask: np.ndarray) -> list:
     """The labeller's edge and corner boxes (:func:`toolkit.labels.edges.extract_features`) of
     ``whole`` (``(H, W)`` bool: the object before its top face was cut) whose centre lies off
     ``mask`` (the face planned on): a handle's sides and the corners where it meets the body.
     The jaws of a grasp on the face must stay clear of them."""
     from toolkit.labels.edges import extract_features
 
+    if whole is None or not np.any(whole):
+        return []
     h, w = mask.shape
     out = []
     for f in extract_features(np.asarray(whole, dtype=bool)):

@@ -150,9 +150,9 @@ class FeaturesConfig:
             opening puts them) touch one is discarded, as the paper's search discards chords
             through the corners it detects on a mug's handle (its Sec. 4, Fig. 19); the cut face
             has no handle left to avoid.
-            Edges as well as corners: chosen on synthetic seed 0's default mix, 86.7 vs 93.3 %
-            (its mugs; with the plates then a whole margin out), every other set and the Cornell
-            sample equal.
+            Edges as well as corners: chosen on synthetic seed 0's default mix, 93.3 vs 86.7 %
+            with corners only (its mugs; the same with the plates half or a whole margin out),
+            every other set and the Cornell sample equal.
         flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
             a raised body, :func:`toolkit.planners.common.without_flat_parts`). Off: object-wise
             CV kept off on 5 of 5 folds (same sample accuracy, synthetic seed 0 87.7 vs 84.6 %:

@@ -93,7 +93,7 @@ class SBConvNetConfig:
             (:func:`toolkit.planners.common.top_face_mask`). Off here: on the rim alone the
             local-width base has no handle to turn from and closes onto it (8 synthetic mugs
             of seed 0: 88 % with it off, 38 % on); the object-wise CV's tuning sets tie (sample
-            93.3 %, synthetic seed 0 99.2 % either way, 2026-12-17). The features planner,
+            93.3 % over all 30 scenes, synthetic seed 0 99.2 % either way, 2026-12-17). The features planner,
             whose rotational search avoids the handle's features, has it on.
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
         conf: confidence threshold for model outputs (the base model and the detector); None (the
@@ -127,14 +127,15 @@ class SBConvNetConfig:
             (20 / 23 / 23 / 23 / 23: fold 0 chose it, ties going to the earlier entry).
         model_margin_rad: in that ranking a model rectangle's cost counts this much more
             (:func:`rank_by_alignment`): it must be squarer than the geometric base by more
-            than this to out-rank it. 1.0 rad, chosen by nested object-wise CV on the Cornell sample with
-            the synthetic-then-real (fine-tuned) models, the recipe's route (2026-12-17): each
-            fold chose among 0 / 0.05 / 0.1 / 0.2 / 0.3 / 0.5 / 1.0 / never on the other
-            folds' scenes (ties to the smaller), 1.0 on 4 folds and 0.1 on one; held-out top-1
-            92.0 % against 86.0 % with 0, the geometric source's 96.0 %. With the
-            synthetic-only models the same nesting chose 0 on 4 folds (by one scene in 20-25).
-            With CPU-trained models the base then wins on every sample scene; set 0 for models
-            that do better than it (a GPU run).
+            than this to out-rank it (the cost is summed over the hand's fingers, so the margin
+            is too; equal scores rank the base first). 1.0 rad, chosen by nested object-wise CV
+            on the Cornell sample with the synthetic-then-real (fine-tuned) models, the recipe's
+            route (2026-12-17): each fold chose among 0 / 0.05 / 0.1 / 0.2 / 0.3 / 0.5 / 1.0 /
+            never on the other folds' scenes (ties to the smaller), 1.0 on 4 folds and 0.1 on
+            one; held-out top-1 92.0 % against 86.0 % with 0, the geometric source's 96.0 %
+            (means over the folds). With the synthetic-only models the same nesting chose 0 on
+            4 folds (by one scene in 20-25). With CPU-trained models the base then wins on every
+            sample scene; set 0 for models that do better than it (a GPU run).
         segmentation: ``grabcut`` (the paper), ``scene`` (the scene segmentation mask) or
             ``auto`` (grabcut with a model source or a detector, else scene).
         extent: the object's extreme points along a line: ``run`` (the unbroken stretch of
@@ -770,7 +771,8 @@ class SBConvNetPlanner:
                               timing_ms=timing, info=info)
         if by_alignment:
             grasps, extras = rank_by_alignment(grasps, extras, cfg.model_margin_rad)
-        order = sorted(range(len(grasps)), key=lambda i: -grasps[i].score)
+        # equal scores: the geometric base first (a model rectangle must be squarer by more)
+        order = sorted(range(len(grasps)), key=lambda i: (-grasps[i].score, extras[i].get("fallback") != "geometric"))
         info["calibration"] = calibrations[order[0]]  # the top-1's
         return PlanResult([grasps[i] for i in order], [extras[i] for i in order], None, timing, info)
 

@@ -17,7 +17,7 @@ conf: null                  # model outputs' confidence threshold; null: each mo
 base_top_k: 5               # base rectangles calibrated per scene (model source)
 model_check: true           # model rectangles off the segmented object or wider than the reach dropped; none left: the geometric base
 geometric_candidate: true   # model source: the geometric base competes; all ranked by alignment cost (eqs. 2-3; object-wise CV)
-model_margin_rad: 1.0        # ... a model rectangle's cost counts this much more: it must be squarer than the base by more (nested CV, fine-tuned models; 0 for strong models)
+model_margin_rad: 1.0       # ... a model rectangle's cost counts this much more: it must be squarer than the base by more (nested CV, fine-tuned models; 0 for strong models)
 segmentation: auto          # grabcut (the paper) | scene (toolkit.segment mask) | auto (grabcut with a model or detector, else scene)
 extent: outer               # extreme points: outer (whole line) | run (stretch through the centre)
 grabcut_iters: 3
