@@ -56,6 +56,7 @@ __all__ = [
     "SegmentConfig",
     "Segmentation",
     "segment_image_mask",
+    "segmentation_summary",
     "cross_check",
     "object_score",
     "height_above_table",
@@ -893,3 +894,37 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
         tried[source] = f"rejected (area {area} px)"
     return Segmentation(np.zeros(shape, bool), "none", {"tried": tried, "area_px": 0, "cue": "none",
                                                         "confidence": 0.0})
+
+
+def segmentation_summary(ds) -> dict:
+    """Per-scene source, cue and confidence of the scene segmentation, and a summary.
+
+    Args:
+        ds: a dataset (:func:`toolkit.data.open_dataset`); ``grasptk info --segment`` prints it.
+
+    Returns:
+        ``{"scenes", "cues": {cue: count}, "median_confidence", "low_confidence": [...],
+        "per_scene": [{"id", "source", "cue", "confidence", "area_px"}]}``; a scene whose files
+        do not load is listed with cue ``error`` and the reason.
+    """
+    import statistics
+
+    from toolkit.errors import UserError
+
+    rows = []
+    for image_id in ds.ids:
+        try:
+            seg = segment_image_mask(ds.scene(image_id))
+            rows.append({"id": image_id, "source": seg.source, "cue": seg.info.get("cue", seg.source),
+                         "confidence": round(float(seg.info.get("confidence", 0.0)), 3),
+                         "area_px": int(seg.info.get("area_px", 0))})
+        except (UserError, ValueError, OSError) as exc:
+            rows.append({"id": image_id, "source": "none", "cue": "error", "confidence": 0.0,
+                         "area_px": 0, "error": str(exc)})
+    cues: dict[str, int] = {}
+    for r in rows:
+        cues[r["cue"]] = cues.get(r["cue"], 0) + 1
+    low = sorted((r for r in rows if r["confidence"] < 0.5), key=lambda r: r["confidence"])
+    return {"scenes": len(rows), "cues": cues,
+            "median_confidence": statistics.median([r["confidence"] for r in rows]) if rows else 0.0,
+            "low_confidence": low, "per_scene": rows}

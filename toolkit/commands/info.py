@@ -4,7 +4,7 @@ Counts scenes, positive/negative rectangles, NaN rectangles dropped, empty label
 optional files, and lists every malformed file (label files that do not parse, images and depth
 files that do not decode, clouds with a broken header) with the reason. Exit 0 whatever it finds;
 ``--strict`` exits 2 when there is any problem. ``--json`` prints the JSON object to stdout.
-``--segment`` also segments every scene (:func:`toolkit.segment.segment_image_mask`, defaults)
+``--segment`` also segments every scene (:func:`toolkit.segment.segmentation_summary`, defaults)
 and records per scene the source, the cue used and the confidence (the agreement of two
 independent cues; 0.5 when one cue decided), with a summary (scenes per cue, median confidence,
 the scenes below 0.5 listed first): where the object masks, the object boxes and the 2D
@@ -63,40 +63,6 @@ def format_summary(info: dict) -> str:
     return "\n".join(lines)
 
 
-def segmentation_summary(ds) -> dict:
-    """Per-scene source, cue and confidence of the scene segmentation, and a summary.
-
-    Args:
-        ds: a :class:`toolkit.cornell.CornellDataset`.
-
-    Returns:
-        ``{"scenes", "cues": {cue: count}, "median_confidence", "low_confidence": [...],
-        "per_scene": [{"id", "source", "cue", "confidence", "area_px"}]}``; a scene whose files
-        do not load is listed with cue ``error`` and the reason.
-    """
-    import statistics
-
-    from toolkit.segment import segment_image_mask
-
-    rows = []
-    for image_id in ds.ids:
-        try:
-            seg = segment_image_mask(ds.scene(image_id))
-            rows.append({"id": image_id, "source": seg.source, "cue": seg.info.get("cue", seg.source),
-                         "confidence": round(float(seg.info.get("confidence", 0.0)), 3),
-                         "area_px": int(seg.info.get("area_px", 0))})
-        except (UserError, ValueError, OSError) as exc:
-            rows.append({"id": image_id, "source": "none", "cue": "error", "confidence": 0.0,
-                         "area_px": 0, "error": str(exc)})
-    cues: dict[str, int] = {}
-    for r in rows:
-        cues[r["cue"]] = cues.get(r["cue"], 0) + 1
-    low = sorted((r for r in rows if r["confidence"] < 0.5), key=lambda r: r["confidence"])
-    return {"scenes": len(rows), "cues": cues,
-            "median_confidence": statistics.median([r["confidence"] for r in rows]) if rows else 0.0,
-            "low_confidence": low, "per_scene": rows}
-
-
 def camera_summary(root, problems: list) -> dict:
     """The Cornell camera the point-cloud planners will use for ``root`` (its calibration file,
     else the nominal model); a broken calibration file is listed as a problem."""
@@ -125,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
     if info["camera"] is None and info["layout"] == "cornell":
         info["camera"] = camera_summary(args.root, info["problems"])  # what the 3D planners use
     if getattr(args, "segment", False):
+        from toolkit.segment import segmentation_summary
+
         info["segmentation"] = segmentation_summary(ds)
     if args.json:
         print(json.dumps(info, indent=2))
