@@ -101,16 +101,21 @@ def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[st
     return list(allowed) if v == "both" else [v]
 
 
-def metric_thresholds(args: argparse.Namespace) -> dict:
-    """The metric thresholds given on the command line (``--iou-threshold``,
-    ``--angle-threshold``) as MetricConfig fields; a value out of range is a UserError."""
+def metric_config(**fields):
+    """:class:`toolkit.metrics.MetricConfig` from ``fields``; a value out of range is a UserError."""
     from toolkit.metrics import MetricConfig
 
-    given = {k: v for k in ("iou_threshold", "angle_threshold_deg") if (v := getattr(args, k, None)) is not None}
     try:
-        MetricConfig(**given)
+        return MetricConfig(**fields)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+
+
+def metric_thresholds(args: argparse.Namespace) -> dict:
+    """The metric thresholds given on the command line (``--iou-threshold``,
+    ``--angle-threshold``) as MetricConfig fields, checked (:func:`metric_config`)."""
+    given = {k: v for k in ("iou_threshold", "angle_threshold_deg") if (v := getattr(args, k, None)) is not None}
+    metric_config(**given)
     return given
 
 
@@ -165,16 +170,12 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("give either --predictions (score a file) or --planner (plan and score), not both")
         return run_planners(args)
     from toolkit.evaluation import score_predictions_file
-    from toolkit.metrics import MetricConfig
 
     opts = options_from_args(args)
     if "both" in (opts.iou, opts.protocol):
         raise UserError("'both' is for --planner runs; score a predictions file once per mode")
-    try:
-        cfg = MetricConfig(iou_threshold=opts.iou_threshold, angle_threshold_deg=opts.angle_threshold_deg,
-                           iou_mode=opts.iou, top_k=opts.top_k, protocol=opts.protocol, crop_size_px=opts.crop_size_px)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
+    cfg = metric_config(iou_threshold=opts.iou_threshold, angle_threshold_deg=opts.angle_threshold_deg,
+                        iou_mode=opts.iou, top_k=opts.top_k, protocol=opts.protocol, crop_size_px=opts.crop_size_px)
     result = score_predictions_file(opts.predictions, opts.cornell, opts.out, cfg, split=opts.split or None,
                                     fold=opts.fold, part=opts.part, options=to_dict(opts))
     print(f"accuracy {result.accuracy:.4f} ({result.n_success}/{result.n_images}, top-1, {cfg.iou_mode} IoU, "

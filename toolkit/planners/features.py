@@ -437,11 +437,12 @@ def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float,
-                       holed: bool | None = None, obstacles=(), margin_px: float = 0.0,
-                       jaw_px: float = 0.0):
+                       holed: bool | None = None, obstacle_boxes: np.ndarray | None = None,
+                       margin_px: float = 0.0, jaw_px: float = 0.0):
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
 
-    ``obstacles`` are feature boxes off the planning mask (a handle left out by the top face):
+    ``obstacle_boxes`` (``(M, 4, 2)`` corners of feature boxes off the planning mask, a handle
+    left out by the top face):
     the jaws' plates (``jaw_px`` long, across the chord, half of ``margin_px`` beyond each end,
     where the grasp's opening puts them) must avoid them too, after the corners, while some
     chord is left.
@@ -470,9 +471,8 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
             valid &= ~crosses
         else:
             info["corners_unavoidable"] = True
-    if obstacles:  # then the parts off the face, while some chord is left
-        boxes = np.stack([o.corners() for o in obstacles])
-        blocked = common.jaw_plates_hit(a, b, u, boxes, jaw_px, margin_px)
+    if obstacle_boxes is not None and len(obstacle_boxes):  # then the parts off the face, while a chord is left
+        blocked = common.jaw_plates_hit(a, b, u, obstacle_boxes, jaw_px, margin_px)
         if np.any(valid & ~blocked):
             info["discarded_by_obstacles"] = int(np.sum(valid & blocked))
             valid &= ~blocked
@@ -590,11 +590,12 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     holed = common.hole_area_px(shape) >= cfg.hole_min_px
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
-    if obstacles:
+    obstacle_boxes = np.stack([o.corners() for o in obstacles]) if len(obstacles) else None
+    if obstacle_boxes is not None:
         info["face_obstacles"] = len(obstacles)
 
     def rotational_search():
-        return _rotational_search(shape, centroid, corners, cfg, dmax, holed, obstacles, gpx["margin_px"],
+        return _rotational_search(shape, centroid, corners, cfg, dmax, holed, obstacle_boxes, gpx["margin_px"],
                                   gpx["jaw_px"])
 
     # (branch, contacts) candidates, best first

@@ -60,8 +60,8 @@ from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
 __all__ = ["SBConvNetConfig", "SBConvNetPlanner", "plan_sbconvnet", "hand_fingers", "grabcut_mask",
-           "geometric_base", "feasible_on_object", "alignment_score", "fingertip_offset_px", "in_pixels",
-           "reach_px"]
+           "geometric_base", "feasible_on_object", "alignment_score", "rank_by_alignment",
+           "fingertip_offset_px", "in_pixels", "reach_px"]
 
 HANDS = ("parallel", "three_finger")
 
