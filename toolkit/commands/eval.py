@@ -36,24 +36,28 @@ from toolkit.config import add_config_args, num, resolve, to_dict
 from toolkit.data import DATA_HELP
 from toolkit.errors import UserError
 from toolkit.executor import add_executor_args, executor_from_args, session
+from toolkit.metrics import MetricConfig
 
 HELP = "score predictions (JSON Lines) against Cornell ground truth; writes metrics.json and report.html"
 
 
 @dataclass(frozen=True)
 class EvalOptions:
+    """Options of the predictions-file mode (``configs/eval.yaml`` lists them); the metric's
+    defaults are :class:`toolkit.metrics.MetricConfig`'s, the one home of the literature's values."""
+
     predictions: str = ""
     cornell: str = ""
     out: str = ""
     split: str = ""
     fold: int = num(0, 0, 1000)
     part: str = "test"
-    iou: str = "exact"
-    top_k: int = num(1, 1, 1000)
-    protocol: str = "full"
-    iou_threshold: float = num(0.25, 0.0, 0.999)
-    angle_threshold_deg: float = num(30.0, 0.0, 90.0)
-    crop_size_px: int = num(224, 1, 100_000)
+    iou: str = MetricConfig.iou_mode
+    top_k: int = num(MetricConfig.top_k, 1, 1000)
+    protocol: str = MetricConfig.protocol
+    iou_threshold: float = num(MetricConfig.iou_threshold, 0.0, 0.999)
+    angle_threshold_deg: float = num(MetricConfig.angle_threshold_deg, 0.0, 90.0)
+    crop_size_px: int = num(MetricConfig.crop_size_px, 1, 100_000)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -67,8 +71,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top-k", type=int, dest="top_k", help="also report any-of-top-k (default 1)")
     parser.add_argument("--protocol", choices=["full", "crop", "both"],
                         help="full image (default) or the reference 224 px crop (both: with --planner)")
-    from toolkit.metrics import MetricConfig
-
     parser.add_argument("--iou-threshold", type=float, dest="iou_threshold",
                         help=f"IoU a grasp must exceed (default {MetricConfig.iou_threshold:g}, the literature's)")
     parser.add_argument("--angle-threshold", type=float, dest="angle_threshold_deg", metavar="DEG",
@@ -103,8 +105,6 @@ def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[st
 
 def metric_config(**fields):
     """:class:`toolkit.metrics.MetricConfig` from ``fields``; a value out of range is a UserError."""
-    from toolkit.metrics import MetricConfig
-
     try:
         return MetricConfig(**fields)
     except ValueError as exc:
