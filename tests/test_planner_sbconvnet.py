@@ -193,9 +193,11 @@ class _FakeScene:
         return self._depth
 
 
-def _scene_and_seg(monkeypatch):
+def _scene_and_seg(monkeypatch, truth=None):
+    """A dark object on a pale table (default the 40 x 120 px bar x 300-340, y 180-300), and the
+    scene segmentation faked to return exactly its mask."""
     rgb = np.full((H, W, 3), 225, np.uint8)
-    truth = rect_mask(300, 180, 340, 300)
+    truth = rect_mask(300, 180, 340, 300) if truth is None else truth
     rgb[truth] = (40, 60, 160)
     seg = types.SimpleNamespace(segment_image_mask=lambda scene, config=None: types.SimpleNamespace(
         mask=truth, source="fake", info={}))
@@ -603,8 +605,8 @@ def test_a_detector_box_off_the_object_falls_back_to_the_scene_segmentation(monk
     assert r.grasps and r.grasps[0].x == pytest.approx(320.0, abs=1.5)  # calibrated on the object
 
 
-def _plan_with_model_bases(monkeypatch, bases, **cfg):
-    scene, truth = _scene_and_seg(monkeypatch)
+def _plan_with_model_bases(monkeypatch, bases, truth=None, **cfg):
+    scene, truth = _scene_and_seg(monkeypatch, truth)
 
     class FakePredictor:
         def predict_grasps(self, image_rgb, conf=0.25, depth=None, center_xy=None):
@@ -728,6 +730,31 @@ def test_without_a_scene_segmentation_the_model_rectangles_keep_their_confidence
     assert r.grasps and {g.score for g in r.grasps} <= {0.7, 0.6} and r.info["model_bases"] == 2
     assert not any("fallback" in e or "base_score" in e for e in r.extras) and "model_bases_rejected" not in r.info
     assert r.grasps[0].x == pytest.approx(320.0, abs=2.0)  # calibrated on the GrabCut of the dark bar
+
+
+def test_a_model_rectangle_squarer_than_the_base_by_less_than_the_margin_ranks_below_it(monkeypatch):
+    import cv2
+
+    # a bar tapering from 30 to 40 px over y 180-260 (within the local-width rule's parallel
+    # tolerance, so the geometric base closes there, near the centroid, its fingers about 0.15 rad
+    # off the tapered sides), then parallel-sided to y 300, where the model's rectangle closes
+    # squarely (cost 0)
+    m = np.zeros((H, W), np.uint8)
+    cv2.fillPoly(m, [np.array([[305, 180], [335, 180], [340, 260], [340, 300], [300, 300], [300, 260]], np.int32)], 1)
+    square = Grasp2D(320.0, 265.0, 0.0, 45.0, 20.0, 0.5)
+
+    def top(**cfg):
+        r, _ = _plan_with_model_bases(monkeypatch, [square], truth=m.astype(bool), **cfg)
+        costs = {e.get("fallback", "model"): e["alignment_cost_rad"] for e in r.extras}
+        return r.extras[0].get("fallback", "model"), costs
+
+    first, costs = top(model_margin_rad=0.0)
+    assert costs["model"] < 0.02 and 0.1 < costs["geometric"] < 0.3
+    lead = costs["geometric"] - costs["model"]
+    assert first == "model"
+    assert top(model_margin_rad=0.5 * lead)[0] == "model"  # squarer by more than the margin
+    assert top(model_margin_rad=1.5 * lead)[0] == "geometric"  # squarer, but by less
+    assert top()[0] == "geometric"  # the default margin (1 rad)
 
 
 def test_rank_by_alignment_the_base_needs_the_margin_to_lose():
