@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -491,10 +491,12 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
 
 
 def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px: float,
-            holed: bool = False) -> tuple:
+            holed: bool = False, blocked: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> tuple:
     """The pair turned square to the sides it meets (:func:`common.square_to_sides`), kept as it
     was when the turned chord exceeds ``d_max``. The rotational search's chords are turned with
-    ``square_rotational`` or on a holed object (a piece's chord, not Alg. 3's outer one)."""
+    ``square_rotational`` or on a holed object (a piece's chord, not Alg. 3's outer one), and kept
+    as found when the turned chord is ``blocked`` (``blocked(p0 (2,), p1 (2,))``: it meets what
+    the search avoided, a corner box or an obstacle, and the found chord did not)."""
     if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not (cfg.square_rotational or holed)):
         return pair
     # chords over d_max are not kept, so the runs need reach only d_max / 2 each way (+ slack);
@@ -503,7 +505,30 @@ def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px:
                                        jaw_px, step_rad=math.radians(3.0), reach_px=0.5 * d_max + 2.0)
     if float(np.linalg.norm(q1 - q0)) > d_max + 1e-9:
         return pair
+    if (branch == "rotational_search" and blocked is not None and blocked(q0, q1)
+            and not blocked(np.asarray(pair[0], float), np.asarray(pair[1], float))):
+        return pair
     return q0, q1
+
+
+def _chord_blocker(corners: Sequence[OrientedBox], obstacle_boxes: np.ndarray | None, jaw_px: float,
+                   margin_px: float) -> Callable[[np.ndarray, np.ndarray], bool] | None:
+    """``blocked(p0 (2,), p1 (2,)) -> bool``: the chord crosses a corner box, or its jaw plates
+    meet an obstacle box (:func:`_rotational_search`'s two tests); None with neither."""
+    corner_boxes = np.stack([c.corners() for c in corners]) if len(corners) else None
+    if corner_boxes is None and obstacle_boxes is None:
+        return None
+
+    def blocked(p0: np.ndarray, p1: np.ndarray) -> bool:
+        a, b = p0[None], p1[None]
+        if corner_boxes is not None and common.segments_hit_boxes(a, b, corner_boxes).any():
+            return True
+        if obstacle_boxes is None:
+            return False
+        u = (b - a) / max(float(np.linalg.norm(p1 - p0)), 1e-9)
+        return bool(common.jaw_plates_hit(a, b, u, obstacle_boxes, jaw_px, margin_px)[0])
+
+    return blocked
 
 
 # --------------------------------------------------------------------------------------------
@@ -652,7 +677,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                     return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
                 ranked, exceeds = [("rotational_search", chord)], True
                 info["exceeds_reach"] = True
-    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed))
+    blocked = _chord_blocker(corners, obstacle_boxes, gpx["jaw_px"], gpx["margin_px"])
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed, blocked))
               for br, pair in ranked[: cfg.max_grasps]]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):
