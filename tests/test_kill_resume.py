@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +15,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+
+from toolkit.data import open_dataset
 
 N_SCENES = 8
 SEED = 11
@@ -172,13 +175,60 @@ def test_plan_resume_keeps_journaled_records_with_their_timings(reference_set, t
     lines = out.read_text().splitlines()
     assert "already planned" not in _finish(common).stderr  # finished: planned again
     header = json.dumps({"plan_key": plan_key("features", planner_config("features"), str(reference_set), None)})
-    journal_path(out).write_text(header + "\n" + lines[0] + "\n" + lines[1] + "\n" + lines[2][:40])  # torn last line
+    ds = open_dataset(reference_set)
+
+    def journaled(line: str) -> str:  # a journal line: the record with its inputs' digest
+        rec = json.loads(line)
+        return json.dumps({**rec, "_inputs": ds.scene(rec["image"]).inputs_digest()})
+
+    journal_path(out).write_text(header + "\n" + journaled(lines[0]) + "\n" + journaled(lines[1]) + "\n"
+                                 + lines[2][:40])  # torn last line
     resumed = _finish(common)
     assert "2 of 4 scene(s) already planned" in resumed.stderr
     assert out.read_text().splitlines()[:2] == lines[:2]  # kept byte for byte, timings included
     assert not journal_path(out).exists()
-    journal_path(out).write_text(header + "\n" + lines[0] + "\n")
+    journal_path(out).write_text(header + "\n" + journaled(lines[0]) + "\n")
     assert "already planned" not in _finish(common + ["--set", "max_grasps=2"]).stderr
-    journal_path(out).write_text(header + "\n" + lines[0] + "\n")
+    journal_path(out).write_text(header + "\n" + journaled(lines[0]) + "\n")
     assert "already planned" not in _finish(common + ["--overwrite"]).stderr
+    journal_path(out).write_text(header + "\n" + lines[0] + "\n")  # a line without its inputs' digest
+    assert "already planned" not in _finish(common).stderr
+
+
+def test_plan_and_convert_do_again_a_scene_whose_input_files_changed(reference_set, tmp_path):
+    """A stopped run resumes only the scenes whose files are as they were: an edited label file
+    or another root's scene is planned (converted) again, not taken from the earlier run."""
+    from toolkit.commands.plan import journal_path, plan_key
+    from toolkit.planners.run import planner_config
+
+    root = tmp_path / "root"
+    shutil.copytree(reference_set, root)
+    ds = open_dataset(root)
+    ids = ds.ids[:3]
+    out = tmp_path / "p.jsonl"
+    common = ["plan", "--planner", "features", "--data", str(root), "--out", str(out), "--limit", "3"]
+    _finish(common)
+    lines = out.read_text().splitlines()
+    header = json.dumps({"plan_key": plan_key("features", planner_config("features"), str(root), None)})
+    journal = [json.dumps({**json.loads(ln), "_inputs": ds.scene(i).inputs_digest()}) for ln, i in zip(lines, ids)]
+    cpos = ds.scene(ids[0]).files.cpos
+    cpos.write_text("\n".join(cpos.read_text().splitlines()[:4]) + "\n")  # one rectangle left
+    journal_path(out).write_text("\n".join([header, *journal[:2]]) + "\n")
+    assert "1 of 3 scene(s) already planned" in _finish(common).stderr  # ids[0] is planned again
+
+    conv = ["convert", "grasps", "--data", str(root), "--out", str(tmp_path / "g"), "--part", "all", "--no-progress"]
+    _finish(conv)
+    label = tmp_path / "g" / "labels" / "train" / f"{ids[1]}.txt"
+    n_before = len(label.read_text().splitlines())
+    cpos = ds.scene(ids[1]).files.cpos
+    cpos.write_text("\n".join(cpos.read_text().splitlines()[:4]) + "\n")
+    again = _finish(conv)
+    assert len(label.read_text().splitlines()) == 1 < n_before  # converted again from the edit
+    manifest = json.loads((tmp_path / "g" / "manifest.json").read_text())
+    assert manifest["n_resumed"] == len(ds.ids) - 1, again.stdout
+    # the same folder converted from another root (a copy): every scene is done again
+    other = tmp_path / "other"
+    shutil.copytree(root, other)
+    _finish(["convert", "grasps", "--data", str(other), "--out", str(tmp_path / "g"), "--part", "all", "--no-progress"])
+    assert json.loads((tmp_path / "g" / "manifest.json").read_text())["n_resumed"] == 0
 

@@ -42,6 +42,24 @@ def json_digest(obj) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
+def files_digest(paths) -> str:
+    """Short digest of files' identities: each path resolved, with its size and modification
+    time (ns), or None for an absent one. A resumed run compares it with the one it stored, so an
+    edited, replaced or removed input (or another root's) is done again, not reused."""
+    rows = []
+    for p in paths:
+        if p is None:
+            rows.append(None)
+            continue
+        q = Path(p)
+        try:
+            st = q.stat()
+            rows.append([str(q.resolve()), st.st_size, st.st_mtime_ns])
+        except OSError:
+            rows.append([str(q), None, None])
+    return json_digest(rows)
+
+
 def atomic_write_image(path: str | os.PathLike, image) -> Path:
     """Encode ``image`` (H, W[, 3] uint8, BGR as OpenCV) by the path's suffix and write atomically."""
     import cv2

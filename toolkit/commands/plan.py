@@ -13,8 +13,9 @@ extras beside each grasp; a scene the planner cannot handle gets ``"grasps": []`
 Resumable: each scene's record is appended to a journal (``.<out name>.partial.jsonl`` beside
 ``--out``) as soon as it is planned, and the predictions file and its config are written (atomically)
 when all are done. A run stopped in any way (Ctrl-C, SIGKILL) and started again with the same
-planner, config, root and ``--top-k`` plans only the scenes not yet in the journal (``--overwrite``
-plans everything again); a re-run after a finished run plans everything again.
+planner, config, root and ``--top-k`` plans only the scenes not yet in the journal, or whose
+input files changed since (path, size, modification time; ``--overwrite`` plans everything
+again); a re-run after a finished run plans everything again.
 Records carry each scene's ``timing_ms``, a measurement that differs from run to run;
 ``--no-timing`` leaves it out, and a resumed file is then byte-identical to an uninterrupted one.
 
@@ -154,8 +155,9 @@ def plan_key(planner: str, config, root: str, top_k: int | None, timing: bool = 
 
 
 def journal_path(out: Path) -> Path:
-    """``.<name>.partial.jsonl`` beside ``out``: a header line ``{"plan_key"}``, then one record per
-    finished scene, appended as each is planned (a torn last line is ignored)."""
+    """``.<name>.partial.jsonl`` beside ``out``: a header line ``{"plan_key"}``, then one line per
+    finished scene, appended as each is planned (a torn last line is ignored): its record with
+    ``"_inputs"``, the digest of the files it was planned from."""
     return out.with_name(f".{out.name}.partial.jsonl")
 
 
@@ -173,25 +175,36 @@ def _read_jsonl(path: Path) -> list:
     return rows
 
 
-def finished_records(out: Path, key: str) -> dict[str, dict]:
-    """Records a stopped run of plan ``key`` journaled, by image id. A finished run's output is
-    not reused: a re-run after it plans again (its inputs may have changed since)."""
+def finished_records(out: Path, key: str, inputs: dict[str, str]) -> dict[str, dict]:
+    """Records a stopped run of plan ``key`` journaled, by image id, for the scenes whose input
+    files are those it planned (``inputs``: image id -> :meth:`Scene.inputs_digest`; an edited,
+    replaced or removed file is planned again). A finished run's output is not reused: a re-run
+    after it plans again."""
     rows = _read_jsonl(journal_path(out))
     if not rows or not isinstance(rows[0], dict) or rows[0].get("plan_key") != key:
         return {}
-    return {r["image"]: r for r in rows[1:] if isinstance(r, dict) and isinstance(r.get("image"), str)}
+    done = {}
+    for r in rows[1:]:
+        if isinstance(r, dict) and isinstance(r.get("image"), str) and r.get("_inputs") == inputs.get(r["image"]):
+            done[r["image"]] = {k: v for k, v in r.items() if k != "_inputs"}
+    return done
 
 
 class _Journal:
-    """Appends each finished scene's record to :func:`journal_path` (flushed per line)."""
+    """Appends each finished scene's record, with its inputs' digest, to :func:`journal_path`
+    (flushed per line)."""
 
-    def __init__(self, out: Path, key: str, keep: list[dict]) -> None:
-        self.path = journal_path(out)
-        atomic_write_text(self.path, "".join(json.dumps(r, allow_nan=False) + "\n" for r in [{"plan_key": key}, *keep]))
+    def __init__(self, out: Path, key: str, keep: list[dict], inputs: dict[str, str]) -> None:
+        self.path, self.inputs = journal_path(out), inputs
+        atomic_write_text(self.path, "".join(json.dumps(r, allow_nan=False) + "\n"
+                                             for r in [{"plan_key": key}, *map(self._line, keep)]))
         self.fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
 
+    def _line(self, record: dict) -> dict:
+        return {**record, "_inputs": self.inputs.get(record["image"])}
+
     def add(self, record: dict) -> None:
-        self.fh.write(json.dumps(record, allow_nan=False) + "\n")
+        self.fh.write(json.dumps(self._line(record), allow_nan=False) + "\n")
         self.fh.flush()
 
     def close(self, remove: bool) -> None:
@@ -297,12 +310,13 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     key = plan_key(cls.name, cfg, str(args.cornell), args.top_k, timing=not args.no_timing)
     remove_stray_temporaries_of(out, _config_path(out), journal_path(out))
-    done = {} if args.overwrite else finished_records(out, key)
+    inputs = {i: ds.scene(i).inputs_digest() for i in ids}  # before planning: edits meanwhile are redone
+    done = {} if args.overwrite else finished_records(out, key, inputs)
     kept = [done[i] for i in ids if i in done]
     todo = [i for i in ids if i not in done]
     if kept:
         print(f"resuming: {len(kept)} of {len(ids)} scene(s) already planned ({len(todo)} to go)", file=sys.stderr)
-    journal = _Journal(out, key, kept)
+    journal = _Journal(out, key, kept, inputs)
     try:
         fresh = plan_records(cls.name, str(args.cornell), todo, cfg, args.top_k, args.workers,
                              executor_from_args(args), stats, on_record=journal.add,

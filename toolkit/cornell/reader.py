@@ -582,6 +582,19 @@ class Scene:
         self._rects = {}
         self._size_wh = None
 
+    def input_paths(self) -> list[Path | None]:
+        """The files this scene is read from (None where absent): :class:`SceneFiles`' paths;
+        a layout whose scenes read more (a mask, a grasps file) adds them."""
+        f = self.files
+        return [f.rgb, f.depth, f.cloud, f.cpos, f.cneg, f.background]
+
+    def inputs_digest(self) -> str:
+        """Digest of :meth:`input_paths` (:func:`toolkit.io.files_digest`): what a resumed run
+        checks before it reuses an earlier result for this scene."""
+        from toolkit.io import files_digest
+
+        return files_digest(self.input_paths())
+
     @property
     def image_size_wh(self) -> tuple[int, int]:
         """``(width, height)`` px from ``r.png``'s header, else ``d.tiff``'s shape, else Cornell's

@@ -94,6 +94,10 @@ class OwnScene(Scene):
     def __getstate__(self):
         return {**super().__getstate__(), "own": (self._camera, self._depth_kind, self._depth_scale_m, self._json)}
 
+    def input_paths(self) -> list[Path | None]:
+        """The scene's files and the grasps JSON file its grasps come from (when they do)."""
+        return [*super().input_paths(), self._json]
+
     def __setstate__(self, state) -> None:
         super().__setstate__(state)
         self._camera, self._depth_kind, self._depth_scale_m, self._json = state["own"]

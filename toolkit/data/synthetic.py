@@ -33,6 +33,10 @@ class SyntheticScene(Scene):
         return {**super().__getstate__(), "camera": self._camera, "mask_path": self._mask_path,
                 "size_wh": self._size_wh}
 
+    def input_paths(self) -> list[Path | None]:
+        """The scene's files and its truth mask."""
+        return [*super().input_paths(), self._mask_path]
+
     def __setstate__(self, state) -> None:
         super().__setstate__(state)
         self._camera = state["camera"]

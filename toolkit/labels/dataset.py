@@ -15,7 +15,9 @@ by :mod:`toolkit.executor` (a local process pool, or Ray tasks with ``--executor
 files either way). Each scene
 writes its image, label, optional DOTA/overlay files and finally its record, every file
 atomically; a scene counts as finished when its record exists, was made with the same kind and
-configuration, and its label and image files are present. Re-running therefore skips finished
+configuration from the same input files (their paths, sizes and modification times: an edited
+label file, a replaced image or another root's scenes are converted again), and its label and
+image files are present. Re-running therefore skips finished
 scenes (``--overwrite`` redoes them), whichever executor wrote them. A scene that fails (unreadable
 image, malformed cpos, no object mask, files that cannot be written: a full disk, a read-only
 folder; a task that raised, a worker that died more often than the executor retries) is listed in
@@ -209,15 +211,17 @@ def _paths(out: Path, part: str, image_id: str) -> dict[str, Path]:
             "record": out / ".records" / f"{image_id}.json"}
 
 
-def _finished(task: SceneTask, paths: dict[str, Path]) -> dict | None:
-    """The stored record when the scene is already done with the same kind and config."""
+def _finished(task: SceneTask, paths: dict[str, Path], inputs_digest: str) -> dict | None:
+    """The stored record when the scene is already done with the same kind and config, from the
+    same input files (``inputs_digest``: :meth:`toolkit.cornell.reader.Scene.inputs_digest`)."""
     if task.overwrite or not paths["record"].is_file():
         return None
     try:
         rec = json.loads(paths["record"].read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if rec.get("config_hash") != task.config_hash or rec.get("part") != task.part:
+    if (rec.get("config_hash") != task.config_hash or rec.get("part") != task.part
+            or rec.get("inputs_digest") != inputs_digest):
         return None
     needed = [paths["image"], paths["label"]] + ([paths["dota"]] if task.dota else []) \
         + ([paths["overlay"]] if task.overlays else [])
@@ -308,7 +312,7 @@ def _roi_xyxy(corners: list[np.ndarray], mask: np.ndarray | None) -> list[float]
 
 
 def _write_scene(task: SceneTask, paths: dict[str, Path], rgb: np.ndarray, items: list, seg, extra: dict,
-                 names: list[str], lines: list[str], counts: dict) -> dict:
+                 names: list[str], lines: list[str], counts: dict, inputs_digest: str) -> dict:
     """Write one converted scene's files, its record last (the resume marker); returns the record."""
     from toolkit.labels.review import dota_line, draw_overlay
 
@@ -330,7 +334,8 @@ def _write_scene(task: SceneTask, paths: dict[str, Path], rgb: np.ndarray, items
     record = {"part": task.part, "image": str(paths["image"].relative_to(out)),
               "label": str(paths["label"].relative_to(out)),
               "mask_source": seg.source if seg is not None else None,
-              "counts": counts, **extra, "config_hash": task.config_hash, "roi_xyxy": roi}
+              "counts": counts, **extra, "config_hash": task.config_hash, "inputs_digest": inputs_digest,
+              "roi_xyxy": roi}
     atomic_write_json(paths["record"], record)
     return record
 
@@ -353,7 +358,8 @@ def convert_scene(task: SceneTask) -> dict:
     image_id = task.scene.id
     out = Path(task.out)
     paths = _paths(out, task.part, image_id)
-    rec = _finished(task, paths)
+    inputs = task.scene.inputs_digest()  # before reading: an edit made meanwhile is redone next time
+    rec = _finished(task, paths, inputs)
     if rec is not None:
         return {"scene": image_id, "status": "resumed", "record": rec}
     try:
@@ -373,7 +379,7 @@ def convert_scene(task: SceneTask) -> dict:
     for cls, *_ in items:
         counts[names[cls]] = counts.get(names[cls], 0) + 1
     try:
-        record = _write_scene(task, paths, rgb, items, seg, extra, names, lines, counts)
+        record = _write_scene(task, paths, rgb, items, seg, extra, names, lines, counts, inputs)
     except OSError as exc:  # disk full, read-only folder...: this scene is skipped, the run goes on
         _remove_outputs(paths)
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
@@ -500,7 +506,7 @@ def run_conversion(kind: str, cornell_root: str | Path, out: str | Path, config:
                 skipped.append({"scene": res["scene"], "reason": res["reason"]})
                 continue
             resumed += res["status"] == "resumed"
-            rec = {k: v for k, v in res["record"].items() if k not in ("config_hash", "roi_xyxy")}
+            rec = {k: v for k, v in res["record"].items() if k not in ("config_hash", "inputs_digest", "roi_xyxy")}
             scenes[res["scene"]] = rec
             rois[res["scene"]] = res["record"].get("roi_xyxy")
     except BaseException as exc:  # Ctrl-C, --strict, a failure on this side: keep what is finished
