@@ -522,3 +522,11 @@ def test_synthetic_set_reads_cleanly(request):
     if s.files.cloud is not None:
         c = s.cloud()
         assert len(c) > 0 and c.organized().shape == (480, 640, 3)
+
+
+@pytest.mark.parametrize("token", ["inf", "-Infinity", "1e999"])
+def test_parse_rects_infinite_coordinate_names_the_line(token):
+    text = f"1 2\n3 4\n{token} 6\n7 8\n"
+    with pytest.raises(InputFileError, match="infinite coordinate") as e:
+        parse_rects(text, source="x/pcd0101cpos.txt")
+    assert e.value.line == 3 and "pcd0101cpos.txt" in str(e.value)

@@ -141,6 +141,26 @@ def test_info_lists_problems_and_strict_exits_2(cornell_sample, tmp_path, capsys
     assert main(["info", str(root), "--strict"]) == 2
 
 
+def test_info_reports_a_scene_without_its_image_and_unusable_depth(cornell_sample, tmp_path, capsys):
+    import tifffile
+
+    root = tmp_path / "root"
+    (root / "01").mkdir(parents=True)
+    for i in ("pcd0100", "pcd0101", "pcd0102", "pcd0103"):
+        for f in (cornell_sample / "01").glob(f"{i}*"):
+            shutil.copy2(f, root / "01" / f.name)
+    (root / "01" / "pcd0100r.png").unlink()
+    tifffile.imwrite(root / "01" / "pcd0101d.tiff", np.ones((240, 320), np.float32))
+    tifffile.imwrite(root / "01" / "pcd0102d.tiff", np.full((480, 640), np.nan, np.float32))
+    assert main(["info", str(root), "--json"]) == 0
+    problems = {p["file"].rsplit("/", 1)[-1]: p["reason"] for p in json.loads(capsys.readouterr().out)["problems"]}
+    assert "no r.png image" in problems["pcd0100"]
+    assert problems["pcd0101d.tiff"] == "depth is 320 x 240, the image 640 x 480"
+    assert "no valid depth value" in problems["pcd0102d.tiff"]
+    assert not any(k.startswith("pcd0103") for k in problems)  # a good scene stays quiet
+    assert main(["info", str(root), "--strict"]) == 2
+
+
 def test_cli_help_lists_commands_and_unknown_command_exits_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
@@ -184,3 +204,52 @@ def test_info_segment_records_cue_and_confidence_per_scene(cornell_sample, tmp_p
     assert sum(seg["cues"].values()) == 3
     assert main(["info", str(root), "--segment"]) == 0
     assert "median confidence" in capsys.readouterr().out
+
+
+def test_eval_skips_a_scene_whose_ground_truth_is_malformed_and_names_the_file(cornell_sample, tmp_path, capsys):
+    """One bad cpos file leaves its scene out of the scores (named, with the line) instead of
+    stopping the evaluation, in both modes; the other scenes are scored."""
+    root = tmp_path / "root"
+    (root / "01").mkdir(parents=True)
+    ids = ["pcd0100", "pcd0101", "pcd0102"]
+    for i in ids:
+        for f in (cornell_sample / "01").glob(f"{i}*"):
+            shutil.copy2(f, root / "01" / f.name)
+    preds = tmp_path / "gt.jsonl"
+    write_predictions_from_gt(root, preds)
+    bad = root / "01" / "pcd0101cpos.txt"
+    bad.write_text("\n".join(bad.read_text().splitlines()[:7]) + "\n")  # 7 lines: not a multiple of 4
+    out = tmp_path / "ev"
+    assert main(["eval", "--predictions", str(preds), "--cornell", str(root), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "not scored pcd0101" in err and "pcd0101cpos.txt" in err and "multiple of 4" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_images"] == 2 and m["accuracy"] == 1.0 and m["no_ground_truth"] == ["pcd0101"]
+    assert "pcd0101cpos.txt" in m["unreadable_ground_truth"]["pcd0101"]
+    assert "Images not scored" in (out / "report.html").read_text()
+
+    split = tmp_path / "split.json"
+    assert main(["split", str(root), "--kind", "image", "--folds", "3", "--out", str(split)]) == 0
+    capsys.readouterr()
+    ev = tmp_path / "planners"
+    assert main(["eval", "--planner", "features", "--cornell", str(root), "--split", str(split),
+                 "--out", str(ev), "--no-progress"]) == 0
+    assert "not scored pcd0101" in capsys.readouterr().err
+    pm = json.loads((ev / "metrics.json").read_text())
+    assert list(pm["unreadable_ground_truth"]) == ["pcd0101"]
+    mode = pm["runs"][0]["modes"]["full/exact"]
+    assert mode["n_images"] == 2  # the two readable scenes scored, the third left out
+    assert "Not scored pcd0101" in (ev / "summary.md").read_text()
+
+
+def test_eval_planner_rejects_a_split_naming_unknown_scenes_before_planning(cornell_sample, tmp_path, capsys):
+    split = tmp_path / "split.json"
+    assert main(["split", str(cornell_sample), "--kind", "image", "--folds", "3", "--out", str(split)]) == 0
+    split.write_text(split.read_text().replace('"pcd0129"', '"pcd9999"'))  # a scene of another root
+    capsys.readouterr()
+    out = tmp_path / "ev"
+    assert main(["eval", "--planner", "features", "--cornell", str(cornell_sample), "--split", str(split),
+                 "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "split.json" in err and "pcd9999" in err and "not under" in err
+    assert not (out / "predictions").exists()  # nothing planned

@@ -262,3 +262,33 @@ def test_parts_from_split_file(fake_root, tmp_path):
     only_test = run_conversion("grasps", fake_root, tmp_path / "t", ConvertConfig(), split=str(path), fold=2,
                                part="test")
     assert set(only_test["scenes"]) == set(split.part(2, "test"))
+
+
+def test_grasp_labels_leave_out_rectangles_outside_the_image_and_warn_about_empty_files(fake_root, tmp_path):
+    d = fake_root / "01"
+    far = Grasp2D(1e6, 230.0, 0.0, 80, 30)  # a corrupt coordinate: centred far outside the image
+    (d / "pcd0100cpos.txt").write_text(cpos_text(0) + "".join(f"{x:.2f} {y:.2f}\n" for x, y in far.corners()))
+    (d / "pcd0101cpos.txt").write_text("")
+    (d / "pcd0102cpos.txt").write_text(cpos_text(2) + "NaN NaN\n" * 4)
+    out = tmp_path / "g"
+    m = run_conversion("grasps", fake_root, out, ConvertConfig(), part="all")
+    assert len(m["scenes"]) == N_SCENES  # nothing skipped: the scenes are labelled from what is valid
+    assert len((out / "labels" / "train" / "pcd0100.txt").read_text().splitlines()) == 1
+    warns = "\n".join(m["warnings"])
+    assert "pcd0100cpos.txt: rectangle 2 centred at (1000000.0, 230.0) lies outside the 640 x 480 image" in warns
+    assert "pcd0101cpos.txt: no positive rectangle; the label file is empty" in warns
+    assert "pcd0102cpos.txt: 1 rectangle(s) with a NaN corner left out" in warns
+    assert not any("pcd0103" in w for w in m["warnings"])
+
+
+def test_an_unusable_depth_file_is_named_when_the_mask_comes_from_colour(fake_root, tmp_path):
+    import tifffile
+
+    tifffile.imwrite(fake_root / "01" / "pcd0100d.tiff", np.ones((240, 320), np.float32))
+    tifffile.imwrite(fake_root / "01" / "pcd0101d.tiff", np.full((H, W), np.nan, np.float32))
+    m = run_conversion("edges", fake_root, tmp_path / "e", ConvertConfig(), part="all")
+    assert len(m["scenes"]) == N_SCENES and m["scenes"]["pcd0100"]["mask_source"] == "rgb"
+    warns = "\n".join(m["warnings"])
+    assert "pcd0100d.tiff: depth is 320 x 240, the image 640 x 480; the mask came from rgb" in warns
+    assert "pcd0101d.tiff: no valid depth value" in warns
+    assert not any("pcd0102" in w for w in m["warnings"])

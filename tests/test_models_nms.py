@@ -189,6 +189,10 @@ def test_letterbox_hand_computed():
 def test_load_errors(tmp_path):
     with pytest.raises(UserError, match="not found"):
         load(tmp_path / "nope.pt")
+    for name, data in (("garbage.pt", b"garbage\n"), ("empty.pt", b"")):  # one line naming the file
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(UserError, match=f"{name}: not a readable grasp-network or Ultralytics checkpoint"):
+            load(tmp_path / name)
     bad = tmp_path / "model.txt"
     bad.write_text("x")
     with pytest.raises(UserError, match="not a model"):

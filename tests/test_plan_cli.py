@@ -196,3 +196,49 @@ def test_cloud_mode_writes_the_planner_dict(tmp_path, monkeypatch):
     assert json.loads((tmp_path / "grasps.config.json").read_text())["planner"] == "fakecloud"
     assert main(["plan", "--planner", "fakecloud", "--cloud", str(cloud), "--out", str(out),
                  "--source", "labeller"]) == 2  # no such option on this planner
+
+
+def test_a_scene_without_a_grasp_names_the_input_error_behind_its_failed_segmentation():
+    from toolkit.evaluation import summary_markdown
+    from toolkit.planners.base import PlanResult
+    from toolkit.planners.run import unplanned_reason
+
+    err = "01/pcd0101d.tiff: not a decodable TIFF"
+    failed = PlanResult([], [], reason="segmentation failed and fewer than 3 features", info={"segmentation_error": err})
+    assert unplanned_reason(failed) == f"segmentation failed and fewer than 3 features (segmentation: {err})"
+    assert unplanned_reason(PlanResult([], [], reason="no object area")) == "no object area"
+    md = summary_markdown({"summary": [], "runs": [{"run": "features/labeller", "unplanned": {"no object area": 2}}]})
+    assert "features/labeller: 2 scene(s) without a grasp, counted as failures: 2 x no object area" in md
+
+
+def test_a_corrupt_model_file_stops_plan_before_any_scene_and_skips_its_eval_run(synth_root, tmp_path, capsys):
+    root = synth_root
+    bad = tmp_path / "fake.pt"
+    bad.write_bytes(b"garbage\n")
+    out = tmp_path / "p.jsonl"
+    assert main(["plan", "--planner", "features", "--source", f"model:{bad}", "--data", str(root),
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "fake.pt: not a readable grasp-network or Ultralytics checkpoint" in err and "Traceback" not in err
+    assert not out.exists()
+    ev = tmp_path / "ev"
+    split = tmp_path / "split.json"
+    assert main(["split", str(root), "--kind", "image", "--folds", "2", "--out", str(split)]) == 0
+    assert main(["eval", "--planner", "features", "--source", f"features=model:{bad}", "--source",
+                 "features=labeller", "--cornell", str(root), "--split", str(split), "--out", str(ev),
+                 "--no-progress"]) == 0
+    m = json.loads((ev / "metrics.json").read_text())
+    assert [s["source"] for s in m["skipped"]] == [f"model:{bad}"] and "fake.pt" in m["skipped"][0]["reason"]
+    assert [r["source"] for r in m["runs"]] == ["labeller"]
+
+
+def test_plan_refuses_a_folder_as_out_and_names_the_split_of_an_empty_selection(synth_root, tmp_path, capsys):
+    assert main(["plan", "--planner", "features", "--data", str(synth_root), "--out", str(tmp_path)]) == 2
+    assert "a folder" in capsys.readouterr().err
+    split = tmp_path / "split.json"
+    assert main(["split", str(synth_root), "--kind", "image", "--folds", "2", "--val-fraction", "0",
+                 "--out", str(split)]) == 0
+    assert json.loads(split.read_text())["folds"][0]["val"] == []
+    assert main(["plan", "--planner", "features", "--data", str(synth_root), "--split", str(split), "--fold", "0",
+                 "--part", "val", "--out", str(tmp_path / "p.jsonl")]) == 2
+    assert f"no scenes selected by {split} fold 0 part val" in capsys.readouterr().err

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from toolkit import __version__
-from toolkit.errors import UserError
+from toolkit.errors import InputFileError, UserError
 from toolkit.geometry import GraspArray
 from toolkit.io import atomic_write_json, atomic_write_text
 from toolkit.metrics import MetricConfig, evaluate
@@ -86,12 +86,20 @@ def parse_run_specs(planners: str, sources: Sequence[str] | None = None) -> list
     return specs
 
 
-def _missing_model(source: str | None) -> str | None:
-    """Reason a model-backed source cannot run (its file is missing), else None."""
+def _missing_model(source: str | None, config=None) -> str | None:
+    """Reason a model-backed run cannot run (its model file is missing, or cannot be loaded:
+    :func:`toolkit.planners.run.check_models` on ``config``), else None."""
     if source and source.startswith(("model:", "detector:")):
         path = Path(source.split(":", 1)[1])
         if not path.exists():
             return f"model not found: {path}"
+    if config is not None:
+        from toolkit.planners.run import check_models
+
+        try:
+            check_models(config)
+        except UserError as exc:
+            return str(exc)
     return None
 
 
@@ -206,7 +214,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
     runs_json, skipped, run_results = [], [], []
     for spec in specs:
         cfg = configs[spec]
-        reason = _missing_model(spec.source)
+        reason = _missing_model(spec.source, cfg)
         if reason is not None:
             skipped.append({"run": spec.label, "planner": spec.planner, "source": spec.source, "reason": reason})
             continue
@@ -227,6 +235,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
         runs_json.append(_score_run(rr, combos, truth, ds.objects, top_k, metric_overrides or {}))
     metrics = _assemble(runs_json, skipped, root, split, folds, part, combos,
                         _metric_config(combos[0][0], combos[0][1], top_k, metric_overrides or {}))
+    metrics["unreadable_ground_truth"] = dict(sorted(truth.unreadable.items()))
     atomic_write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "summary.md", summary_markdown(metrics))
     from toolkit.report import write_evaluation_report
@@ -294,18 +303,33 @@ def _metric_config(protocol: str, iou_mode: str, top_k: int, extra: dict) -> Met
 
 
 class SceneTruth:
-    """Ground-truth corners and image sizes of a dataset's scenes, each read once."""
+    """Ground-truth corners and image sizes of a dataset's scenes, each read once.
+
+    A scene whose positive-rectangle file cannot be parsed has no ground truth: the metric
+    excludes it (``no_ground_truth``) and :attr:`unreadable` says why, naming the file and line,
+    so one bad label file does not stop a whole evaluation.
+    """
 
     def __init__(self, dataset) -> None:
         self.dataset = dataset
         self._corners: dict[str, np.ndarray] = {}
         self._sizes: dict[str, tuple[int, int]] = {}
+        #: image id -> the error that made its ground truth unreadable
+        self.unreadable: dict[str, str] = {}
 
     def corners(self, image_id: str) -> np.ndarray:
-        """``(N, 4, 2)`` positive corners of one scene."""
+        """``(N, 4, 2)`` positive corners of one scene (none when its file is unreadable)."""
         if image_id not in self._corners:
-            self._corners[image_id] = self.dataset.scene(image_id).positive_corners()
+            try:
+                self._corners[image_id] = self.dataset.scene(image_id).positive_corners()
+            except InputFileError as exc:
+                self.unreadable[image_id] = str(exc)
+                self._corners[image_id] = np.zeros((0, 4, 2))
         return self._corners[image_id]
+
+    def unreadable_of(self, ids: Sequence[str]) -> dict[str, str]:
+        """``{id: error}`` of the scenes among ``ids`` whose ground truth could not be read."""
+        return {i: self.unreadable[i] for i in ids if i in self.unreadable}
 
     def sizes(self, ids: Sequence[str]) -> dict[str, tuple[int, int]]:
         """``{id: (width, height)}`` px (the crop protocol clamps its window inside each image)."""
@@ -413,6 +437,13 @@ def summary_markdown(metrics: dict) -> str:
                      f"{r['folds']} | {r['images']} | {lat} |")
     for s in metrics.get("skipped", []):
         lines.append(f"\nSkipped {s['run']}: {s['reason']}")
+    for image_id, error in metrics.get("unreadable_ground_truth", {}).items():
+        lines.append(f"\nNot scored {image_id} (its ground truth is unreadable): {error}")
+    for r in metrics.get("runs", []):
+        if r.get("unplanned"):
+            why = "; ".join(f"{n} x {reason}" for reason, n in r["unplanned"].items())
+            lines.append(f"\n{r['run']}: {sum(r['unplanned'].values())} scene(s) without a grasp, counted as "
+                         f"failures: {why}")
     iou_t = metrics.get("iou_threshold", MetricConfig.iou_threshold)
     ang_t = metrics.get("angle_threshold_deg", MetricConfig.angle_threshold_deg)
     lines.append(f"\nCornell metric: top-1, IoU > {iou_t:g}, angle <= {ang_t:g} deg; split {metrics.get('split_kind')}, "
@@ -428,7 +459,9 @@ def score_predictions_file(predictions_path: str | Path, root: str | Path, out_d
     or one part of a split fold), write ``metrics.json`` and ``report.html`` into ``out_dir``.
 
     Returns:
-        The :class:`toolkit.metrics.MetricsResult`.
+        ``(result, unreadable)``: the :class:`toolkit.metrics.MetricsResult` and ``{image id:
+        error}`` of the scenes whose ground truth could not be read (excluded, listed under
+        ``no_ground_truth`` and ``unreadable_ground_truth`` in metrics.json).
 
     Raises:
         UserError: a bad predictions file (naming its line), an empty selection.
@@ -448,6 +481,7 @@ def score_predictions_file(predictions_path: str | Path, root: str | Path, out_d
     out = Path(out_dir)
     metrics = result.to_json()
     metrics.update({
+        "unreadable_ground_truth": truth.unreadable_of(ids),
         "predictions": str(Path(predictions_path).resolve()), "cornell": str(Path(root).resolve()),
         "layout": dataset.layout, "split": split, "fold": fold if split else None,
         "part": part if split else "all", "ignored_predictions": sorted(set(predictions) - set(ids)),
@@ -460,8 +494,8 @@ def score_predictions_file(predictions_path: str | Path, root: str | Path, out_d
              "metric": f"IoU > {config.iou_threshold} ({config.iou_mode}), angle <= {config.angle_threshold_deg} deg, "
                        f"protocol {config.protocol}"}
     write_scoring_report(out, ScoredRun(Path(predictions_path).stem, result, predictions), truth.corners,
-                         lambda i: dataset.scene(i).rgb(), facts)
-    return result
+                         lambda i: dataset.scene(i).rgb(), facts, unreadable=truth.unreadable_of(ids))
+    return result, truth.unreadable_of(ids)
 
 
 def rescore_predictions_file(path: str | Path, root: str | Path, ids: Sequence[str], config: MetricConfig) -> dict[str, bool]:

@@ -124,8 +124,9 @@ def _failure_table(groups: Mapping[str, list[str]], n_examples: int = 15) -> str
 
 
 def write_scoring_report(out_dir: Path, run: ScoredRun, ground_truth: Callable[[str], np.ndarray] | Mapping,
-                         load_rgb, facts: Mapping[str, str]) -> Path:
-    """``report.html`` for one scored predictions set (summary, curves, gallery, failures, per image)."""
+                         load_rgb, facts: Mapping[str, str], unreadable: Mapping[str, str] | None = None) -> Path:
+    """``report.html`` for one scored predictions set (summary, curves, gallery, failures, per
+    image, and the images not scored: ``unreadable`` gives why a ground-truth file failed)."""
     result, cfg = run.result, run.result.config
     gt = ground_truth.__getitem__ if isinstance(ground_truth, Mapping) else ground_truth
     header = ["run", "protocol", "IoU mode", "images", "successes", "accuracy (top-1)"]
@@ -146,6 +147,10 @@ def write_scoring_report(out_dir: Path, run: ScoredRun, ground_truth: Callable[[
     if result.missing_predictions:
         sections.append(("Images without a prediction (counted as failures)",
                          "<p>" + html.escape(", ".join(result.missing_predictions)) + "</p>"))
+    if result.no_ground_truth:
+        why = unreadable or {}
+        sections.append(("Images not scored (no ground-truth rectangle)", H.table(
+            ["image", "why"], [[k, why.get(k, "no positive rectangle")] for k in result.no_ground_truth])))
     return atomic_write_text(Path(out_dir) / "report.html", H.page(f"grasptk evaluation: {run.label}", sections, facts))
 
 

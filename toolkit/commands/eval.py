@@ -29,6 +29,7 @@ Here ``--set`` goes to the planners' configs; the metric's thresholds are set by
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,7 +65,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictions", help="predictions file (JSON Lines, one image per line)")
     parser.add_argument("--data", "--cornell", dest="cornell", metavar="ROOT",
                         help="dataset root with the ground truth (" + DATA_HELP + ")")
-    parser.add_argument("--split", help="split file (grasptk split); default: every image of the root")
+    parser.add_argument("--split", help="split file (grasptk split); default: every image of the root (with --planner: an "
+                             "object-wise 5-fold split of the root, saved as OUT/split.json)")
     parser.add_argument("--fold", type=int, help="fold of the split (default 0)")
     parser.add_argument("--part", choices=["train", "val", "test", "all"], help="part of the fold (default test)")
     parser.add_argument("--iou", choices=["exact", "raster", "both"], help="IoU mode (default exact; both: with --planner)")
@@ -103,6 +105,17 @@ def _modes(value: str | None, allowed: tuple[str, ...], default: str) -> list[st
     return list(allowed) if v == "both" else [v]
 
 
+def report_unscored(no_ground_truth: list[str], unreadable: dict[str, str]) -> None:
+    """Print the images left out of the scores: each unreadable ground-truth file's error, and
+    how many had no positive rectangle."""
+    for image_id, error in unreadable.items():
+        print(f"not scored {image_id}: {error}", file=sys.stderr)
+    empty = [i for i in no_ground_truth if i not in unreadable]
+    if empty:
+        print(f"{len(empty)} image(s) had no positive rectangle and were not scored: {', '.join(empty[:10])}"
+              + (" ..." if len(empty) > 10 else ""), file=sys.stderr)
+
+
 def metric_config(**fields):
     """:class:`toolkit.metrics.MetricConfig` from ``fields``; a value out of range is a UserError."""
     try:
@@ -121,7 +134,7 @@ def metric_thresholds(args: argparse.Namespace) -> dict:
 
 def run_planners(args: argparse.Namespace) -> int:
     """``--planner`` mode: plan and score over folds (see the module docstring)."""
-    from toolkit.cornell.splits import load_split, make_object_split, save_split
+    from toolkit.cornell.splits import load_split, make_object_split, save_split, select_ids
     from toolkit.data import open_dataset
     from toolkit.evaluation import evaluate_planners, parse_run_specs, resolve_run_configs
 
@@ -133,6 +146,9 @@ def run_planners(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.split:
         split = load_split(args.split)
+        ds = open_dataset(args.cornell)
+        for k in range(len(split.folds)):  # every id under the root, checked before anything is planned
+            select_ids(ds, args.split, k, args.part or "test")
     else:
         ds = open_dataset(args.cornell)
         split = make_object_split(ds, folds=5, seed=0)
@@ -160,6 +176,10 @@ def run_planners(args: argparse.Namespace) -> int:
     print(format_table(metrics["summary"]) if metrics["summary"] else "no run could be made")
     for s in metrics["skipped"]:
         print(f"skipped {s['run']}: {s['reason']}")
+    report_unscored([], metrics.get("unreadable_ground_truth", {}))
+    for r in metrics["runs"]:
+        if r.get("unplanned"):
+            print(f"{r['run']}: {sum(r['unplanned'].values())} scene(s) without a grasp (failures; see summary.md)")
     print(f"wrote {out / 'metrics.json'}, {out / 'summary.md'} and {out / 'report.html'}")
     return 0
 
@@ -176,12 +196,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("'both' is for --planner runs; score a predictions file once per mode")
     cfg = metric_config(iou_threshold=opts.iou_threshold, angle_threshold_deg=opts.angle_threshold_deg,
                         iou_mode=opts.iou, top_k=opts.top_k, protocol=opts.protocol, crop_size_px=opts.crop_size_px)
-    result = score_predictions_file(opts.predictions, opts.cornell, opts.out, cfg, split=opts.split or None,
-                                    fold=opts.fold, part=opts.part, options=to_dict(opts))
+    result, unreadable = score_predictions_file(opts.predictions, opts.cornell, opts.out, cfg,
+                                                split=opts.split or None, fold=opts.fold, part=opts.part,
+                                                options=to_dict(opts))
     print(f"accuracy {result.accuracy:.4f} ({result.n_success}/{result.n_images}, top-1, {cfg.iou_mode} IoU, "
           f"{cfg.protocol} protocol); top-{cfg.top_k}: {result.accuracy_top_k:.4f}")
     if result.missing_predictions:
         print(f"{len(result.missing_predictions)} image(s) had no prediction and count as failures")
+    report_unscored(result.no_ground_truth, unreadable)
     out = Path(opts.out)
     print(f"wrote {out / 'metrics.json'} and {out / 'report.html'}")
     return 0

@@ -293,6 +293,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--top-k must be >= 1")
     if args.cloud:
         return _run_cloud(cls, cfg, args)
+    if args.out and Path(args.out).is_dir():
+        raise UserError(f"--out {args.out}: a folder; give the predictions file's path (e.g. {args.out}/predictions.jsonl)")
 
     from toolkit.data import open_dataset
 
@@ -303,7 +305,8 @@ def run(args: argparse.Namespace) -> int:
     if args.limit is not None:
         ids = ids[: max(0, args.limit)]
     if not ids:
-        raise UserError(f"{args.cornell}: no scenes selected")
+        where = f" by {args.split} fold {args.fold} part {args.part}" if args.split else ""
+        raise UserError(f"{args.cornell}: no scenes selected{where}")
     from toolkit.executor import ExecutorStats
 
     stats = ExecutorStats()

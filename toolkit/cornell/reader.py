@@ -26,6 +26,7 @@ Errors: a file that cannot be parsed or decoded raises :class:`toolkit.errors.In
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -128,7 +129,7 @@ def parse_rects(text: str, source: str = "<text>") -> RectFile:
 
     CRLF line ends, trailing spaces and blank lines are tolerated; an empty text is zero
     rectangles (``empty=True``). A rectangle with any NaN coordinate (``NaN``, ``nan``) is dropped
-    and counted in ``dropped_nan``.
+    and counted in ``dropped_nan`` (Cornell marks missing corners so); an infinite one is an error.
 
     Args:
         text: the file's content.
@@ -138,8 +139,9 @@ def parse_rects(text: str, source: str = "<text>") -> RectFile:
         RectFile with ``corners`` of shape ``(N, 4, 2)`` float64.
 
     Raises:
-        InputFileError: a line without exactly 2 fields, a field that is not a number, or a
-            number of coordinate lines not divisible by 4 (line = last coordinate line).
+        InputFileError: a line without exactly 2 fields, a field that is not a number or is
+            infinite, or a number of coordinate lines not divisible by 4 (line = last coordinate
+            line).
     """
     values: list[float] = []
     last_line = 0
@@ -153,6 +155,8 @@ def parse_rects(text: str, source: str = "<text>") -> RectFile:
         if x is None or y is None:
             bad = fields[0] if x is None else fields[1]
             raise InputFileError(source, f"not a number: {bad!r}", line=lineno)
+        if math.isinf(x) or math.isinf(y):  # NaN marks a rectangle to drop; infinity is an error
+            raise InputFileError(source, f"infinite coordinate: {raw.strip()!r}", line=lineno)
         values += (x, y)
         last_line = lineno
     n_lines = len(values) // 2

@@ -20,12 +20,33 @@ def _problem(err: InputFileError) -> dict:
     return {"file": err.path, "reason": reason}
 
 
+def check_depth(scene, path) -> None:
+    """Decode a scene's depth image and check it can serve: the image's size, and at least one
+    valid value (finite and positive; inf and 0 mark holes).
+
+    Raises:
+        InputFileError: undecodable, another size than the scene's image, or no valid value.
+    """
+    import numpy as np
+
+    d = scene.depth()
+    if d is None:
+        return
+    if scene.files.rgb is not None:
+        w, h = scene.image_size_wh
+        if d.shape[:2] != (h, w):
+            raise InputFileError(path, f"depth is {d.shape[1]} x {d.shape[0]}, the image {w} x {h}")
+    if not np.any(np.isfinite(d) & (d > 0)):
+        raise InputFileError(path, "no valid depth value (every pixel is NaN, infinite or <= 0)")
+
+
 def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # any toolkit.data Dataset
     """Count a dataset's labels and list every file that does not parse or decode.
 
-    Checks per scene: ``cpos``/``cneg`` are parsed fully; ``r.png`` and the background image
-    are decoded with OpenCV and ``d.tiff`` with tifffile (skipped when ``decode_images`` is
-    False); for ``.txt`` point clouds only the header is checked (a full parse costs ~0.1 s per
+    Checks per scene: a scene without ``r.png`` is a problem; ``cpos``/``cneg`` are parsed
+    fully; ``r.png`` and the background image are decoded with OpenCV and ``d.tiff`` with
+    tifffile and checked (:func:`check_depth`: the image's size, some valid value) (skipped when
+    ``decode_images`` is False); for ``.txt`` point clouds only the header is checked (a full parse costs ~0.1 s per
     cloud), so a cloud truncated after a good header is not reported here. ``z.txt`` and the
     background mapping are parsed; their bad lines are problems too.
 
@@ -66,6 +87,8 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
                 problems.append(_problem(err))
         for key in MISSING_KEYS[:-1]:
             missing[key] += getattr(files, key) is None
+        if files.rgb is None:  # nothing can use a scene without its image
+            problems.append({"file": image_id, "reason": "no r.png image: the scene cannot be used"})
         missing["z"] += objects is None or image_id not in objects
         for kind, count_key in (("cpos", "positive"), ("cneg", "negative")):
             path = getattr(files, kind)
@@ -82,7 +105,8 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
         checks = [(files.cloud, read_pcd_header)]
         if decode_images:
             # depth through the scene: each layout decodes its own depth format
-            checks += [(files.rgb, read_rgb), (files.depth, lambda _p, s=scene: s.depth()), (files.background, read_rgb)]
+            checks += [(files.rgb, read_rgb), (files.depth, lambda p, s=scene: check_depth(s, p)),
+                       (files.background, read_rgb)]
         for path, check in checks:
             if path is None or path in checked:
                 continue

@@ -259,6 +259,22 @@ def _remove_stale(out: Path, part: str, image_id: str) -> None:
             (out / sub / p / f"{image_id}{ext}").unlink(missing_ok=True)
 
 
+def _depth_warnings(scene, seg) -> dict:
+    """``{"label_warnings": [...]}`` when the scene's depth file is unusable
+    (:func:`toolkit.cornell.validate.check_depth`: another size than the image, no valid value)
+    and the mask came from another cue; else ``{}``."""
+    from toolkit.cornell.validate import check_depth
+
+    path = scene.files.depth
+    if path is None or seg.source in ("depth", "cloud"):
+        return {}
+    try:
+        check_depth(scene, path)
+    except InputFileError as exc:
+        return {"label_warnings": [f"{exc}; the mask came from {seg.source}"]}
+    return {}
+
+
 def _labels_edges(task: SceneTask, rgb: np.ndarray):
     seg = segment_image_mask(task.scene, task.config.segment, rgb=rgb)
     if seg.source == "none":
@@ -266,7 +282,7 @@ def _labels_edges(task: SceneTask, rgb: np.ndarray):
         raise ValueError(f"no object mask found ({tried})")
     boxes = extract_features(seg.mask, task.config.edges)
     items = [(b.class_id, b.corners()) for b in boxes]
-    return items, seg, {}
+    return items, seg, _depth_warnings(task.scene, seg)
 
 
 def _labels_objects(task: SceneTask, rgb: np.ndarray):
@@ -279,7 +295,7 @@ def _labels_objects(task: SceneTask, rgb: np.ndarray):
     obj = getattr(task.scene, "object", None)
     category = getattr(obj, "category", None)
     cls, mapped = cmap.class_of(category) if task.class_map is not None else (0, True)
-    extra = {"category": category, "class": cmap.classes[cls]}
+    extra = {"category": category, "class": cmap.classes[cls], **_depth_warnings(task.scene, seg)}
     if task.class_map is not None and not mapped:
         extra["unmapped_category"] = True
     x0, y0, x1, y1 = box
@@ -288,12 +304,26 @@ def _labels_objects(task: SceneTask, rgb: np.ndarray):
 
 
 def _labels_grasps(task: SceneTask, rgb: np.ndarray):
-    grasps = task.scene.positives()
-    items = []
-    for g in grasps:
-        cls, corners = grasp_to_obb(g)
-        items.append((cls, corners))
-    return items, None, {}
+    """The positive rectangles as OBB items; ``label_warnings`` name what was left out: a
+    rectangle whose centre lies outside the image (a wrong image or a corrupt coordinate: a label
+    clipped to the image would be garbage), rectangles dropped for a NaN corner, or no positive
+    rectangle at all."""
+    cpos = task.scene.files.cpos
+    where = str(cpos) if cpos is not None else f"{task.scene.id}: no cpos file"
+    h, w = rgb.shape[:2]
+    rects = task.scene.rects("cpos")
+    items, warnings = [], []
+    for k, g in enumerate(task.scene.positives()):
+        if not (0.0 <= g.x <= w and 0.0 <= g.y <= h):
+            warnings.append(f"{where}: rectangle {k + 1} centred at ({g.x:.1f}, {g.y:.1f}) lies outside "
+                            f"the {w} x {h} image; left out")
+            continue
+        items.append(grasp_to_obb(g))
+    if rects is not None and rects.dropped_nan:
+        warnings.append(f"{where}: {rects.dropped_nan} rectangle(s) with a NaN corner left out")
+    if not items:
+        warnings.append(f"{where}: no positive rectangle; the label file is empty")
+    return items, None, {"label_warnings": warnings} if warnings else {}
 
 
 _LABELLERS = {"edges": _labels_edges, "objects": _labels_objects, "grasps": _labels_grasps}
@@ -541,6 +571,7 @@ def _manifest(out: Path, kind: str, cornell_root, split, fold: int, part: str, f
               overwrite: bool) -> dict:
     """The manifest of the scenes converted so far (writes data.yaml for their parts)."""
     out_warnings = list(warnings)
+    out_warnings += [w for r in scenes.values() for w in r.get("label_warnings", [])]
     names = class_names(kind, class_map)
     unmapped = sorted({r.get("category") for r in scenes.values() if r.get("unmapped_category")})
     if unmapped:

@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from toolkit.errors import UserError
+from toolkit.errors import InputFileError, UserError, first_line
 from toolkit.geometry import Grasp2D, OrientedBox
 
 __all__ = ["Predictor", "load", "infer_task", "boxes_to_grasps", "checked_conf", "DEFAULT_CONF", "TASKS"]
@@ -131,5 +131,10 @@ def load(path: str | os.PathLike, imgsz: int | None = None, device: str | None =
             return TorchGraspNetPredictor(p, device=device, checkpoint=ckpt)
         from toolkit.models.ultralytics_adapter import UltralyticsPredictor
 
-        return UltralyticsPredictor(p, imgsz=imgsz, device=device)
+        try:
+            return UltralyticsPredictor(p, imgsz=imgsz, device=device)
+        except UserError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a corrupt file fails anywhere inside Ultralytics / torch
+            raise InputFileError(p, f"not a readable grasp-network or Ultralytics checkpoint: {first_line(exc)}") from None
     raise UserError(f"{p}: not a model (expected a .pt, a .onnx or an export bundle folder)")

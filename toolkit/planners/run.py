@@ -16,6 +16,7 @@ from typing import Any
 
 from toolkit import planners as registry
 from toolkit.config import build, packaged_config_dir
+from toolkit.errors import InputFileError, UserError, first_line
 from toolkit.executor import describe_exception, worker_cache
 from toolkit.planners.base import PlanResult
 
@@ -71,7 +72,17 @@ def _plan_one(name: str, config, root: str, image_id: str) -> tuple[str, PlanRes
         result = PlanResult([], reason=describe_exception(exc))
     timing = dict(result.timing_ms)
     timing.setdefault("total", (time.perf_counter() - t0) * 1000.0)
-    return image_id, PlanResult(result.grasps, result.extras, result.reason, timing, result.info)
+    return image_id, PlanResult(result.grasps, result.extras, unplanned_reason(result), timing, result.info)
+
+
+def unplanned_reason(result: PlanResult) -> str | None:
+    """The reason a scene got no grasp, with the input error behind it when segmentation failed
+    on a file (``info["segmentation_error"]``, e.g. an undecodable depth image): the planner's
+    fallback is what failed last, the file is what to fix."""
+    err = (result.info or {}).get("segmentation_error")
+    if result.grasps or not err or not result.reason or err in result.reason:
+        return result.reason
+    return f"{result.reason} (segmentation: {err})"
 
 
 def _plan_item(shared: tuple, image_id: str) -> tuple[str, PlanResult]:
@@ -83,6 +94,40 @@ def _plan_item(shared: tuple, image_id: str) -> tuple[str, PlanResult]:
 def _not_planned(image_id: str, reason: str) -> tuple[str, PlanResult]:
     """A scene whose task raised outside the planner or whose worker died too often."""
     return image_id, PlanResult([], reason=reason)
+
+
+def model_paths(config) -> list[str]:
+    """The model files a planner config names: ``source`` ``model:PATH`` and ``detector``
+    (``PATH`` or ``detector:PATH``)."""
+    from toolkit.planners import common
+
+    paths = []
+    source = getattr(config, "source", None)
+    if isinstance(source, str) and (p := common.parse_model_source(source, ("model",))):
+        paths.append(p)
+    detector = getattr(config, "detector", None)
+    if isinstance(detector, str) and detector:
+        paths.append(common.parse_model_source(detector, ("detector",)) or detector)
+    return paths
+
+
+def check_models(config) -> None:
+    """Load every model the config names (:func:`model_paths`, cached for the run) before any
+    scene is planned, so that a missing or corrupt model file is one error naming it, not a
+    failure in every scene.
+
+    Raises:
+        UserError: a model that cannot be loaded (the file and what is wrong).
+    """
+    from toolkit.planners import common
+
+    for path in model_paths(config):
+        try:
+            common.load_predictor(path)
+        except UserError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - model loaders raise many kinds for bad files
+            raise InputFileError(path, f"cannot load the model: {first_line(exc)}") from None
 
 
 def plan_scenes(name: str, root: str | Path, image_ids: Sequence[str], config, workers: int = 1,
@@ -109,6 +154,7 @@ def plan_scenes(name: str, root: str | Path, image_ids: Sequence[str], config, w
     """
     from toolkit.executor import ExecutorSpec, map_ordered
 
+    check_models(config)
     ids = list(image_ids)
     spec = executor or ExecutorSpec("local", max(1, int(workers)))
     if spec.kind == "local" and len(ids) < 4:  # a pool's start costs more than it saves

@@ -320,7 +320,7 @@ def read_checkpoint(path) -> dict:
     """
     import torch
 
-    from toolkit.errors import InputFileError
+    from toolkit.errors import InputFileError, first_line
 
     p = Path(path)
     if not p.is_file():
@@ -328,7 +328,7 @@ def read_checkpoint(path) -> dict:
     try:
         ckpt = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - torch raises many kinds for bad files
-        raise InputFileError(p, f"cannot read checkpoint: {str(exc).splitlines()[0]}") from None
+        raise InputFileError(p, f"cannot read checkpoint: {first_line(exc)}") from None
     if not isinstance(ckpt, dict) or ckpt.get("task") != TASK or "model_state" not in ckpt:
         raise InputFileError(p, f"not a {TASK} checkpoint")
     return ckpt
