@@ -530,3 +530,18 @@ def test_parse_rects_infinite_coordinate_names_the_line(token):
     with pytest.raises(InputFileError, match="infinite coordinate") as e:
         parse_rects(text, source="x/pcd0101cpos.txt")
     assert e.value.line == 3 and "pcd0101cpos.txt" in str(e.value)
+
+
+def test_a_scenes_inputs_digest_follows_its_files_and_its_object(tmp_path):
+    d = tmp_path / "01"
+    d.mkdir()
+    cv2.imwrite(str(d / "pcd0100r.png"), np.zeros((48, 64, 3), np.uint8))
+    (d / "pcd0100cpos.txt").write_text(rect_text(RECT_B))
+    (tmp_path / "z.txt").write_text("100 7 phone pcd0100.png\n")
+    before = CornellDataset(tmp_path).scene("pcd0100").inputs_digest()
+    assert CornellDataset(tmp_path).scene("pcd0100").inputs_digest() == before
+    (tmp_path / "z.txt").write_text("100 7 ball pcd0100.png\n")  # another category
+    changed = CornellDataset(tmp_path).scene("pcd0100").inputs_digest()
+    assert changed != before
+    (d / "pcd0100cpos.txt").write_text(rect_text(RECT_B) + rect_text(RECT_B))  # an edited label file
+    assert CornellDataset(tmp_path).scene("pcd0100").inputs_digest() != changed

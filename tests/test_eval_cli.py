@@ -141,7 +141,7 @@ def test_info_lists_problems_and_strict_exits_2(cornell_sample, tmp_path, capsys
     assert main(["info", str(root), "--strict"]) == 2
 
 
-def test_info_reports_a_scene_without_its_image_and_unusable_depth(cornell_sample, tmp_path, capsys):
+def test_info_warns_of_a_scene_without_its_image_and_reports_unusable_depth(cornell_sample, tmp_path, capsys):
     import tifffile
 
     root = tmp_path / "root"
@@ -153,8 +153,10 @@ def test_info_reports_a_scene_without_its_image_and_unusable_depth(cornell_sampl
     tifffile.imwrite(root / "01" / "pcd0101d.tiff", np.ones((240, 320), np.float32))
     tifffile.imwrite(root / "01" / "pcd0102d.tiff", np.full((480, 640), np.nan, np.float32))
     assert main(["info", str(root), "--json"]) == 0
-    problems = {p["file"].rsplit("/", 1)[-1]: p["reason"] for p in json.loads(capsys.readouterr().out)["problems"]}
-    assert "no r.png image" in problems["pcd0100"]
+    info = json.loads(capsys.readouterr().out)
+    problems = {p["file"].rsplit("/", 1)[-1]: p["reason"] for p in info["problems"]}
+    assert any(w.startswith("pcd0100: no r.png image") for w in info["warnings"])  # the clouds' planners can use it
+    assert "pcd0100" not in problems
     assert problems["pcd0101d.tiff"] == "depth is 320 x 240, the image 640 x 480"
     assert "no valid depth value" in problems["pcd0102d.tiff"]
     assert not any(k.startswith("pcd0103") for k in problems)  # a good scene stays quiet
@@ -240,6 +242,7 @@ def test_eval_skips_a_scene_whose_ground_truth_is_malformed_and_names_the_file(c
     mode = pm["runs"][0]["modes"]["full/exact"]
     assert mode["n_images"] == 2  # the two readable scenes scored, the third left out
     assert "Not scored pcd0101" in (ev / "summary.md").read_text()
+    assert "Images not scored (unreadable ground truth)" in (ev / "report.html").read_text()
 
 
 def test_eval_planner_rejects_a_split_naming_unknown_scenes_before_planning(cornell_sample, tmp_path, capsys):

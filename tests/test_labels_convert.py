@@ -276,7 +276,7 @@ def test_grasp_labels_leave_out_rectangles_outside_the_image_and_warn_about_empt
     assert len((out / "labels" / "train" / "pcd0100.txt").read_text().splitlines()) == 1
     warns = "\n".join(m["warnings"])
     assert "pcd0100cpos.txt: rectangle 2 centred at (1000000.0, 230.0) lies outside the 640 x 480 image" in warns
-    assert "pcd0101cpos.txt: no positive rectangle; the label file is empty" in warns
+    assert "pcd0101cpos.txt: no positive rectangle; the scene's label file is empty" in warns
     assert "pcd0102cpos.txt: 1 rectangle(s) with a NaN corner left out" in warns
     assert not any("pcd0103" in w for w in m["warnings"])
 

@@ -208,7 +208,7 @@ def test_a_scene_without_a_grasp_names_the_input_error_behind_its_failed_segment
     assert unplanned_reason(failed) == f"segmentation failed and fewer than 3 features (segmentation: {err})"
     assert unplanned_reason(PlanResult([], [], reason="no object area")) == "no object area"
     md = summary_markdown({"summary": [], "runs": [{"run": "features/labeller", "unplanned": {"no object area": 2}}]})
-    assert "features/labeller: 2 scene(s) without a grasp, counted as failures: 2 x no object area" in md
+    assert "features/labeller: 2 scene(s) without a grasp (failures, where they have ground truth): 2 x no object area" in md
 
 
 def test_a_corrupt_model_file_stops_plan_before_any_scene_and_skips_its_eval_run(synth_root, tmp_path, capsys):
@@ -220,7 +220,9 @@ def test_a_corrupt_model_file_stops_plan_before_any_scene_and_skips_its_eval_run
                  "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "fake.pt: not a readable grasp-network or Ultralytics checkpoint" in err and "Traceback" not in err
-    assert not out.exists()
+    from toolkit.commands.plan import journal_path
+
+    assert not out.exists() and not journal_path(out).exists()  # stopped before anything was written
     ev = tmp_path / "ev"
     split = tmp_path / "split.json"
     assert main(["split", str(root), "--kind", "image", "--folds", "2", "--out", str(split)]) == 0
@@ -242,3 +244,19 @@ def test_plan_refuses_a_folder_as_out_and_names_the_split_of_an_empty_selection(
     assert main(["plan", "--planner", "features", "--data", str(synth_root), "--split", str(split), "--fold", "0",
                  "--part", "val", "--out", str(tmp_path / "p.jsonl")]) == 2
     assert f"no scenes selected by {split} fold 0 part val" in capsys.readouterr().err
+
+
+def test_the_plan_key_changes_with_the_model_file_behind_the_same_path(tmp_path):
+    import os
+
+    from toolkit.commands.plan import plan_key
+    from toolkit.planners.run import planner_config
+
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"one")
+    cfg = planner_config("features", overrides=[f"source=model:{model}"])
+    before = plan_key("features", cfg, str(tmp_path), None)
+    assert plan_key("features", cfg, str(tmp_path), None) == before
+    model.write_bytes(b"two, retrained")
+    os.utime(model, ns=(1, 1))
+    assert plan_key("features", cfg, str(tmp_path), None) != before  # its journal is not reused

@@ -510,7 +510,7 @@ def test_square_to_sides_turns_an_oblique_pair_across_the_bar():
 
 
 def test_a_rotational_chord_squared_onto_an_obstacle_keeps_its_found_contacts():
-    from toolkit.planners.features import _chord_blocker, _square
+    from toolkit.planners.features import _chord_tests, _square
 
     # the bar 30 px across again and a chord 20 degrees off its normal; squared, the chord's
     # upper jaw plate (y = 220, x 310..330 with a 10 px margin and a 20 px jaw) meets the box at
@@ -521,15 +521,20 @@ def test_a_rotational_chord_squared_onto_an_obstacle_keeps_its_found_contacts():
     p1 = np.array([320.0, 240.0]) + 16.0 * np.array([math.sin(t), math.cos(t)])
     cfg = FeaturesConfig(square_rotational=True)
     box = np.array([[[326.0, 218.0], [332.0, 218.0], [332.0, 222.0], [326.0, 222.0]]])
-    blocked = _chord_blocker([], box, 20.0, 10.0)
-    q0, q1 = _square(shape, (p0, p1), "rotational_search", cfg, 200.0, 20.0, blocked=blocked)
+    q0, q1 = _square(shape, (p0, p1), "rotational_search", cfg, 200.0, 20.0,
+                     tests=_chord_tests(None, box, 20.0, 10.0))
     assert np.array_equal(q0, p0) and np.array_equal(q1, p1)  # kept as found
     # without the box in the way it is squared, as before
-    free = _chord_blocker([], box + np.array([0.0, -30.0]), 20.0, 10.0)
-    r0, r1 = _square(shape, (p0, p1), "rotational_search", cfg, 200.0, 20.0, blocked=free)
+    free = _chord_tests(None, box + np.array([0.0, -30.0]), 20.0, 10.0)
+    r0, r1 = _square(shape, (p0, p1), "rotational_search", cfg, 200.0, 20.0, tests=free)
     d = r1 - r0
     assert angle_diff(math.atan2(d[1], d[0]), math.pi / 2) <= math.radians(3.0)
-    assert _chord_blocker([], None, 20.0, 10.0) is None
+    # a corner box the squared chord would cross (at x 318..322 on the bar's upper side, which the
+    # oblique chord passes at x ~314.5) keeps it as found too
+    corner = np.array([[[318.0, 224.0], [322.0, 224.0], [322.0, 227.0], [318.0, 227.0]]])
+    k0, k1 = _square(shape, (p0, p1), "rotational_search", cfg, 200.0, 20.0, tests=_chord_tests(corner, None, 20.0, 10.0))
+    assert np.array_equal(k0, p0) and np.array_equal(k1, p1)
+    assert _chord_tests(None, None, 20.0, 10.0) == {}
 
 
 def test_features_turns_a_pair_from_a_skewed_edge_square_to_the_bar():

@@ -86,20 +86,15 @@ def parse_run_specs(planners: str, sources: Sequence[str] | None = None) -> list
     return specs
 
 
-def _missing_model(source: str | None, config=None) -> str | None:
-    """Reason a model-backed run cannot run (its model file is missing, or cannot be loaded:
-    :func:`toolkit.planners.run.check_models` on ``config``), else None."""
-    if source and source.startswith(("model:", "detector:")):
-        path = Path(source.split(":", 1)[1])
-        if not path.exists():
-            return f"model not found: {path}"
-    if config is not None:
-        from toolkit.planners.run import check_models
+def _missing_model(config) -> str | None:
+    """Reason a run cannot run (a model file its config names is missing or cannot be loaded:
+    :func:`toolkit.planners.run.check_models`), else None."""
+    from toolkit.planners.run import check_models
 
-        try:
-            check_models(config)
-        except UserError as exc:
-            return str(exc)
+    try:
+        check_models(config)
+    except UserError as exc:
+        return str(exc)
     return None
 
 
@@ -192,7 +187,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
     the run's source, then ``overrides`` (``--set``; ``<planner>.key=v`` for one planner only) and
     the run's own extras (:func:`resolve_run_configs`; ``configs`` passes them pre-resolved).
     A config error is a UserError (exit 2) raised before anything is planned; a run whose model
-    file is missing is skipped with the reason.
+    file is missing or cannot be loaded is skipped with the reason.
 
     ``executor`` (a :class:`toolkit.executor.ExecutorSpec`) runs the planning; the default is a
     local pool of ``workers`` processes (``with toolkit.executor.session(executor):`` around this
@@ -214,7 +209,7 @@ def evaluate_planners(root: str | Path, specs: Sequence[RunSpec], split, folds: 
     runs_json, skipped, run_results = [], [], []
     for spec in specs:
         cfg = configs[spec]
-        reason = _missing_model(spec.source, cfg)
+        reason = _missing_model(cfg)
         if reason is not None:
             skipped.append({"run": spec.label, "planner": spec.planner, "source": spec.source, "reason": reason})
             continue
@@ -442,8 +437,8 @@ def summary_markdown(metrics: dict) -> str:
     for r in metrics.get("runs", []):
         if r.get("unplanned"):
             why = "; ".join(f"{n} x {reason}" for reason, n in r["unplanned"].items())
-            lines.append(f"\n{r['run']}: {sum(r['unplanned'].values())} scene(s) without a grasp, counted as "
-                         f"failures: {why}")
+            lines.append(f"\n{r['run']}: {sum(r['unplanned'].values())} scene(s) without a grasp (failures, "
+                         f"where they have ground truth): {why}")
     iou_t = metrics.get("iou_threshold", MetricConfig.iou_threshold)
     ang_t = metrics.get("angle_threshold_deg", MetricConfig.angle_threshold_deg)
     lines.append(f"\nCornell metric: top-1, IoU > {iou_t:g}, angle <= {ang_t:g} deg; split {metrics.get('split_kind')}, "

@@ -176,6 +176,9 @@ def write_evaluation_report(out_dir: Path, metrics: dict, runs: Sequence[ScoredR
     sections: list[tuple[str, str]] = [("Summary", H.table(header, rows)), *extra_sections]
     if metrics.get("skipped"):
         sections.append(("Skipped runs", H.table(["run", "reason"], [[s["run"], s["reason"]] for s in metrics["skipped"]])))
+    if metrics.get("unreadable_ground_truth"):
+        sections.append(("Images not scored (unreadable ground truth)", H.table(
+            ["image", "why"], [[k, v] for k, v in metrics["unreadable_ground_truth"].items()])))
     if runs:
         curves = {r.label: threshold_curves(r.result) for r in runs}
         sections.append(("Accuracy against the thresholds (first protocol/IoU mode, folds pooled)",

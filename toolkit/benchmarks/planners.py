@@ -126,18 +126,19 @@ def _timing_rows(inputs, repeat: int) -> list[dict]:
 def accuracy_rows(root: Path, label: str, limit: int | None = None) -> list[dict]:
     """Cornell accuracy (full image, exact IoU, top-1) of both planners on a Cornell root."""
     from toolkit.data import open_dataset
-    from toolkit.metrics import MetricConfig, evaluate
+    from toolkit.evaluation import SceneTruth
+    from toolkit.metrics import MetricConfig
     from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
     from toolkit.planners.sbconvnet import SBConvNetConfig, SBConvNetPlanner
 
     ds = open_dataset(root)
     ids = ds.ids[:limit] if limit else ds.ids
-    gts = {i: ds.scene(i).positive_corners() for i in ids}
+    truth = SceneTruth(ds)  # a scene with an unreadable cpos is left out, not fatal
     rows = []
     for name, planner, cfg in (("features", FeaturesPlanner(), FeaturesConfig()),
                                ("sbconvnet", SBConvNetPlanner(), SBConvNetConfig())):
         preds = {i: planner.plan_scene(ds.scene(i), cfg).grasps for i in ids}
-        res = evaluate(preds, gts, MetricConfig(top_k=3))
+        res = truth.score(preds, ids, MetricConfig(top_k=3))
         rows.append({"name": f"{name} accuracy {label}", "n_scenes": res.n_images,
                      "accuracy": res.accuracy, "accuracy_top3": res.accuracy_top_k,
                      "source": cfg.source, "protocol": "full image, exact IoU, top-1",

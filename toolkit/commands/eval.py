@@ -134,7 +134,7 @@ def metric_thresholds(args: argparse.Namespace) -> dict:
 
 def run_planners(args: argparse.Namespace) -> int:
     """``--planner`` mode: plan and score over folds (see the module docstring)."""
-    from toolkit.cornell.splits import load_split, make_object_split, save_split, select_ids
+    from toolkit.cornell.splits import check_split_ids, load_split, make_object_split, save_split
     from toolkit.data import open_dataset
     from toolkit.evaluation import evaluate_planners, parse_run_specs, resolve_run_configs
 
@@ -144,13 +144,10 @@ def run_planners(args: argparse.Namespace) -> int:
     specs = parse_run_specs(args.planner, args.source)
     configs = resolve_run_configs(specs, args.config, args.overrides)
     out = Path(args.out)
+    ds = open_dataset(args.cornell)
     if args.split:
         split = load_split(args.split)
-        ds = open_dataset(args.cornell)
-        for k in range(len(split.folds)):  # every id under the root, checked before anything is planned
-            select_ids(ds, args.split, k, args.part or "test")
     else:
-        ds = open_dataset(args.cornell)
         split = make_object_split(ds, folds=5, seed=0)
         save_split(split, out / "split.json")
     n_folds = len(split.folds)
@@ -163,6 +160,7 @@ def run_planners(args: argparse.Namespace) -> int:
             raise UserError(f"--folds must be 'all' or a fold index, got {args.folds!r}") from None
         if not 0 <= folds[0] < n_folds:
             raise UserError(f"--folds {folds[0]}: the split has folds 0..{n_folds - 1}")
+    check_split_ids(split, ds, folds, args.part or "test", args.split)  # before anything is planned
     protocols = _modes(args.protocol, ("full", "crop"), "full")
     ious = _modes(args.iou, ("exact", "raster"), "exact")
     executor = executor_from_args(args)

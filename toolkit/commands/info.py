@@ -53,6 +53,9 @@ def format_summary(info: dict) -> str:
         lines.append("camera      unknown (the planners assume Cornell's, datasets/CAMERA.md)")
     lines.append(f"problems    {len(info['problems'])}")
     lines += [f"  {p['file']}: {p['reason']}" for p in info["problems"]]
+    if info.get("warnings"):
+        lines.append(f"warnings    {len(info['warnings'])}")
+        lines += [f"  {w}" for w in info["warnings"]]
     seg = info.get("segmentation")
     if seg:
         cues = ", ".join(f"{k}: {v}" for k, v in seg["cues"].items())

@@ -147,11 +147,17 @@ def plan_records(planner_name: str, root: str, ids: list[str], config, top_k: in
 
 
 def plan_key(planner: str, config, root: str, top_k: int | None, timing: bool = True) -> str:
-    """Digest of what determines a scene's record (a resumed run must match it)."""
+    """Digest of what determines a scene's record (a resumed run must match it): the planner,
+    its config, the root, the model files the config names and the root's camera calibration
+    (each by path, size and modification time: a retrained model at the same path plans again)."""
     from toolkit import __version__
+    from toolkit.cornell.camera import CALIBRATION_FILE
+    from toolkit.io import files_digest
+    from toolkit.planners.run import model_paths
 
+    files = files_digest([*model_paths(config), Path(root) / CALIBRATION_FILE])
     return json_digest({"planner": planner, "config": to_dict(config), "root": str(Path(root).resolve()),
-                        "top_k": top_k, "timing": timing, "toolkit_version": __version__})
+                        "top_k": top_k, "timing": timing, "files": files, "toolkit_version": __version__})
 
 
 def journal_path(out: Path) -> Path:
@@ -313,6 +319,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     key = plan_key(cls.name, cfg, str(args.cornell), args.top_k, timing=not args.no_timing)
     remove_stray_temporaries_of(out, _config_path(out), journal_path(out))
+    from toolkit.planners.run import check_models
+
+    check_models(cfg)  # a bad model file stops the run before its journal is written
     inputs = {i: ds.scene(i).inputs_digest() for i in ids}  # before planning: edits meanwhile are redone
     done = {} if args.overwrite else finished_records(out, key, inputs)
     kept = [done[i] for i in ids if i in done]

@@ -592,12 +592,23 @@ class Scene:
         f = self.files
         return [f.rgb, f.depth, f.cloud, f.cpos, f.cneg, f.background]
 
-    def inputs_digest(self) -> str:
-        """Digest of :meth:`input_paths` (:func:`toolkit.io.files_digest`): what a resumed run
-        checks before it reuses an earlier result for this scene."""
-        from toolkit.io import files_digest
+    def positives_path(self) -> Path | None:
+        """The file the positive grasps come from (``cpos``), or None."""
+        return self.files.cpos
 
-        return files_digest(self.input_paths())
+    def input_facts(self) -> dict:
+        """What the scene knows besides its files (the object from ``z.txt``); a layout adds
+        its own (a camera, a depth convention)."""
+        o = self.object
+        return {"object": None if o is None else [o.object_id, o.category]}
+
+    def inputs_digest(self) -> str:
+        """Digest of :meth:`input_paths` (:func:`toolkit.io.files_digest`) and
+        :meth:`input_facts`: what a resumed run checks before it reuses an earlier result for
+        this scene."""
+        from toolkit.io import files_digest, json_digest
+
+        return json_digest([files_digest(self.input_paths()), self.input_facts()])
 
     @property
     def image_size_wh(self) -> tuple[int, int]:

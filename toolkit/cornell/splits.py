@@ -64,6 +64,8 @@ __all__ = [
     "save_split",
     "load_split",
     "split_from_dict",
+    "select_ids",
+    "check_split_ids",
 ]
 
 
@@ -451,10 +453,22 @@ def select_ids(dataset, split: str | None, fold: int = 0, part: str = "test") ->
         sp = make_split(dataset, split)
     else:
         sp = load_split(split)
-    ids = sp.part(fold, part)
+    return check_split_ids(sp, dataset, [fold], part, split)[0]
+
+
+def check_split_ids(split: Split, dataset, folds, part: str, name) -> list[list[str]]:
+    """Each of ``folds``' ``part`` ids, checked to be scenes of ``dataset``.
+
+    Raises:
+        UserError: naming the split ``name``, the fold and the first id not under the root.
+    """
     known = set(dataset.ids)
-    missing = [i for i in ids if i not in known]
-    if missing:
-        raise UserError(f"{split}: {len(missing)} split id(s) of fold {fold} {part} are not under "
-                        f"{dataset.root} (first: {missing[0]})")
-    return ids
+    out = []
+    for fold in folds:
+        ids = split.part(fold, part)
+        missing = [i for i in ids if i not in known]
+        if missing:
+            raise UserError(f"{name}: {len(missing)} split id(s) of fold {fold} {part} are not under "
+                            f"{dataset.root} (first: {missing[0]})")
+        out.append(ids)
+    return out

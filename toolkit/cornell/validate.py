@@ -32,10 +32,12 @@ def check_depth(scene, path) -> None:
     d = scene.depth()
     if d is None:
         return
-    if scene.files.rgb is not None:
-        w, h = scene.image_size_wh
-        if d.shape[:2] != (h, w):
-            raise InputFileError(path, f"depth is {d.shape[1]} x {d.shape[0]}, the image {w} x {h}")
+    try:
+        w, h = scene.image_size_wh if scene.files.rgb is not None else d.shape[::-1]
+    except InputFileError:  # an unreadable image is its own problem
+        w, h = d.shape[::-1]
+    if d.shape[:2] != (h, w):
+        raise InputFileError(path, f"depth is {d.shape[1]} x {d.shape[0]}, the image {w} x {h}")
     if not np.any(np.isfinite(d) & (d > 0)):
         raise InputFileError(path, "no valid depth value (every pixel is NaN, infinite or <= 0)")
 
@@ -43,8 +45,8 @@ def check_depth(scene, path) -> None:
 def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # any toolkit.data Dataset
     """Count a dataset's labels and list every file that does not parse or decode.
 
-    Checks per scene: a scene without ``r.png`` is a problem; ``cpos``/``cneg`` are parsed
-    fully; ``r.png`` and the background image are decoded with OpenCV and ``d.tiff`` with
+    Checks per scene: a scene without ``r.png`` is a warning (only the point-cloud planners can
+    use it); ``cpos``/``cneg`` are parsed fully; ``r.png`` and the background image are decoded with OpenCV and ``d.tiff`` with
     tifffile and checked (:func:`check_depth`: the image's size, some valid value) (skipped when
     ``decode_images`` is False); for ``.txt`` point clouds only the header is checked (a full parse costs ~0.1 s per
     cloud), so a cloud truncated after a good header is not reported here. ``z.txt`` and the
@@ -66,6 +68,7 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
     counts = {"positive": 0, "negative": 0, "dropped_nan": 0, "empty_files": 0}
     missing = dict.fromkeys(MISSING_KEYS, 0)
     problems: list[dict] = []
+    notes: list[str] = []  # warnings about single scenes
     checked: set = set()  # backgrounds are shared by many scenes: check each file once
     objects = ds.objects  # parses z.txt; its bad lines land in ds.problems
     sizes: dict[str, int] = {}
@@ -87,8 +90,8 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
                 problems.append(_problem(err))
         for key in MISSING_KEYS[:-1]:
             missing[key] += getattr(files, key) is None
-        if files.rgb is None:  # nothing can use a scene without its image
-            problems.append({"file": image_id, "reason": "no r.png image: the scene cannot be used"})
+        if files.rgb is None:  # the point-cloud planners can still use it
+            notes.append(f"{image_id}: no r.png image (convert and the 2D planners cannot use the scene)")
         missing["z"] += objects is None or image_id not in objects
         for kind, count_key in (("cpos", "positive"), ("cneg", "negative")):
             path = getattr(files, kind)
@@ -123,4 +126,4 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
             problems.append(p)
     return {"scenes": len(ds), "layout": getattr(ds, "layout", "cornell"), "image_sizes": sizes,
             "camera": camera.to_dict() if camera is not None else None, **counts, "missing": missing,
-            "problems": problems, "warnings": list(dict.fromkeys(ds.warnings))}
+            "problems": problems, "warnings": list(dict.fromkeys([*ds.warnings, *notes]))}

@@ -98,6 +98,16 @@ class OwnScene(Scene):
         """The scene's files and the grasps JSON file its grasps come from (when they do)."""
         return [*super().input_paths(), self._json]
 
+    def input_facts(self) -> dict:
+        """The object, and the dataset's camera and depth convention (``grasptk-data.yaml``)."""
+        cam = None if self._camera is None else self._camera.to_dict()
+        return {**super().input_facts(), "camera": cam, "depth_kind": self._depth_kind,
+                "depth_scale_m": self._depth_scale_m}
+
+    def positives_path(self) -> Path | None:
+        """The file the positive grasps come from: the rectangle file, else the grasps JSON."""
+        return self.files.cpos or self._json
+
     def __setstate__(self, state) -> None:
         super().__setstate__(state)
         self._camera, self._depth_kind, self._depth_scale_m, self._json = state["own"]

@@ -37,6 +37,10 @@ class SyntheticScene(Scene):
         """The scene's files and its truth mask."""
         return [*super().input_paths(), self._mask_path]
 
+    def input_facts(self) -> dict:
+        """The object and the scene's known camera."""
+        return {**super().input_facts(), "camera": None if self._camera is None else self._camera.to_dict()}
+
     def __setstate__(self, state) -> None:
         super().__setstate__(state)
         self._camera = state["camera"]

@@ -266,7 +266,7 @@ def _depth_warnings(scene, seg) -> dict:
     from toolkit.cornell.validate import check_depth
 
     path = scene.files.depth
-    if path is None or seg.source in ("depth", "cloud"):
+    if path is None or seg.source == "depth":
         return {}
     try:
         check_depth(scene, path)
@@ -308,8 +308,8 @@ def _labels_grasps(task: SceneTask, rgb: np.ndarray):
     rectangle whose centre lies outside the image (a wrong image or a corrupt coordinate: a label
     clipped to the image would be garbage), rectangles dropped for a NaN corner, or no positive
     rectangle at all."""
-    cpos = task.scene.files.cpos
-    where = str(cpos) if cpos is not None else f"{task.scene.id}: no cpos file"
+    src = task.scene.positives_path()
+    where = str(src) if src is not None else f"{task.scene.id} (no grasps file)"
     h, w = rgb.shape[:2]
     rects = task.scene.rects("cpos")
     items, warnings = [], []
@@ -322,7 +322,7 @@ def _labels_grasps(task: SceneTask, rgb: np.ndarray):
     if rects is not None and rects.dropped_nan:
         warnings.append(f"{where}: {rects.dropped_nan} rectangle(s) with a NaN corner left out")
     if not items:
-        warnings.append(f"{where}: no positive rectangle; the label file is empty")
+        warnings.append(f"{where}: no positive rectangle; the scene's label file is empty")
     return items, None, {"label_warnings": warnings} if warnings else {}
 
 

@@ -463,21 +463,15 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
     info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
-    if corners:
-        boxes = np.stack([c.corners() for c in corners])
-        crosses = common.segments_hit_boxes(a, b, boxes).any(axis=1)
-        if np.any(valid & ~crosses):
-            info["discarded_by_corners"] = int(np.sum(valid & crosses))
-            valid &= ~crosses
+    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, jaw_px, margin_px)
+    # the corners first, then the parts off the face, each while some chord is left
+    for key, test in tests.items():
+        hit = test(a, b, u)
+        if np.any(valid & ~hit):
+            info[f"discarded_by_{key}"] = int(np.sum(valid & hit))
+            valid &= ~hit
         else:
-            info["corners_unavoidable"] = True
-    if obstacle_boxes is not None and len(obstacle_boxes):  # then the parts off the face, while a chord is left
-        blocked = common.jaw_plates_hit(a, b, u, obstacle_boxes, jaw_px, margin_px)
-        if np.any(valid & ~blocked):
-            info["discarded_by_obstacles"] = int(np.sum(valid & blocked))
-            valid &= ~blocked
-        else:
-            info["obstacles_unavoidable"] = True
+            info[f"{key}_unavoidable"] = True
     reach = valid & (length <= d_max)
     if not reach.any():
         info["shortest_chord_px"] = float(np.nanmin(np.where(valid, length, np.nan))) if valid.any() else None
@@ -490,13 +484,32 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     return [(a[k], b[k]) for k in idx], info
 
 
+def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
+    """``(M, 4, 2)`` corners of the corner features' boxes, or None without any."""
+    return np.stack([c.corners() for c in corners]) if len(corners) else None
+
+
+def _chord_tests(corner_boxes: np.ndarray | None, obstacle_boxes: np.ndarray | None, jaw_px: float,
+                 margin_px: float) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
+    """What the rotational search keeps its chords clear of, by name (``corners``: the chord
+    crosses a corner box; ``obstacles``: a jaw plate meets an obstacle box,
+    :func:`common.jaw_plates_hit`), each ``test(a (N, 2), b (N, 2), u (N, 2)) -> (N,) bool``;
+    the ones with no boxes are left out."""
+    tests = {}
+    if corner_boxes is not None and len(corner_boxes):
+        tests["corners"] = lambda a, b, u: common.segments_hit_boxes(a, b, corner_boxes).any(axis=1)
+    if obstacle_boxes is not None and len(obstacle_boxes):
+        tests["obstacles"] = lambda a, b, u: common.jaw_plates_hit(a, b, u, obstacle_boxes, jaw_px, margin_px)
+    return tests
+
+
 def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px: float,
-            holed: bool = False, blocked: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> tuple:
+            holed: bool = False, tests: dict | None = None) -> tuple:
     """The pair turned square to the sides it meets (:func:`common.square_to_sides`), kept as it
     was when the turned chord exceeds ``d_max``. The rotational search's chords are turned with
     ``square_rotational`` or on a holed object (a piece's chord, not Alg. 3's outer one), and kept
-    as found when the turned chord is ``blocked`` (``blocked(p0 (2,), p1 (2,))``: it meets what
-    the search avoided, a corner box or an obstacle, and the found chord did not)."""
+    as found when the turned chord fails one of the search's ``tests`` (:func:`_chord_tests`: a
+    corner box crossed, an obstacle met) that the found chord passed."""
     if cfg.square_max_deg <= 0 or (branch == "rotational_search" and not (cfg.square_rotational or holed)):
         return pair
     # chords over d_max are not kept, so the runs need reach only d_max / 2 each way (+ slack);
@@ -505,30 +518,15 @@ def _square(shape, pair, branch: str, cfg: FeaturesConfig, d_max: float, jaw_px:
                                        jaw_px, step_rad=math.radians(3.0), reach_px=0.5 * d_max + 2.0)
     if float(np.linalg.norm(q1 - q0)) > d_max + 1e-9:
         return pair
-    if (branch == "rotational_search" and blocked is not None and blocked(q0, q1)
-            and not blocked(np.asarray(pair[0], float), np.asarray(pair[1], float))):
-        return pair
+    if branch == "rotational_search" and tests:
+        a = np.array([np.asarray(pair[0], float), q0])
+        b = np.array([np.asarray(pair[1], float), q1])
+        u = (b - a) / np.maximum(np.linalg.norm(b - a, axis=1, keepdims=True), 1e-9)
+        for test in tests.values():
+            found, turned = test(a, b, u)
+            if turned and not found:
+                return pair
     return q0, q1
-
-
-def _chord_blocker(corners: Sequence[OrientedBox], obstacle_boxes: np.ndarray | None, jaw_px: float,
-                   margin_px: float) -> Callable[[np.ndarray, np.ndarray], bool] | None:
-    """``blocked(p0 (2,), p1 (2,)) -> bool``: the chord crosses a corner box, or its jaw plates
-    meet an obstacle box (:func:`_rotational_search`'s two tests); None with neither."""
-    corner_boxes = np.stack([c.corners() for c in corners]) if len(corners) else None
-    if corner_boxes is None and obstacle_boxes is None:
-        return None
-
-    def blocked(p0: np.ndarray, p1: np.ndarray) -> bool:
-        a, b = p0[None], p1[None]
-        if corner_boxes is not None and common.segments_hit_boxes(a, b, corner_boxes).any():
-            return True
-        if obstacle_boxes is None:
-            return False
-        u = (b - a) / max(float(np.linalg.norm(p1 - p0)), 1e-9)
-        return bool(common.jaw_plates_hit(a, b, u, obstacle_boxes, jaw_px, margin_px)[0])
-
-    return blocked
 
 
 # --------------------------------------------------------------------------------------------
@@ -677,8 +675,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                     return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
                 ranked, exceeds = [("rotational_search", chord)], True
                 info["exceeds_reach"] = True
-    blocked = _chord_blocker(corners, obstacle_boxes, gpx["jaw_px"], gpx["margin_px"])
-    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed, blocked))
+    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"])
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed, tests))
               for br, pair in ranked[: cfg.max_grasps]]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):

@@ -144,13 +144,17 @@ def plan_scenes(name: str, root: str | Path, image_ids: Sequence[str], config, w
         progress: show a tqdm bar on stderr.
         desc: the bar's label.
         executor: a :class:`toolkit.executor.ExecutorSpec` (local pool or Ray); each worker
-            builds the planner (and loads its model) once, on its first scene.
+            builds the planner (and loads its model) once, on its first scene. The models are
+            loaded here first too (:func:`check_models`), once, to fail before any scene.
         stats: a :class:`toolkit.executor.ExecutorStats` to fill (what ran where, what loaded).
         on_result: called with ``(image_id, result)`` for each scene as soon as it is planned, in
             ``image_ids`` order (``plan`` journals each scene so that a killed run resumes).
 
     Returns:
         image id -> PlanResult, in ``image_ids`` order.
+
+    Raises:
+        UserError: a model file the config names cannot be loaded.
     """
     from toolkit.executor import ExecutorSpec, map_ordered
 
