@@ -271,6 +271,30 @@ def test_mug_handle_corner_is_avoided():
     assert avoided.info["rotational"]["discarded_by_corners"] > 0
 
 
+def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_a_jaw_on_a_lens():
+    # two lenses (26 x 18 px semi-axes) at x 290 and 350 joined by an 8 px bridge: the centroid
+    # lies on the bridge, and every chord through it puts a jaw plate onto a lens
+    m = np.zeros((H, W), np.uint8)
+    for cx in (290, 350):
+        cv2.ellipse(m, (cx, 240), (26, 18), 0, 0, 360, 1, -1)
+    m[236:244, 300:340] = 1
+    mask = m.astype(bool)
+    paper = plan_features(mask, [], FeaturesConfig(jaws_on_object_max=1.0, **AS_DETECTED))
+    assert (paper.grasps[0].x, paper.grasps[0].y) == pytest.approx((320.0, 240.0), abs=3.0)  # on the bridge
+    r = plan_features(mask, [], FeaturesConfig(**AS_DETECTED))
+    assert r.info["rotational"]["jaws_on_object"] > 0 and r.info["rotational"]["through_halves"] > 0
+    g = r.grasps[0]
+    assert min(abs(g.x - 290.0), abs(g.x - 350.0)) <= 4.0 and abs(g.y - 240.0) <= 3.0  # a lens's middle
+    assert angle_diff(g.angle_rad, math.pi / 2) <= math.radians(15.0)  # across its short axis
+    c = np.array(r.extras[0]["contacts"])
+    u = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+    jaw = gripper_px(FeaturesConfig(), 580.0, 0.70)["jaw_px"]
+    assert common.jaw_plates_on_mask(c[:1], c[1:], u[None], mask, jaw, MARGIN_PX)[0] == 0.0
+    # a convex object is left as the paper plans it: some chord through its centroid is clear
+    bar = poly_mask(box_points(320, 240, 120, 40))
+    assert "jaws_on_object" not in plan_features(bar, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
+
+
 def test_segments_hit_boxes_table():
     box = OrientedBox(10, 10, 4, 4, 0.0).corners()[None]
     a = np.array([[0, 10], [0, 0], [0, 13], [11, 11]], float)

@@ -422,6 +422,39 @@ def jaw_plates_hit(a, b, u, boxes_corners, jaw_px: float, margin_px: float) -> n
     return hit
 
 
+def jaw_plates_on_mask(a, b, u, mask: np.ndarray, jaw_px: float, margin_px: float) -> np.ndarray:
+    """The share of the jaws' plates that lies on the mask, the larger of the two plates'.
+
+    A top-down jaw comes down half the margin beyond its contact, across the closing direction,
+    ``jaw_px`` long (where :func:`jaw_plates_hit` places it); where it lands on the object itself
+    (a goggles' lens beside the bridge the jaws would close on) the grasp cannot be made.
+
+    Args:
+        a, b: ``(N, 2)`` contacts; u: ``(N, 2)`` unit closing directions (``a -> b``).
+        mask: ``(H, W)`` bool object mask (the part the gripper meets from above).
+        jaw_px / margin_px: the jaw's length and the opening's margin, px.
+
+    Returns:
+        ``(N,)`` float in [0, 1], sampled every pixel along each plate (off the image: clear).
+    """
+    a = np.asarray(a, np.float64).reshape(-1, 2)
+    b = np.asarray(b, np.float64).reshape(-1, 2)
+    u = np.asarray(u, np.float64).reshape(-1, 2)
+    m = np.asarray(mask, dtype=bool)
+    h, w = m.shape
+    t = np.linspace(-0.5 * jaw_px, 0.5 * jaw_px, max(2, int(math.ceil(jaw_px)) + 1))
+    v = np.column_stack([-u[:, 1], u[:, 0]])
+    share = np.zeros(len(a))
+    for end in (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u):
+        pts = end[:, None, :] + t[None, :, None] * v[:, None, :]
+        x, y = np.floor(pts[..., 0]).astype(np.int64), np.floor(pts[..., 1]).astype(np.int64)
+        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        on = np.zeros(x.shape, dtype=bool)
+        on[inside] = m[y[inside], x[inside]]
+        share = np.maximum(share, on.mean(axis=1))
+    return share
+
+
 def off_mask_features(whole: np.ndarray, mask: np.ndarray) -> list:
     """The labeller's edge and corner boxes (:func:`toolkit.labels.edges.extract_features`) of
     ``whole`` (``(H, W)`` bool: the object before its top face was cut) whose centre lies off

@@ -153,6 +153,16 @@ class FeaturesConfig:
             Edges as well as corners: chosen on synthetic seed 0's default mix, 93.3 vs 86.7 %
             with corners only (its mugs; the same with the plates half or a whole margin out),
             every other set and the Cornell sample equal.
+        jaws_on_object_max: when every chord through the centroid would set a jaw plate down on
+            the object itself (more than this share of a plate on the mask,
+            :func:`toolkit.planners.common.jaw_plates_on_mask`: the centroid lies on a bridge
+            between two parts, a goggles' lenses, a pair of glasses), the rotational search
+            takes chords through each half's centroid instead (the run of the mask through it,
+            jaws clear, shortest first; ``info["rotational"]["through_halves"]``); 1 turns it
+            off. 0 (no part of a jaw on the object, the physical rule): on synthetic seed 0's
+            goggles 88 vs 25 % (0.05 and 0.1 the same, 0.25 75 %), every other set of seeds 0
+            and 1234 and the Cornell sample unchanged scene by scene (seed 1234's goggles, not
+            tuned on: 62 vs 25 %).
         flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
             a raised body, :func:`toolkit.planners.common.without_flat_parts`). Off: object-wise
             CV kept off on 5 of 5 folds (same sample accuracy, synthetic seed 0 87.7 vs 84.6 %:
@@ -206,6 +216,7 @@ class FeaturesConfig:
     top_band_frac: float = num(0.1, 0.0, 1.0)
     open_tops: bool = True
     face_obstacles: bool = True
+    jaws_on_object_max: float = num(0.0, 0.0, 1.0)
     square_max_deg: float = num(30.0, 0.0, 90.0)
     square_rotational: bool = False
     jaw_m: float = num(0.024, 0.001, 0.2)
@@ -473,6 +484,17 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
         else:
             info[f"{key}_unavoidable"] = True
     reach = valid & (length <= d_max)
+    if reach.any() and config.jaws_on_object_max < 1.0 and jaw_px > 0:
+        on = common.jaw_plates_on_mask(a, b, u, shape.mask, jaw_px, margin_px)
+        if np.all(on[reach] > config.jaws_on_object_max):
+            # every chord through the centroid sets a jaw down on the object (the centroid lies on
+            # a bridge between two parts, a goggles' lenses): chords through each half's centroid
+            halves = _through_halves(shape, centroid, u, tests, d_max, jaw_px, margin_px,
+                                     config.jaws_on_object_max)
+            info["jaws_on_object"] = int(reach.sum())
+            if halves:
+                info["through_halves"] = len(halves)
+                return halves, info
     if not reach.any():
         info["shortest_chord_px"] = float(np.nanmin(np.where(valid, length, np.nan))) if valid.any() else None
         if valid.any():  # Alg. 3 line 9 keeps the shortest chord; the caller flags it
@@ -482,6 +504,35 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     idx = np.nonzero(reach)[0]
     idx = idx[np.argsort(length[idx], kind="stable")]
     return [(a[k], b[k]) for k in idx], info
+
+
+def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float, margin_px: float,
+                    on_max: float) -> list[tuple]:
+    """Chords through the centroids of the mask's two halves (cut across its major axis at
+    ``centroid``), each the run of the mask through that point (one part, not across a gap),
+    within ``d_max``, clear of the search's ``tests`` and with at most ``on_max`` of a jaw
+    plate on the mask; shortest first over both halves."""
+    major, _ = common.principal_axes(shape)
+    ys, xs = np.nonzero(shape.mask)
+    pts = np.column_stack([xs + 0.5, ys + 0.5])
+    side = (pts - centroid) @ major
+    out = []
+    for half in (side < 0, side > 0):
+        if half.sum() < 20:
+            continue
+        c = pts[half].mean(axis=0)
+        ext = common.line_extents(shape, c, u, run=True)
+        ok = np.all(np.isfinite(ext), axis=1) & (ext[:, 1] - ext[:, 0] <= d_max)
+        if not ok.any():
+            continue
+        a = c[None] + ext[:, :1] * u
+        b = c[None] + ext[:, 1:] * u
+        for test in tests.values():
+            ok &= ~test(a, b, u)
+        ok &= common.jaw_plates_on_mask(a, b, u, shape.mask, jaw_px, margin_px) <= on_max
+        out += [(float(ext[k, 1] - ext[k, 0]), a[k], b[k]) for k in np.nonzero(ok)[0]]
+    out.sort(key=lambda t: t[0])
+    return [(p0, p1) for _, p0, p1 in out]
 
 
 def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
