@@ -152,14 +152,20 @@ def test_info_warns_of_a_scene_without_its_image_and_reports_unusable_depth(corn
     (root / "01" / "pcd0100r.png").unlink()
     tifffile.imwrite(root / "01" / "pcd0101d.tiff", np.ones((240, 320), np.float32))
     tifffile.imwrite(root / "01" / "pcd0102d.tiff", np.full((480, 640), np.nan, np.float32))
+    (root / "01" / "pcd0101cpos.txt").write_text("")  # no positive rectangle
+    cpos = root / "01" / "pcd0102cpos.txt"
+    cpos.write_text(cpos.read_text() + "NaN NaN\n" * 4)  # one rectangle with NaN corners
     assert main(["info", str(root), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     problems = {p["file"].rsplit("/", 1)[-1]: p["reason"] for p in info["problems"]}
     assert any(w.startswith("pcd0100: no r.png image") for w in info["warnings"])  # the clouds' planners can use it
+    assert any(w.endswith("pcd0101cpos.txt: no positive rectangle (the scene cannot be scored)") for w in info["warnings"])
+    assert any(w.endswith("pcd0102cpos.txt: 1 rectangle(s) with a NaN corner, not counted") for w in info["warnings"])
     assert "pcd0100" not in problems
     assert problems["pcd0101d.tiff"] == "depth is 320 x 240, the image 640 x 480"
     assert "no valid depth value" in problems["pcd0102d.tiff"]
     assert not any(k.startswith("pcd0103") for k in problems)  # a good scene stays quiet
+    assert not any("pcd0103" in w for w in info["warnings"])
     assert main(["info", str(root), "--strict"]) == 2
 
 

@@ -458,3 +458,25 @@ def test_lying_cylinder_seen_from_above_only_closes_below_its_top(planner):
     assert 0.04 < g.grasp.width < 0.075
     assert g.contacts_m[:, 2].min() > 0.6 + 0.05  # on the visible shell
     check_grasps(pts, grasps, cfg.gripper)
+
+
+def test_a_cloud_without_a_valid_point_is_named_when_the_depth_stands_in(synth_root, tmp_path):
+    import shutil
+
+    from toolkit.data import open_dataset
+    from toolkit.planners.primitives import PrimitivesPlanner
+
+    root = tmp_path / "root"
+    (root / "01").mkdir(parents=True)
+    scene_id = open_dataset(synth_root).ids[0]
+    for f in (synth_root / "01").glob(f"{scene_id}*"):
+        shutil.copy2(f, root / "01" / f.name)
+    shutil.copy2(synth_root / "synth.json", root / "synth.json")
+    cloud = root / "01" / f"{scene_id}.txt"
+    lines = cloud.read_text().splitlines()
+    body = len([ln for ln in lines if ln[:1] in "-0123456789"])
+    head = [ln for ln in lines if ln[:1] not in "-0123456789"]
+    cloud.write_text("\n".join(head + [f"nan nan nan 0 {k}" for k in range(body)]) + "\n")
+    r = PrimitivesPlanner().plan_scene(open_dataset(root).scene(scene_id))
+    assert r.info["cloud_source"] == "depth"
+    assert f"{scene_id}.txt: no valid point" in r.info["cloud_note"]

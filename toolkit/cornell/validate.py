@@ -84,8 +84,11 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
         camera = camera or scene.camera
         if files.cpos is None and files.rgb is not None:  # grasps in another form (own-data JSON)
             try:
-                counts["positive"] += len(scene.positive_corners())
+                n_pos = len(scene.positive_corners())
+                counts["positive"] += n_pos
                 counts["negative"] += len(scene.negative_corners())
+                if not n_pos:
+                    notes.append(f"{image_id}: no positive grasps file (the scene cannot be scored)")
             except InputFileError as err:
                 problems.append(_problem(err))
         for key in MISSING_KEYS[:-1]:
@@ -105,6 +108,10 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
             counts[count_key] += len(r)
             counts["dropped_nan"] += r.dropped_nan
             counts["empty_files"] += r.empty
+            if r.dropped_nan:
+                notes.append(f"{path}: {r.dropped_nan} rectangle(s) with a NaN corner, not counted")
+            if kind == "cpos" and len(r) == 0:
+                notes.append(f"{path}: no positive rectangle (the scene cannot be scored)")
         checks = [(files.cloud, read_pcd_header)]
         if decode_images:
             # depth through the scene: each layout decodes its own depth format
