@@ -80,3 +80,28 @@ def test_goggles_truth_closes_across_the_lenses(tmp_path):
         assert rec["positives"] and {p["kind"] for p in rec["positives"]} == {"across_lens"}
         sil = shapely.Polygon(rec["silhouette"]["exterior"], rec["silhouette"]["holes"])
         assert all(sil.contains(shapely.Point(p["x"], p["y"])) for p in rec["positives"])
+
+
+def test_the_depth_sensor_sees_the_table_through_a_clear_glass(tmp_path):
+    """``depth_through``: the image, the mask and the truth are those of the glass, but over a
+    share of its pixels the depth is the table's; drawn on its own stream, so nothing else moves."""
+    import cv2
+    import tifffile
+
+    def one(through):
+        cfg = SynthConfig()
+        cfg.output.write_clouds = False
+        cfg.objects.category_weights = {"clear glass": 1.0}
+        cfg.objects.categories = {"clear glass": {"depth_through": through}}
+        return generate_dataset(tmp_path / f"t{through[0]}", n_scenes=1, seed=5, config=cfg) / "01"
+
+    seen, full = one([0.6, 0.6]), one([0.0, 0.0])
+    assert (seen / "pcd0100r.png").read_bytes() == (full / "pcd0100r.png").read_bytes()
+    assert (seen / "pcd0100cpos.txt").read_text() == (full / "pcd0100cpos.txt").read_text()
+    mask = cv2.imread(str(full / "pcd0100mask.png"), cv2.IMREAD_GRAYSCALE) > 0
+    d_seen, d_full = tifffile.imread(seen / "pcd0100d.tiff"), tifffile.imread(full / "pcd0100d.tiff")
+    farther = mask & (d_seen - d_full > 0.002)  # the sensor saw through to the table behind
+    assert 0.4 < farther.sum() / mask.sum() < 0.8  # about the share drawn, 0.6, in 6 px blocks
+    near = cv2.dilate(mask.astype(np.uint8), np.ones((21, 21), np.uint8)) > 0  # its edge's inpainted holes
+    assert np.array_equal(d_seen[~near], d_full[~near])  # the rest of the scene is as it was
+    assert HARD_CATEGORIES["clear glass"]["depth_through"] == [0.5, 0.8]

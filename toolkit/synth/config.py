@@ -42,7 +42,8 @@ DEFAULT_CATEGORIES: dict[str, dict] = {
 # perspective, pale / clear / thin objects close to the table's colour, and non-convex objects
 # with straps and handles. Available to every config (``category_weights`` picks them, see
 # ``configs/synth-hard.yaml``) but not in the default mix, so seeded default sets stay as they
-# were. ``colour_value`` / ``colour_saturation`` override the object's colour ranges (HSV).
+# were. ``colour_value`` / ``colour_saturation`` override the object's colour ranges (HSV);
+# ``depth_through`` makes the depth sensor see through the object (:data:`SENSOR_KEYS`).
 HARD_CATEGORIES: dict[str, dict] = {
     "tall box": {"shape": "tall_box", "length_m": [0.07, 0.10], "width_m": [0.040, 0.060],
                  "height_m": [0.10, 0.16]},
@@ -51,7 +52,8 @@ HARD_CATEGORIES: dict[str, dict] = {
     "white tube": {"shape": "cylinder_lying", "radius_m": [0.010, 0.015], "length_m": [0.12, 0.16],
                    "colour_value": [0.85, 0.97], "colour_saturation": [0.01, 0.06]},
     "clear glass": {"shape": "cylinder_standing", "radius_m": [0.030, 0.038], "height_m": [0.08, 0.11],
-                    "colour_value": [0.82, 0.95], "colour_saturation": [0.01, 0.05]},
+                    "colour_value": [0.82, 0.95], "colour_saturation": [0.01, 0.05],
+                    "depth_through": [0.5, 0.8]},
     "hairbrush": {"shape": "hairbrush", "length_m": [0.20, 0.24], "width_m": [0.020, 0.028],
                   "height_m": [0.012, 0.018], "head_m": [0.07, 0.09], "head_width_m": [0.055, 0.070]},
     "goggles": {"shape": "goggles", "lens_m": [0.050, 0.060], "lens_height_m": [0.036, 0.044],
@@ -61,6 +63,11 @@ HARD_CATEGORIES: dict[str, dict] = {
                      "height_m": [0.055, 0.070], "strap_m": [0.008, 0.012], "strap_reach_m": [0.05, 0.08]},
 }
 COLOUR_KEYS = ("colour_value", "colour_saturation")
+#: ``depth_through``: the share of a transparent object's pixels where the depth sensor's light
+#: passes through it and the table behind is measured (a Kinect on clear glass), in blocks of
+#: ``SEE_THROUGH_BLOCK_PX``; the image and the truth still show the object.
+SENSOR_KEYS = ("depth_through",)
+SEE_THROUGH_BLOCK_PX = 6
 
 
 @dataclass

@@ -28,7 +28,7 @@ from toolkit.io import (
 )
 from toolkit.synth import meshes as M
 from toolkit.synth import render as R
-from toolkit.synth.config import COLOUR_KEYS, SynthConfig
+from toolkit.synth.config import COLOUR_KEYS, SEE_THROUGH_BLOCK_PX, SENSOR_KEYS, SynthConfig
 from toolkit.synth.formats import format_rects
 from toolkit.synth.shapes import SHAPES, ObjectModel
 from toolkit.synth.truth import (
@@ -39,8 +39,8 @@ from toolkit.synth.truth import (
     top_face_truth,
 )
 
-STREAM_OBJECT, STREAM_SESSION, STREAM_SCENE, STREAM_BACKGROUND = 11, 22, 33, 44
-FORMAT_VERSION = 2  # 2: goggles truth on the raised parts, jaws at least grasps.jaw_min_m
+STREAM_OBJECT, STREAM_SESSION, STREAM_SCENE, STREAM_BACKGROUND, STREAM_SEE_THROUGH = 11, 22, 33, 44, 55
+FORMAT_VERSION = 3  # 2: goggles truth on the raised parts, jaws at least grasps.jaw_min_m; 3: a clear glass's depth sees through
 
 
 def _rng(seed: int, stream: int, k: int) -> np.random.Generator:
@@ -69,6 +69,7 @@ class ObjectSpec:
     pattern: str = "plain"
     rgb2: tuple[float, float, float] = (1.0, 1.0, 1.0)
     pattern_size_m: tuple[float, float] = (0.02, 0.02)
+    depth_through: float = 0.0  # share of its pixels the depth sensor sees through (clear glass)
 
     def material(self, world_to_object: np.ndarray) -> R.Material:
         return R.Material(self.rgb, self.rgb2, self.pattern, self.pattern_size_m, world_to_object)
@@ -84,7 +85,7 @@ def sample_object(seed: int, k: int, cfg: SynthConfig) -> ObjectSpec:
     spec = cats[name]
     scale = _u(rng, cfg.objects.size_scale)
     params = {key: _u(rng, lo_hi) * scale for key, lo_hi in sorted(spec.items())
-              if key != "shape" and key not in COLOUR_KEYS}
+              if key != "shape" and key not in COLOUR_KEYS + SENSOR_KEYS}
     h = float(rng.random())
     s = _u(rng, cfg.objects.saturation)
     v = _u(rng, cfg.objects.value)
@@ -105,7 +106,8 @@ def sample_object(seed: int, k: int, cfg: SynthConfig) -> ObjectSpec:
         v = _u(rng, spec.get("colour_value", cfg.objects.value))
         rgb = tuple(float(c) for c in colorsys.hsv_to_rgb(h, s, v))
         rgb2 = tuple(float(c) for c in colorsys.hsv_to_rgb(h, s, max(0.0, v - 0.08)))
-    return ObjectSpec(k, name, spec["shape"], params, rgb, shape_seed, pattern, rgb2, size)
+    through = _u(rng, spec["depth_through"]) if "depth_through" in spec else 0.0  # last, as above
+    return ObjectSpec(k, name, spec["shape"], params, rgb, shape_seed, pattern, rgb2, size, through)
 
 
 def sample_session(seed: int, j: int, cfg: SynthConfig) -> R.Session:
@@ -252,6 +254,22 @@ def inpaint_depth(range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.where(valid, d, filled).astype(np.float32)
 
 
+def see_through(view: R.View, table_z_m: np.ndarray, share: float, rng: np.random.Generator) -> R.View:
+    """The view as the depth sensor measures a transparent object: in blocks of
+    ``SEE_THROUGH_BLOCK_PX`` covering about ``share`` of the object's pixels its light passes
+    through and the table behind is measured (``table_z_m``: the empty table's depth).
+
+    Returns:
+        A :class:`R.View` with those pixels' ``z_m`` and ``kind`` the table's (shade unchanged).
+    """
+    h, w = view.kind.shape
+    b = SEE_THROUGH_BLOCK_PX
+    blocks = rng.random((h // b + 1, w // b + 1)) < share
+    through = np.repeat(np.repeat(blocks, b, axis=0), b, axis=1)[:h, :w] & (view.kind == R.OBJECT)
+    return R.View(view.shade, np.where(through, np.asarray(table_z_m).reshape(h, w), view.z_m),
+                  np.where(through, np.uint8(R.TABLE), view.kind).astype(view.kind.dtype))
+
+
 def sensor_cloud(view: R.View, camera: R.Camera, rng: np.random.Generator, cfg: SynthConfig):
     """The depth sensor's output for a view: noisy points with holes, as written.
 
@@ -315,7 +333,11 @@ def render_scene(i: int, seed: int, spec: ObjectSpec, session: R.Session, cfg: S
     view = R.render(session, M.merge(parts), spec.material(np.linalg.inv(T)), cfg.table)
     mask = view.kind == R.OBJECT
     rgb = R.to_uint8(view.shade, rng, cfg.noise.rgb_blur_px, cfg.noise.rgb_sigma)
-    points_mm, index, range_img = sensor_cloud(view, session.camera, rng, cfg)
+    sensed = view
+    if spec.depth_through > 0:  # clear: the depth sensor sees the table through the object
+        sensed = see_through(view, R.table_view(session, cfg.table).z_m, spec.depth_through,
+                             _rng(seed, STREAM_SEE_THROUGH, i))  # its own stream: the rest as without
+    points_mm, index, range_img = sensor_cloud(sensed, session.camera, rng, cfg)
     cloud_text = (format_pcd_ascii_bytes(points_mm, rgb.reshape(-1, 3)[index], index, cfg.output.cloud_decimals)
                   if cfg.output.write_clouds else b"")
     depth = inpaint_depth(range_img, range_img > 0)
