@@ -214,3 +214,17 @@ def test_info_reports_layout_size_camera_and_json_grasps(own_root, big_root, cap
     info = json.loads(capsys.readouterr().out)
     assert info["layout"] == "cornell" and info["image_sizes"] == {"1280x960": N_SCENES}
     assert info["camera"]["source"] == "nominal"  # no intrinsics: Cornell's model is what the 3D planners use
+
+
+def test_info_sums_up_own_scenes_without_a_positive_grasp_in_one_line(own_root, tmp_path, capsys):
+    import shutil
+
+    root = tmp_path / "own"
+    shutil.copytree(own_root, root)
+    (root / "grasps" / "shelf_1.json").unlink()  # no grasps file
+    (root / "grasps" / "shelf_2.json").write_text(json.dumps({"positive": []}) + "\n")  # an empty one
+    assert main(["info", str(root), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    lines = [w for w in info["warnings"] if "without a positive grasp" in w]
+    assert lines == ["2 scene(s) without a positive grasp (they cannot be scored): shelf_1, shelf_2"]
+    assert not info["problems"]

@@ -291,8 +291,19 @@ def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_
     jaw = gripper_px(FeaturesConfig(), 580.0, 0.70)["jaw_px"]
     assert common.jaw_plates_on_mask(c[:1], c[1:], u[None], mask, jaw, MARGIN_PX)[0] == 0.0
     # a convex object is left as the paper plans it: some chord through its centroid is clear
+    # (within the pixel grid's tolerance), for a bar and for random convex polygons
     bar = poly_mask(box_points(320, 240, 120, 40))
     assert "jaws_on_object" not in plan_features(bar, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
+    rng = np.random.default_rng(0)
+    fired = 0
+    for _ in range(60):
+        ang = np.sort(rng.uniform(0, 2 * math.pi, int(rng.integers(3, 6))))
+        pts = np.column_stack([320 + rng.uniform(25, 60, len(ang)) * np.cos(ang),
+                               240 + rng.uniform(25, 60, len(ang)) * np.sin(ang)])
+        convex = poly_mask(cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2))
+        if convex.sum() >= 800:
+            fired += "jaws_on_object" in plan_features(convex, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
+    assert fired == 0
 
 
 def test_segments_hit_boxes_table():

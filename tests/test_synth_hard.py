@@ -105,3 +105,17 @@ def test_the_depth_sensor_sees_the_table_through_a_clear_glass(tmp_path):
     near = cv2.dilate(mask.astype(np.uint8), np.ones((21, 21), np.uint8)) > 0  # its edge's inpainted holes
     assert np.array_equal(d_seen[~near], d_full[~near])  # the rest of the scene is as it was
     assert HARD_CATEGORIES["clear glass"]["depth_through"] == [0.5, 0.8]
+
+
+def test_a_set_of_an_older_format_is_made_again_not_resumed(tmp_path, monkeypatch):
+    cfg = SynthConfig()
+    cfg.output.write_clouds = False
+    cfg.objects.category_weights = {"clear glass": 1.0}
+    monkeypatch.setattr(D, "FORMAT_VERSION", D.FORMAT_VERSION - 1)
+    root = generate_dataset(tmp_path / "s", n_scenes=1, seed=5, config=cfg)
+    old = (root / "01" / "pcd0100d.tiff").read_bytes()
+    (root / "01" / "pcd0100d.tiff").write_bytes(b"from the older format")  # a resumed scene would keep it
+    monkeypatch.undo()
+    generate_dataset(tmp_path / "s", n_scenes=1, seed=5, config=cfg)
+    assert (root / "01" / "pcd0100d.tiff").read_bytes() == old  # rewritten
+    assert json.loads((root / "synth.json").read_text())["format_version"] == D.FORMAT_VERSION

@@ -69,6 +69,7 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
     missing = dict.fromkeys(MISSING_KEYS, 0)
     problems: list[dict] = []
     notes: list[str] = []  # warnings about single scenes
+    unlabelled: list[str] = []  # scenes whose grasps (in another form than cpos) hold no positive
     checked: set = set()  # backgrounds are shared by many scenes: check each file once
     objects = ds.objects  # parses z.txt; its bad lines land in ds.problems
     sizes: dict[str, int] = {}
@@ -88,7 +89,7 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
                 counts["positive"] += n_pos
                 counts["negative"] += len(scene.negative_corners())
                 if not n_pos:
-                    notes.append(f"{image_id}: no positive grasps file (the scene cannot be scored)")
+                    unlabelled.append(image_id)
             except InputFileError as err:
                 problems.append(_problem(err))
         for key in MISSING_KEYS[:-1]:
@@ -125,6 +126,9 @@ def inspect_dataset(ds: CornellDataset, decode_images: bool = True) -> dict:  # 
                 check(path)
             except InputFileError as err:
                 problems.append(_problem(err))
+    if unlabelled:  # planning works on them; scoring leaves them out
+        notes.append(f"{len(unlabelled)} scene(s) without a positive grasp (they cannot be scored): "
+                     + ", ".join(unlabelled[:5]) + (" ..." if len(unlabelled) > 5 else ""))
     seen = set()
     for err in ds.problems:
         p = _problem(err)

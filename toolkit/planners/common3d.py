@@ -629,7 +629,7 @@ class CloudPlannerBase:
                 "seeds": planner_seeds(config)}
         cloud_file = getattr(scene.files, "cloud", None)
         if cloud_file is not None and config.scene_source == "cloud" and sc.source == "depth":  # it held no point
-            info["cloud_note"] = f"{cloud_file}: no valid point (every x, y, z NaN); the depth image stood in"
+            info["cloud_note"] = f"{cloud_file}: no valid point; the depth image stood in"
         if obj is not None:  # the image mask's object, on the table around it
             plane = obj.plane
             seg = pc.Segmentation([obj.rows], plane, plane[:3].copy(), None, len(sc.points_m),

@@ -159,10 +159,11 @@ class FeaturesConfig:
             between two parts, a goggles' lenses, a pair of glasses), the rotational search
             takes chords through each half's centroid instead (the run of the mask through it,
             jaws clear, shortest first; ``info["rotational"]["through_halves"]``); 1 turns it
-            off. 0 (no part of a jaw on the object, the physical rule): on synthetic seed 0's
-            goggles 88 vs 25 % (0.05 and 0.1 the same, 0.25 75 %), every other set of seeds 0
-            and 1234 and the Cornell sample unchanged scene by scene (seed 1234's goggles, not
-            tuned on: 62 vs 25 %).
+            off. 0.1: two pixels of a 20 px plate, the pixel grid's tolerance (at 0 the 5 degree
+            search makes a plate clip a corner of 2 in 154 random convex polygons, and the rule
+            fired on them; at 0.1 on none, tested). On synthetic seed 0's goggles 88 vs 25 %
+            (0 and 0.05 the same, 0.25 75 %); every other set of seeds 0 and 1234 and the Cornell
+            sample unchanged scene by scene (seed 1234's goggles, not tuned on: 38 vs 25 %).
         flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
             a raised body, :func:`toolkit.planners.common.without_flat_parts`). Off: object-wise
             CV kept off on 5 of 5 folds (same sample accuracy, synthetic seed 0 87.7 vs 84.6 %:
@@ -216,7 +217,7 @@ class FeaturesConfig:
     top_band_frac: float = num(0.1, 0.0, 1.0)
     open_tops: bool = True
     face_obstacles: bool = True
-    jaws_on_object_max: float = num(0.0, 0.0, 1.0)
+    jaws_on_object_max: float = num(0.1, 0.0, 1.0)
     square_max_deg: float = num(30.0, 0.0, 90.0)
     square_rotational: bool = False
     jaw_m: float = num(0.024, 0.001, 0.2)
@@ -485,8 +486,8 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
             info[f"{key}_unavoidable"] = True
     reach = valid & (length <= d_max)
     if reach.any() and config.jaws_on_object_max < 1.0 and jaw_px > 0:
-        on = common.jaw_plates_on_mask(a, b, u, shape.mask, jaw_px, margin_px)
-        if np.all(on[reach] > config.jaws_on_object_max):
+        on = common.jaw_plates_on_mask(a[reach], b[reach], u[reach], shape.mask, jaw_px, margin_px)
+        if np.all(on > config.jaws_on_object_max):
             # every chord through the centroid sets a jaw down on the object (the centroid lies on
             # a bridge between two parts, a goggles' lenses): chords through each half's centroid
             halves = _through_halves(shape, centroid, u, tests, d_max, jaw_px, margin_px,
@@ -509,7 +510,8 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
 def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float, margin_px: float,
                     on_max: float) -> list[tuple]:
     """Chords through the centroids of the mask's two halves (cut across its major axis at
-    ``centroid``), each the run of the mask through that point (one part, not across a gap),
+    ``centroid``, the search's point; each centroid moved onto the mask when it falls in a
+    hole), each the run of the mask through that point (one part, not across a gap),
     within ``d_max``, clear of the search's ``tests`` and with at most ``on_max`` of a jaw
     plate on the mask; shortest first over both halves."""
     major, _ = common.principal_axes(shape)
@@ -520,7 +522,7 @@ def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float
     for half in (side < 0, side > 0):
         if half.sum() < 20:
             continue
-        c = pts[half].mean(axis=0)
+        c = common.nearest_inside(shape, pts[half].mean(axis=0))  # a lens's hole: onto its frame
         ext = common.line_extents(shape, c, u, run=True)
         ok = np.all(np.isfinite(ext), axis=1) & (ext[:, 1] - ext[:, 0] <= d_max)
         if not ok.any():

@@ -254,24 +254,27 @@ def inpaint_depth(range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.where(valid, d, filled).astype(np.float32)
 
 
-def see_through(view: R.View, table_z_m: np.ndarray, share: float, rng: np.random.Generator) -> R.View:
-    """The view as the depth sensor measures a transparent object: in blocks of
+def see_through(view: R.View, table_z_m: np.ndarray, share: float, rng: np.random.Generator) -> np.ndarray:
+    """The depth the sensor measures on a transparent object: in blocks of
     ``SEE_THROUGH_BLOCK_PX`` covering about ``share`` of the object's pixels its light passes
-    through and the table behind is measured (``table_z_m``: the empty table's depth).
+    through and the table behind is measured (``table_z_m``: the empty table's depth, flat or
+    ``(H, W)``).
 
     Returns:
-        A :class:`R.View` with those pixels' ``z_m`` and ``kind`` the table's (shade unchanged).
+        ``(H, W)`` z in metres: ``view.z_m`` with those pixels the table's (the pixels' kinds,
+        and with them the sensor's edge holes, stay the object's).
     """
     h, w = view.kind.shape
     b = SEE_THROUGH_BLOCK_PX
     blocks = rng.random((h // b + 1, w // b + 1)) < share
     through = np.repeat(np.repeat(blocks, b, axis=0), b, axis=1)[:h, :w] & (view.kind == R.OBJECT)
-    return R.View(view.shade, np.where(through, np.asarray(table_z_m).reshape(h, w), view.z_m),
-                  np.where(through, np.uint8(R.TABLE), view.kind).astype(view.kind.dtype))
+    return np.where(through, np.asarray(table_z_m).reshape(h, w), view.z_m)
 
 
-def sensor_cloud(view: R.View, camera: R.Camera, rng: np.random.Generator, cfg: SynthConfig):
-    """The depth sensor's output for a view: noisy points with holes, as written.
+def sensor_cloud(view: R.View, camera: R.Camera, rng: np.random.Generator, cfg: SynthConfig,
+                 z_m: np.ndarray | None = None):
+    """The depth sensor's output for a view: noisy points with holes, as written (``z_m``: the
+    depth it measures where that is not the view's, :func:`see_through`).
 
     Returns:
         ``(points_mm (N, 3) float32, index (N,) int64, range image (H, W) float32 with 0 where
@@ -279,7 +282,7 @@ def sensor_cloud(view: R.View, camera: R.Camera, rng: np.random.Generator, cfg: 
         taken from object and table pixels (and the floor when ``output.cloud_floor``).
     """
     d_cam = camera.ray_dirs_camera()
-    z_noisy = R.noisy_depth(view.z_m, rng, cfg.noise)
+    z_noisy = R.noisy_depth(view.z_m if z_m is None else z_m, rng, cfg.noise)
     holes = R.depth_holes(view.kind, rng, cfg.noise)
     keep = (view.kind == R.OBJECT) | (view.kind == R.TABLE) | ((view.kind == R.FLOOR) & cfg.output.cloud_floor)
     valid = keep & ~holes & np.isfinite(z_noisy)
@@ -312,6 +315,7 @@ def _scene_record(i: int, spec: ObjectSpec, session: R.Session, T: np.ndarray, p
         "object_to_world": T,
         "object_to_camera": T_cw @ T,
         "object_rgb": list(spec.rgb),
+        **({"depth_through": spec.depth_through} if spec.depth_through > 0 else {}),
         "object_pattern": {"kind": spec.pattern, "rgb2": list(spec.rgb2), "size_m": list(spec.pattern_size_m)},
         "light_dir_world": list(session.light_dir),
         "mask": f"{folder}/{image_id}mask.png",
@@ -333,11 +337,11 @@ def render_scene(i: int, seed: int, spec: ObjectSpec, session: R.Session, cfg: S
     view = R.render(session, M.merge(parts), spec.material(np.linalg.inv(T)), cfg.table)
     mask = view.kind == R.OBJECT
     rgb = R.to_uint8(view.shade, rng, cfg.noise.rgb_blur_px, cfg.noise.rgb_sigma)
-    sensed = view
+    sensed_z = None
     if spec.depth_through > 0:  # clear: the depth sensor sees the table through the object
-        sensed = see_through(view, R.table_view(session, cfg.table).z_m, spec.depth_through,
-                             _rng(seed, STREAM_SEE_THROUGH, i))  # its own stream: the rest as without
-    points_mm, index, range_img = sensor_cloud(sensed, session.camera, rng, cfg)
+        sensed_z = see_through(view, R.table_view(session, cfg.table).z_m, spec.depth_through,
+                               _rng(seed, STREAM_SEE_THROUGH, i))  # its own stream: the rest as without
+    points_mm, index, range_img = sensor_cloud(view, session.camera, rng, cfg, sensed_z)
     cloud_text = (format_pcd_ascii_bytes(points_mm, rgb.reshape(-1, 3)[index], index, cfg.output.cloud_decimals)
                   if cfg.output.write_clouds else b"")
     depth = inpaint_depth(range_img, range_img > 0)
@@ -588,7 +592,7 @@ def _finished_records(out: Path, key: str, cfg: SynthConfig) -> dict[str, dict]:
             same = plan_key(int(meta["seed"]), int(meta["n_scenes"]), from_dict(SynthConfig, meta["config"]))
         except (KeyError, TypeError, ValueError, UserError):
             same = None
-        if same == key:
+        if same == key and meta.get("format_version") == FORMAT_VERSION:  # an older format is redone
             records.update({str(k): v for k, v in meta["scenes"].items() if isinstance(v, dict)})
     marker = _read_json(out / RUN_MARKER)
     if isinstance(marker, dict) and marker.get("plan_key") == key and (out / RECORDS_DIR).is_dir():
