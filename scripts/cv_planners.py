@@ -51,7 +51,8 @@ VARIATIONS = {
                 "segment.background_thresh": [14.0, 18.0, 24.0],
                 "segment.border_penalty": [0.05, 0.2],
                 "segment.centre_sigma_frac": [0.25, 0.35, 0.5],
-                "segment.merge_dist_px": [3, 6, 12]},
+                "segment.merge_dist_px": [3, 6, 12],
+                "segment.fragment_close_px": [0, 12, 20]},
 }
 TUNE_SEED, REPORT_SEED = 0, 1234
 

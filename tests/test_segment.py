@@ -286,3 +286,31 @@ def test_a_glass_seen_from_above_keeps_its_table_coloured_floor():
     # measured over the foot alone (the old 4 px rim) the floor opened as a false hole
     narrow = segment_image_mask(FakeScene(rgb, depth), SegmentConfig(table_hole_rim_px=4))
     assert narrow.info["table_holes_px"] > 0.8 * floor.sum() and narrow.mask[floor].mean() < 0.2
+
+
+def test_a_clear_glass_whose_depth_the_sensor_sees_through_is_closed_from_its_pieces():
+    # a glass's rim (radius 40, 9 px wall) reads raised only in scattered 6 px blocks (the rest
+    # of it, and its table-coloured floor, show the table's depth): the pieces are joined
+    from toolkit.segment import depth_pieces_object
+
+    disc = np.zeros((H, W), np.uint8)
+    cv2.circle(disc, (320, 240), 40, 1, -1)
+    disc = disc.astype(bool)
+    rim = disc & ~cv2.erode(disc.astype(np.uint8), np.ones((19, 19), np.uint8)).astype(bool)
+    rng = np.random.default_rng(3)
+    blocks = np.kron(rng.random((H // 6 + 1, W // 6 + 1)) < 0.45, np.ones((6, 6), bool))[:H, :W]
+    pieces = rim & blocks
+    assert cv2.connectedComponents(pieces.astype(np.uint8))[0] - 1 >= 6
+    cfg = SegmentConfig()
+    alone = largest_object_component(pieces, cfg)
+    joined = depth_pieces_object(pieces, cfg)
+    assert iou(alone, disc) < 0.3 and iou(joined, disc) > 0.85
+    assert not depth_pieces_object(pieces, SegmentConfig(fragment_close_px=0)).sum() > alone.sum()
+    # a solid object with a few specks beside it is left as it was
+    solid = disc.copy()
+    solid[100:104, 100:104] = solid[400:403, 500:503] = True
+    assert np.array_equal(depth_pieces_object(solid, cfg), largest_object_component(solid, cfg))
+    # end to end, from the range image of such a glass (its rim raised in 65 % of the blocks)
+    denser = rim & np.kron(rng.random((H // 6 + 1, W // 6 + 1)) < 0.65, np.ones((6, 6), bool))[:H, :W]
+    assert iou(segment_depth(flat_range(denser, height_m=0.09), SegmentConfig(fragment_close_px=0)), disc) < 0.5
+    assert iou(segment_depth(flat_range(denser, height_m=0.09), cfg), disc) > 0.8

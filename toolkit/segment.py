@@ -126,6 +126,13 @@ class SegmentConfig:
         fuse_rgb: with a depth/cloud mask, also add the RGB candidates that touch it (thin
             parts such as glasses' arms or a pen lying flat are below depth resolution, and
             pale objects are hard in colour; the union of both is kept, source stays ``depth``).
+        fragment_close_px / fragment_min_pieces: a depth object in pieces (at least this many,
+            the largest under half of their raised pixels) is closed over its gaps with this
+            radius (:func:`depth_pieces_object`): a clear glass whose depth the sensor sees
+            through. 20 px, 2.4 cm at Cornell's 0.7 m: on synthetic seed 0's see-through
+            glasses features / sbconvnet 88 / 100 % (0: 0 / 25, 12: 12 / 62, 16: 62 / 88,
+            24: 88 / 75 %); no final mask of the Cornell sample or of another synthetic class
+            (seeds 0 and 1234) changes. 0 turns it off.
         table_hole_min_px: a region inside the filled mask where both cues show the table (its
             colour within ``rgb_weak_thresh`` of the table's and, on valid depth, its height
             below the weak threshold), enclosed by the object and at least this large, is a
@@ -205,6 +212,8 @@ class SegmentConfig:
     table_hole_min_px: int = num(600, 0, None)
     table_hole_rim_max_m: float = num(0.02, 0.0, None)
     table_hole_rim_px: int = num(8, 1, 1000)
+    fragment_close_px: int = num(20, 0, 1000)
+    fragment_min_pieces: int = num(4, 2, 100000)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.sources if s not in SOURCES]
@@ -396,6 +405,35 @@ def _clean(mask: np.ndarray, open_px: int) -> np.ndarray:
 # component choice
 
 
+def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
+    """The depth object from the raised pixels ``cand`` (``(H, W)`` bool): their
+    :func:`largest_object_component`, unless the object comes in pieces, then the pieces
+    closed over the gaps between them (``fragment_close_px``). In pieces: the closing joins at
+    least ``fragment_min_pieces`` of them into one object, and the object the component choice
+    keeps is under half of their raised pixels or under half of the closed object (a broken
+    rim it cannot fill), as when the sensor sees through a clear glass and only blocks of its
+    rim read raised. A solid object (one large piece and specks) is left as it was.
+
+    Returns:
+        ``(H, W)`` bool; all False when no component qualifies.
+    """
+    cfg = config or SegmentConfig()
+    obj = largest_object_component(cand, cfg)
+    if cfg.fragment_close_px <= 0:
+        return obj
+    closed = cv2.morphologyEx(np.ascontiguousarray(cand, dtype=np.uint8), cv2.MORPH_CLOSE,
+                              _disk(cfg.fragment_close_px)).astype(bool)
+    whole = largest_object_component(closed, cfg)
+    raised = cand & whole
+    if not whole.any():
+        return obj
+    n_pieces = cv2.connectedComponents(raised.astype(np.uint8), connectivity=8)[0] - 1
+    n_obj = int(obj.sum())
+    if n_pieces >= cfg.fragment_min_pieces and (n_obj < 0.5 * int(raised.sum()) or int(whole.sum()) > 2 * n_obj):
+        return whole
+    return obj
+
+
 def largest_object_component(mask: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
     """The object among the mask's components (see module docstring), holes filled.
 
@@ -573,7 +611,7 @@ def segment_depth(depth_m: np.ndarray, config: SegmentConfig | None = None) -> n
         ``(H, W)`` bool.
     """
     cand, _ = depth_candidates(depth_m, config)
-    return largest_object_component(cand, config)
+    return depth_pieces_object(cand, config)
 
 
 def rgb_distance(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
@@ -824,7 +862,7 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
             height_m, finfo = height_above_table(depth, cfg)
             dist = colour_cue()[0] if cfg.fuse_rgb else None
             cand = depth_candidates_from_height(height_m, finfo, cfg, dist)
-            depth_cache["object"] = (height_m, finfo, largest_object_component(cand, cfg))
+            depth_cache["object"] = (height_m, finfo, depth_pieces_object(cand, cfg))
         return depth_cache["object"]
 
     depth_done = False

@@ -29,6 +29,8 @@ segment:                    # toolkit.segment.SegmentConfig
   table_hole_min_px: 600    # a filled region this large showing the table in colour and depth is a hole again (strap loops; object-wise CV)
   table_hole_rim_max_m: 0.02  # ... within a low rim only (a strap); a glass's or cup's tall rim keeps its opening filled
   table_hole_rim_px: 8        # ... measured over this rim (a glass's inner wall is low for its first 4 px)
+  fragment_close_px: 20       # a depth object in pieces (a clear glass the sensor sees through) is closed over its gaps
+  fragment_min_pieces: 4      # ... when at least this many pieces join and the largest holds under half
   fuse_rgb: true            # depth mask + touching colour candidates (thin parts, pale objects)
   grabcut_fused: true       # snap the fused mask to colour edges with GrabCut
   sure_height_m: 0.010      # depth seeds are probable foreground unless this high above the table
