@@ -419,10 +419,33 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     """
     cfg = config or SegmentConfig()
     obj = largest_object_component(cand, cfg)
-    if cfg.fragment_close_px <= 0:
+    r = cfg.fragment_close_px
+    if r <= 0 or not obj.any():
         return obj
-    closed = cv2.morphologyEx(np.ascontiguousarray(cand, dtype=np.uint8), cv2.MORPH_CLOSE,
-                              _disk(cfg.fragment_close_px)).astype(bool)
+    m = np.ascontiguousarray(cand, dtype=np.uint8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n - 1 < cfg.fragment_min_pieces:  # too few pieces anywhere: nothing to join
+        return obj
+    # the pieces within reach of the object (chains of bounding boxes 2 r apart), closed in a
+    # window around them only (a large closing over the whole image costs tens of ms)
+    x0, y0, w, h = cv2.boundingRect(obj.astype(np.uint8))
+    box = np.array([x0, y0, x0 + w, y0 + h])
+    px0, py0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
+    px1, py1 = px0 + stats[1:, cv2.CC_STAT_WIDTH], py0 + stats[1:, cv2.CC_STAT_HEIGHT]
+    for _ in range(8):
+        near = ((px1 >= box[0] - 2 * r) & (px0 <= box[2] + 2 * r) & (py1 >= box[1] - 2 * r) & (py0 <= box[3] + 2 * r))
+        grown = np.array([min(box[0], px0[near].min()), min(box[1], py0[near].min()),
+                          max(box[2], px1[near].max()), max(box[3], py1[near].max())])
+        if np.array_equal(grown, box):
+            break
+        box = grown
+    if int(near.sum()) < cfg.fragment_min_pieces:  # too few pieces near it
+        return obj
+    H_, W_ = m.shape
+    wx0, wy0 = max(int(box[0]) - 2 * r, 0), max(int(box[1]) - 2 * r, 0)
+    wx1, wy1 = min(int(box[2]) + 2 * r, W_), min(int(box[3]) + 2 * r, H_)
+    closed = np.zeros(m.shape, bool)
+    closed[wy0:wy1, wx0:wx1] = cv2.morphologyEx(m[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _disk(r)).astype(bool)
     whole = largest_object_component(closed, cfg)
     raised = cand & whole
     if not whole.any():
