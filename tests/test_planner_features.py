@@ -294,16 +294,21 @@ def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_
     # (within the pixel grid's tolerance), for a bar and for random convex polygons
     bar = poly_mask(box_points(320, 240, 120, 40))
     assert "jaws_on_object" not in plan_features(bar, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
+    # (at tolerance 0 the 5 degree search lets a plate clip a corner of a few of them; the
+    # default tenth of a plate is the pixel grid's tolerance)
     rng = np.random.default_rng(0)
-    fired = 0
-    for _ in range(60):
+    fired = {0.0: 0, FeaturesConfig().jaws_on_object_max: 0}
+    for _ in range(200):
         ang = np.sort(rng.uniform(0, 2 * math.pi, int(rng.integers(3, 6))))
-        pts = np.column_stack([320 + rng.uniform(25, 60, len(ang)) * np.cos(ang),
-                               240 + rng.uniform(25, 60, len(ang)) * np.sin(ang)])
-        convex = poly_mask(cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2))
-        if convex.sum() >= 800:
-            fired += "jaws_on_object" in plan_features(convex, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
-    assert fired == 0
+        r = rng.uniform(25, 60, len(ang))
+        pts = np.column_stack([320 + r * np.cos(ang), 240 + r * np.sin(ang)])
+        m = np.zeros((H, W), np.uint8)
+        cv2.fillPoly(m, [np.round(cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2)).astype(np.int32)], 1)
+        if m.sum() >= 800:
+            for t in fired:
+                res = plan_features(m.astype(bool), [], FeaturesConfig(jaws_on_object_max=t, **AS_DETECTED))
+                fired[t] += "jaws_on_object" in res.info["rotational"]
+    assert fired[0.0] > 0 and fired[FeaturesConfig().jaws_on_object_max] == 0
 
 
 def test_segments_hit_boxes_table():

@@ -305,11 +305,21 @@ def test_a_clear_glass_whose_depth_the_sensor_sees_through_is_closed_from_its_pi
     alone = largest_object_component(pieces, cfg)
     joined = depth_pieces_object(pieces, cfg)
     assert iou(alone, disc) < 0.3 and iou(joined, disc) > 0.85
-    assert not depth_pieces_object(pieces, SegmentConfig(fragment_close_px=0)).sum() > alone.sum()
-    # a solid object with a few specks beside it is left as it was
+    # a solid object with a few specks beside it is left as it was, and so is a concave one
+    # (a U of two 10 px bars 30 px apart) with four specks of noise near it
     solid = disc.copy()
     solid[100:104, 100:104] = solid[400:403, 500:503] = True
     assert np.array_equal(depth_pieces_object(solid, cfg), largest_object_component(solid, cfg))
+    u = np.zeros((H, W), bool)
+    u[200:280, 300:310] = u[200:280, 340:350] = u[270:280, 300:350] = True
+    for x, y in ((290, 190), (360, 190), (320, 300), (280, 285)):
+        u[y:y + 3, x:x + 3] = True
+    assert cv2.connectedComponents(u.astype(np.uint8))[0] - 1 >= 5
+    assert np.array_equal(depth_pieces_object(u, cfg), largest_object_component(u, cfg))
+    # the broken rim beside a large blob touching the border (the surround) is still closed
+    blob = np.zeros((H, W), bool)
+    blob[:, 0:262] = True  # the surround along the left border, 18 px from the rim
+    assert iou(depth_pieces_object(pieces | blob, cfg), disc) > 0.85
     # end to end, from the range image of such a glass (its rim raised in 65 % of the blocks)
     denser = rim & np.kron(rng.random((H // 6 + 1, W // 6 + 1)) < 0.65, np.ones((6, 6), bool))[:H, :W]
     assert iou(segment_depth(flat_range(denser, height_m=0.09), SegmentConfig(fragment_close_px=0)), disc) < 0.5

@@ -131,8 +131,9 @@ class SegmentConfig:
             radius (:func:`depth_pieces_object`): a clear glass whose depth the sensor sees
             through. 20 px, 2.4 cm at Cornell's 0.7 m: on synthetic seed 0's see-through
             glasses features / sbconvnet 88 / 100 % (0: 0 / 25, 12: 12 / 62, 16: 62 / 88,
-            24: 88 / 75 %); no final mask of the Cornell sample or of another synthetic class
-            (seeds 0 and 1234) changes. 0 turns it off.
+            24: 88 / 75 %); no final mask of the Cornell sample changes (it fires on one
+            scene's depth object, a pair of sunglasses, which the colour fusion then covers) and
+            it fires on no synthetic scene of another class (seeds 0 and 1234). 0 turns it off.
         table_hole_min_px: a region inside the filled mask where both cues show the table (its
             colour within ``rgb_weak_thresh`` of the table's and, on valid depth, its height
             below the weak threshold), enclosed by the object and at least this large, is a
@@ -409,10 +410,12 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     """The depth object from the raised pixels ``cand`` (``(H, W)`` bool): their
     :func:`largest_object_component`, unless the object comes in pieces, then the pieces
     closed over the gaps between them (``fragment_close_px``). In pieces: the closing joins at
-    least ``fragment_min_pieces`` of them into one object, and the object the component choice
-    keeps is under half of their raised pixels or under half of the closed object (a broken
-    rim it cannot fill), as when the sensor sees through a clear glass and only blocks of its
-    rim read raised. A solid object (one large piece and specks) is left as it was.
+    least ``fragment_min_pieces`` of them into one object, at least a fifth of their raised
+    pixels lie outside the object the component choice keeps, and that object is under half of
+    their raised pixels or under half of the closed object (a broken rim it cannot fill): as
+    when the sensor sees through a clear glass and only blocks of its rim read raised. A solid
+    or concave object with specks of noise near it is left as it was; components touching the
+    image border or too large (the surround, the wall) are no pieces.
 
     Returns:
         ``(H, W)`` bool; all False when no component qualifies.
@@ -423,7 +426,7 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     if r <= 0 or not obj.any():
         return obj
     m = np.ascontiguousarray(cand, dtype=np.uint8)
-    n, _, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
     if n - 1 < cfg.fragment_min_pieces:  # too few pieces anywhere: nothing to join
         return obj
     # the pieces within reach of the object (chains of bounding boxes 2 r apart), closed in a
@@ -432,8 +435,15 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     box = np.array([x0, y0, x0 + w, y0 + h])
     px0, py0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
     px1, py1 = px0 + stats[1:, cv2.CC_STAT_WIDTH], py0 + stats[1:, cv2.CC_STAT_HEIGHT]
+    H_, W_ = m.shape
+    bm = max(cfg.border_margin_px, 1)
+    # the surround, the wall or the table's edge (touching the border, or too large) is no piece
+    piece = ~((px0 < bm) | (py0 < bm) | (px1 > W_ - bm) | (py1 > H_ - bm)
+              | (stats[1:, cv2.CC_STAT_AREA] > cfg.max_area_frac * H_ * W_))
+    piece |= (px1 >= box[0]) & (px0 <= box[2]) & (py1 >= box[1]) & (py0 <= box[3])  # the object's own
     for _ in range(8):
-        near = ((px1 >= box[0] - 2 * r) & (px0 <= box[2] + 2 * r) & (py1 >= box[1] - 2 * r) & (py0 <= box[3] + 2 * r))
+        near = piece & ((px1 >= box[0] - 2 * r) & (px0 <= box[2] + 2 * r) & (py1 >= box[1] - 2 * r)
+                        & (py0 <= box[3] + 2 * r))
         grown = np.array([min(box[0], px0[near].min()), min(box[1], py0[near].min()),
                           max(box[2], px1[near].max()), max(box[3], py1[near].max())])
         if np.array_equal(grown, box):
@@ -441,18 +451,21 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
         box = grown
     if int(near.sum()) < cfg.fragment_min_pieces:  # too few pieces near it
         return obj
-    H_, W_ = m.shape
     wx0, wy0 = max(int(box[0]) - 2 * r, 0), max(int(box[1]) - 2 * r, 0)
     wx1, wy1 = min(int(box[2]) + 2 * r, W_), min(int(box[3]) + 2 * r, H_)
+    win = np.isin(labels[wy0:wy1, wx0:wx1], np.flatnonzero(piece) + 1).astype(np.uint8)  # pieces only
     closed = np.zeros(m.shape, bool)
-    closed[wy0:wy1, wx0:wx1] = cv2.morphologyEx(m[wy0:wy1, wx0:wx1], cv2.MORPH_CLOSE, _disk(r)).astype(bool)
+    closed[wy0:wy1, wx0:wx1] = cv2.morphologyEx(win, cv2.MORPH_CLOSE, _disk(r)).astype(bool)
     whole = largest_object_component(closed, cfg)
     raised = cand & whole
     if not whole.any():
         return obj
     n_pieces = cv2.connectedComponents(raised.astype(np.uint8), connectivity=8)[0] - 1
-    n_obj = int(obj.sum())
-    if n_pieces >= cfg.fragment_min_pieces and (n_obj < 0.5 * int(raised.sum()) or int(whole.sum()) > 2 * n_obj):
+    n_obj, n_raised = int(obj.sum()), int(raised.sum())
+    # a fifth of the raised pixels at least outside the kept object (a concave object with a few
+    # specks of noise near it closes larger too, but its raised pixels are nearly all its own)
+    scattered = int((raised & ~obj).sum()) >= 0.2 * n_raised
+    if n_pieces >= cfg.fragment_min_pieces and scattered and (n_obj < 0.5 * n_raised or int(whole.sum()) > 2 * n_obj):
         return whole
     return obj
 

@@ -30,7 +30,7 @@ segment:                    # toolkit.segment.SegmentConfig
   table_hole_rim_max_m: 0.02  # ... within a low rim only (a strap); a glass's or cup's tall rim keeps its opening filled
   table_hole_rim_px: 8        # ... measured over this rim (a glass's inner wall is low for its first 4 px)
   fragment_close_px: 20       # a depth object in pieces (a clear glass the sensor sees through) is closed over its gaps
-  fragment_min_pieces: 4      # ... when at least this many pieces join and the largest holds under half
+  fragment_min_pieces: 4      # ... when at least this many pieces join, scattered round the object the component choice kept
   fuse_rgb: true            # depth mask + touching colour candidates (thin parts, pale objects)
   grabcut_fused: true       # snap the fused mask to colour edges with GrabCut
   sure_height_m: 0.010      # depth seeds are probable foreground unless this high above the table
