@@ -473,10 +473,11 @@ def score_predictions_file(predictions_path: str | Path, root: str | Path, out_d
         raise UserError(f"{split}: fold {fold} part {part!r} is empty")
     truth = SceneTruth(dataset)
     result = truth.score(predictions, ids, config, keep_pairs=True)
+    unreadable = truth.unreadable_of(ids)
     out = Path(out_dir)
     metrics = result.to_json()
     metrics.update({
-        "unreadable_ground_truth": truth.unreadable_of(ids),
+        "unreadable_ground_truth": unreadable,
         "predictions": str(Path(predictions_path).resolve()), "cornell": str(Path(root).resolve()),
         "layout": dataset.layout, "split": split, "fold": fold if split else None,
         "part": part if split else "all", "ignored_predictions": sorted(set(predictions) - set(ids)),
@@ -489,8 +490,8 @@ def score_predictions_file(predictions_path: str | Path, root: str | Path, out_d
              "metric": f"IoU > {config.iou_threshold} ({config.iou_mode}), angle <= {config.angle_threshold_deg} deg, "
                        f"protocol {config.protocol}"}
     write_scoring_report(out, ScoredRun(Path(predictions_path).stem, result, predictions), truth.corners,
-                         lambda i: dataset.scene(i).rgb(), facts, unreadable=truth.unreadable_of(ids))
-    return result, truth.unreadable_of(ids)
+                         lambda i: dataset.scene(i).rgb(), facts, unreadable=unreadable)
+    return result, unreadable
 
 
 def rescore_predictions_file(path: str | Path, root: str | Path, ids: Sequence[str], config: MetricConfig) -> dict[str, bool]:

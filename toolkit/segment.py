@@ -406,6 +406,20 @@ def _clean(mask: np.ndarray, open_px: int) -> np.ndarray:
 # component choice
 
 
+def _component_boxes(stats: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``x0, y0, x1, y1`` (inclusive) of each component of ``cv2.connectedComponentsWithStats``'
+    ``stats``, the background row left out: four ``(N,)`` arrays."""
+    x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
+    return x0, y0, x0 + stats[1:, cv2.CC_STAT_WIDTH] - 1, y0 + stats[1:, cv2.CC_STAT_HEIGHT] - 1
+
+
+def _touches_border(stats: np.ndarray, shape: tuple[int, int], margin_px: int) -> np.ndarray:
+    """``(N,)`` bool: the component's box reaches the image border band ``margin_px`` wide."""
+    h, w = shape
+    x0, y0, x1, y1 = _component_boxes(stats)
+    return (x0 < margin_px) | (y0 < margin_px) | (x1 >= w - margin_px) | (y1 >= h - margin_px)
+
+
 def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
     """The depth object from the raised pixels ``cand`` (``(H, W)`` bool): their
     :func:`largest_object_component`, unless the object comes in pieces, then the pieces
@@ -433,12 +447,11 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     # window around them only (a large closing over the whole image costs tens of ms)
     x0, y0, w, h = cv2.boundingRect(obj.astype(np.uint8))
     box = np.array([x0, y0, x0 + w, y0 + h])
-    px0, py0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
-    px1, py1 = px0 + stats[1:, cv2.CC_STAT_WIDTH], py0 + stats[1:, cv2.CC_STAT_HEIGHT]
+    px0, py0, px1, py1 = _component_boxes(stats)
+    px1, py1 = px1 + 1, py1 + 1  # exclusive ends, as the box above
     H_, W_ = m.shape
-    bm = max(cfg.border_margin_px, 1)
     # the surround, the wall or the table's edge (touching the border, or too large) is no piece
-    piece = ~((px0 < bm) | (py0 < bm) | (px1 > W_ - bm) | (py1 > H_ - bm)
+    piece = ~(_touches_border(stats, m.shape, max(cfg.border_margin_px, 1))
               | (stats[1:, cv2.CC_STAT_AREA] > cfg.max_area_frac * H_ * W_))
     piece |= (px1 >= box[0]) & (px0 <= box[2]) & (py1 >= box[1]) & (py0 <= box[3])  # the object's own
     for _ in range(8):
@@ -487,12 +500,9 @@ def largest_object_component(mask: np.ndarray, config: SegmentConfig | None = No
     n, labels, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
     if n <= 1:
         return np.zeros((h, w), bool)
-    x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
-    x1 = x0 + stats[1:, cv2.CC_STAT_WIDTH] - 1
-    y1 = y0 + stats[1:, cv2.CC_STAT_HEIGHT] - 1
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     b = cfg.border_margin_px
-    touches = (x0 < b) | (y0 < b) | (x1 >= w - b) | (y1 >= h - b)
+    touches = _touches_border(stats, (h, w), b)
     ok = (area >= cfg.min_area_px) & (area <= cfg.max_area_frac * h * w)
     if cfg.border_penalty <= 0:
         ok &= ~touches

@@ -448,16 +448,15 @@ def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
     return c - half * n, c + half * n
 
 
-def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: float,
-                       holed: bool | None = None, obstacle_boxes: np.ndarray | None = None,
-                       margin_px: float = 0.0, jaw_px: float = 0.0):
+def _rotational_search(shape, centroid, tests: dict, config: FeaturesConfig, d_max: float,
+                       holed: bool | None = None, margin_px: float = 0.0, jaw_px: float = 0.0):
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
 
-    ``obstacle_boxes`` (``(M, 4, 2)`` corners of feature boxes off the planning mask, a handle
-    left out by the top face):
-    the jaws' plates (``jaw_px`` long, across the chord, half of ``margin_px`` beyond each end,
-    where the grasp's opening puts them) must avoid them too, after the corners, while some
-    chord is left.
+    ``tests`` (:func:`_chord_tests`) are what the chords must keep clear of, in order, each
+    while some chord is left: the corner boxes, then the obstacles (feature boxes off the
+    planning mask, a handle left out by the top face), which the jaws' plates (``jaw_px`` long,
+    across the chord, half of ``margin_px`` beyond each end, where the grasp's opening puts
+    them) must avoid.
 
     Returns:
         ``(pairs best first, info)``; info says whether corners had to be ignored.
@@ -475,7 +474,6 @@ def _rotational_search(shape, centroid, corners, config: FeaturesConfig, d_max: 
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
     info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
-    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, jaw_px, margin_px)
     # the corners first, then the parts off the face, each while some chord is left
     for key, test in tests.items():
         hit = test(a, b, u)
@@ -669,10 +667,11 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     obstacle_boxes = np.stack([o.corners() for o in obstacles]) if len(obstacles) else None
     if obstacle_boxes is not None:
         info["face_obstacles"] = len(obstacles)
+    # what the rotational search's chords keep clear of, and its squared chords too
+    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"])
 
     def rotational_search():
-        return _rotational_search(shape, centroid, corners, cfg, dmax, holed, obstacle_boxes, gpx["margin_px"],
-                                  gpx["jaw_px"])
+        return _rotational_search(shape, centroid, tests, cfg, dmax, holed, gpx["margin_px"], gpx["jaw_px"])
 
     # (branch, contacts) candidates, best first
     ranked: list[tuple[str, tuple]] = []
@@ -728,7 +727,6 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                     return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
                 ranked, exceeds = [("rotational_search", chord)], True
                 info["exceeds_reach"] = True
-    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"])
     ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed, tests))
               for br, pair in ranked[: cfg.max_grasps]]
     grasps, extras = [], []
