@@ -203,8 +203,10 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     # edges only: the hull of the three edge midpoints is a quarter of the triangle, a poor
     # representation; "edges" keeps the edge branches first regardless
     # the paper's contacts (square_max_deg 0: not turned square to the leg)
+    # and the paper's reach test (contacts at most d_max apart, opening_fits_gripper off)
     cfg = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=500.0,
-                         camera_distance_m=1.0, unrepresentative="edges", square_max_deg=0.0)  # d_max 50 px
+                         camera_distance_m=1.0, unrepresentative="edges", square_max_deg=0.0,
+                         opening_fits_gripper=False)  # d_max 50 px
     r = plan_features(poly_mask(pts), feats, cfg)
     assert r.extras[0]["branch"] == "longest_edge_projection"
     c = np.array(r.extras[0]["contacts"])
@@ -212,7 +214,8 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     np.testing.assert_allclose(c[0], o + (30, 40), atol=1e-9)
     assert np.linalg.norm(c[1] - c[0]) == pytest.approx(37.5, abs=1.5)
     tight = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=330.0,
-                           camera_distance_m=1.0, square_max_deg=0.0, **AS_DETECTED)  # d_max 33: hypotenuse fails, 80 px leg next
+                           camera_distance_m=1.0, square_max_deg=0.0, opening_fits_gripper=False,
+                           **AS_DETECTED)  # d_max 33: hypotenuse fails, 80 px leg next
     r2 = plan_features(poly_mask(pts), feats, tight)
     c2 = np.array(r2.extras[0]["contacts"])
     np.testing.assert_allclose(c2[0], o + (0, 40), atol=1e-9)
@@ -295,9 +298,10 @@ def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_
     bar = poly_mask(box_points(320, 240, 120, 40))
     assert "jaws_on_object" not in plan_features(bar, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
     # (at tolerance 0 the 5 degree search lets a plate clip a corner of a few of them; the
-    # default tenth of a plate is the pixel grid's tolerance)
+    # default tenth of a plate is the pixel grid's tolerance), with the paper's reach test
     rng = np.random.default_rng(0)
-    fired = {0.0: 0, FeaturesConfig().jaws_on_object_max: 0}
+    tol = FeaturesConfig().jaws_on_object_max
+    fired, fired_default = {0.0: 0, tol: 0}, []
     for _ in range(200):
         ang = np.sort(rng.uniform(0, 2 * math.pi, int(rng.integers(3, 6))))
         r = rng.uniform(25, 60, len(ang))
@@ -306,9 +310,21 @@ def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_
         cv2.fillPoly(m, [np.round(cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2)).astype(np.int32)], 1)
         if m.sum() >= 800:
             for t in fired:
-                res = plan_features(m.astype(bool), [], FeaturesConfig(jaws_on_object_max=t, **AS_DETECTED))
+                res = plan_features(m.astype(bool), [], FeaturesConfig(jaws_on_object_max=t, opening_fits_gripper=False,
+                                                                       **AS_DETECTED))
                 fired[t] += "jaws_on_object" in res.info["rotational"]
-    assert fired[0.0] > 0 and fired[FeaturesConfig().jaws_on_object_max] == 0
+            res = plan_features(m.astype(bool), [], FeaturesConfig(**AS_DETECTED))
+            if "jaws_on_object" in res.info["rotational"]:
+                fired_default.append((m.astype(bool), res))
+    assert fired[0.0] > 0 and fired[tol] == 0
+    # with the default reach test (the opening fits the gripper) a long flat triangle, whose one
+    # clear chord through the centroid is now out of reach, sets a plate on itself with every
+    # chord left: the rule fires there, and its grasp sets no plate on the object
+    assert 0 < len(fired_default) <= 2
+    for m, res in fired_default:
+        c = np.array(res.extras[0]["contacts"])
+        u = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+        assert common.jaw_plates_on_mask(c[:1], c[1:], u[None], m, jaw, MARGIN_PX)[0] <= tol
 
 
 def test_segments_hit_boxes_table():
@@ -599,17 +615,35 @@ def test_gripper_in_pixels_follows_the_object_distance():
     assert near["jaw_px"] == pytest.approx(cfg.jaw_m * 580 / 0.5)
     assert near["margin_px"] == pytest.approx(cfg.margin_m * 580 / 0.5)
     assert gripper_px(FeaturesConfig(jaw_px=12.0, margin_px=3.0), 580.0, 0.5) == pytest.approx(
-        {"d_max_px": 116.0, "jaw_px": 12.0, "margin_px": 3.0})
+        {"d_max_px": 116.0, "jaw_px": 12.0, "margin_px": 3.0, "contact_max_px": 113.0})
+    assert gripper_px(FeaturesConfig(margin_px=3.0, opening_fits_gripper=False), 580.0, 0.5)["contact_max_px"] == 116.0
     r = plan_features(poly_mask(box_points(320, 240, 200, 60)), polygon_features(box_points(320, 240, 200, 60)),
                       cfg, distance_m=0.5)
     assert r.info["d_max_px"] == pytest.approx(116.0) and r.grasps[0].height == pytest.approx(near["jaw_px"])
     assert r.grasps[0].width == pytest.approx(60.0 + near["margin_px"], abs=1e-6)
 
 
+def test_a_grasp_opening_wider_than_the_gripper_is_not_drawn():
+    # a 110 x 70 px bar at 0.5 m (d_max 116 px, margin 9.3 px) whose only edges are its ends:
+    # the paper's test takes the pair 110 px apart, an opening of 119 px that the gripper
+    # cannot reach; with the opening fitting the gripper the search closes across the bar
+    pts = box_points(320, 240, 110, 70)
+    ends = [edge(pts[0], pts[1]), edge(pts[2], pts[3])]  # the left and right ends
+    mask = poly_mask(pts)
+    paper = plan_features(mask, ends, FeaturesConfig(opening_fits_gripper=False, **AS_DETECTED), distance_m=0.5)
+    r = plan_features(mask, ends, FeaturesConfig(**AS_DETECTED), distance_m=0.5)
+    assert paper.extras[0]["branch"] == "parallel_edges" and paper.grasps[0].width > paper.info["d_max_px"]
+    assert angle_diff(paper.grasps[0].angle_rad, 0.0) <= math.radians(3.0)
+    assert r.info["contact_max_px"] == pytest.approx(r.info["d_max_px"] - r.info["margin_px"])
+    assert all(g.width <= r.info["d_max_px"] + 1e-6 for g in r.grasps)
+    assert angle_diff(r.grasps[0].angle_rad, math.pi / 2) <= math.radians(5.0) + 1e-9  # one search step
+    assert r.grasps[0].width - r.info["margin_px"] == pytest.approx(70.0, abs=1.5)
+
+
 def test_plan_scene_measures_d_at_the_object_top_from_the_depth():
-    # a 90 px box (with margin over the 82.9 px reach at the table, 0.7 m) 0.1 m high: at its
-    # top (0.6 m) the reach is 96.7 px and the parallel sides 90 px apart are graspable
-    pts = box_points(320, 240, 90, 90)
+    # an 84 px box 0.1 m high: at the table (0.7 m) the reach is 82.9 px less the 6.6 px margin,
+    # at its top (0.6 m) 96.7 px less 7.7, and the parallel sides 84 px apart are graspable
+    pts = box_points(320, 240, 84, 84)
     mask = poly_mask(pts)
     depth = np.where(mask, 0.60, 0.70)
     rgb = np.full((H, W, 3), 225, np.uint8)
@@ -632,7 +666,7 @@ def test_plan_scene_measures_d_at_the_object_top_from_the_depth():
         cm.planner_object_mask = orig
     assert r.info["distance_m"] == pytest.approx(0.60, abs=0.005)
     assert r.info["d_max_px"] == pytest.approx(0.10 * 580 / 0.60, rel=0.01)
-    assert not r.info.get("exceeds_reach") and r.grasps[0].width - r.info["margin_px"] == pytest.approx(90, abs=2)
+    assert not r.info.get("exceeds_reach") and r.grasps[0].width - r.info["margin_px"] == pytest.approx(84, abs=2)
     assert flat.info["distance_m"] == 0.70 and flat.info["d_max_px"] == pytest.approx(0.10 * 580 / 0.70)
     assert flat.info.get("exceeds_reach")
 

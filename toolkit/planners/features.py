@@ -42,7 +42,9 @@ Each candidate's contacts are then turned square to the sides they meet (by at m
 with holes (a strap loop the segmentation kept open) is grasped on one piece (no pair across
 a hole). The gripper is in metres (``gripper_max_opening_m``, ``jaw_m``, ``margin_m``) and in
 pixels at the object's distance d (the camera-to-table distance less the object's height from
-the depth) with the scene camera's f, as eq. 9 scales ``m``.
+the depth) with the scene camera's f, as eq. 9 scales ``m``. Every reach test above compares
+the contacts' distance with ``d_max`` less the margin (``opening_fits_gripper``), so that the
+grasp's opening, contacts plus margin, fits the gripper's.
 
 Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + the margin, jaw
 height the jaw, both in pixels at d) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
@@ -102,6 +104,15 @@ class FeaturesConfig:
             the clearance added to the contact distance to give the opening, in metres; in
             pixels at the object's distance like ``d_max`` (:func:`gripper_px`).
         margin_px / jaw_px: the same in pixels, overriding the metres when set (null).
+        opening_fits_gripper: a grasp's opening (its contacts' distance plus the margin, the
+            rectangle's width) must fit the gripper's maximum opening: every branch's reach test
+            compares the contacts' distance with ``d_max`` less the margin
+            (``info["contact_max_px"]``). False: the paper's test, contacts at most ``d_max``
+            apart, which let the planner draw rectangles wider than the gripper opens (a goggles'
+            bridge grasped lengthwise, a strap camera's body end to end). Not tuned: the opening
+            is the rectangle's. On synthetic seed 1234 it turned goggles 38 -> 75 % and a strap
+            camera 88 -> 100 %; no scene of the Cornell sample or of synthetic seeds 0 and 4242
+            changed (per scene).
         distance_from_depth: d of eqs. 9 and 15 is the camera's distance to the object's top
             (``camera_distance_m`` less the object's height from the depth,
             :func:`toolkit.planners.common.object_distance_m`); without depth, or when False,
@@ -222,6 +233,7 @@ class FeaturesConfig:
     square_rotational: bool = False
     jaw_m: float = num(0.024, 0.001, 0.2)
     margin_m: float = num(0.008, 0.0, 0.2)
+    opening_fits_gripper: bool = True
     distance_from_depth: bool = True
     hole_min_px: float = num(150.0, 1.0, None)
 
@@ -264,10 +276,16 @@ def d_max_px(config: FeaturesConfig, focal_px: float | None = None, distance_m: 
 
 def gripper_px(config: FeaturesConfig, focal_px: float, distance_m: float) -> dict[str, float]:
     """The gripper in pixels at the object's distance: ``d_max_px`` (eq. 9), ``jaw_px`` and
-    ``margin_px`` (``jaw_m`` / ``margin_m`` scaled the same way, unless set in pixels)."""
-    return {"d_max_px": d_max_px(config, focal_px, distance_m),
+    ``margin_px`` (``jaw_m`` / ``margin_m`` scaled the same way, unless set in pixels), and
+    ``contact_max_px``, the longest contact chord a grasp may have: ``d_max_px`` less the margin
+    with ``opening_fits_gripper`` (the grasp's opening, contacts plus margin, then fits the
+    gripper's), else ``d_max_px`` (the paper's test)."""
+    d_max = d_max_px(config, focal_px, distance_m)
+    margin = common.length_px(config.margin_px, config.margin_m, focal_px, distance_m)
+    return {"d_max_px": d_max,
             "jaw_px": common.length_px(config.jaw_px, config.jaw_m, focal_px, distance_m),
-            "margin_px": common.length_px(config.margin_px, config.margin_m, focal_px, distance_m)}
+            "margin_px": margin,
+            "contact_max_px": max(d_max - margin, 0.0) if config.opening_fits_gripper else d_max}
 
 
 def pose_cm(p1, p2, image_wh: tuple[int, int], focal_px: float, distance_m: float) -> dict:
@@ -616,7 +634,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     focal = focal_px if focal_px is not None else focal_length_px(cfg, image_wh)
     dist = cfg.camera_distance_m if distance_m is None else float(distance_m)
     gpx = gripper_px(cfg, focal, dist)
-    dmax = gpx["d_max_px"]
+    dmax = gpx["contact_max_px"]  # every branch's reach test (eq. 9's d_max, less the margin)
     info: dict[str, Any] = {"n_edges": len(edges), "n_corners": len(corners), "distance_m": dist, **gpx}
 
     # Alg. 1: abstract shape vs segmented shape
@@ -705,8 +723,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     if exceeds:
         chord = (rinfo or {}).pop("shortest_chord", None)
         if chord is None:
-            return PlanResult([], [], reason=f"no grasp within the gripper's reach (d_max "
-                              f"{dmax:.1f} px) and no chord through the centroid", info=info)
+            return PlanResult([], [], reason=f"no grasp within the gripper's reach (contacts at "
+                              f"most {dmax:.1f} px apart) and no chord through the centroid", info=info)
         ranked = [("rotational_search", chord)]
         info["exceeds_reach"] = True
     elif rinfo is not None:

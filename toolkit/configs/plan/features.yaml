@@ -37,4 +37,5 @@ square_max_deg: 30.0        # edge branches: contacts turned (<= this) to the sh
 square_rotational: false    # ... and the rotational search's chords
 jaw_m: 0.024                # gripper jaw (finger) width, metres -> px at the object's distance
 margin_m: 0.008             # clearance added to the contact distance, metres -> px likewise (object-wise CV)
+opening_fits_gripper: true  # contacts at most d_max less the margin apart: the opening (contacts + margin) fits the gripper
 distance_from_depth: true   # d (eqs. 9, 15) = camera_distance_m - object height from depth
