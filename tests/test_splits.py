@@ -138,6 +138,16 @@ def test_legacy_split_885():
     assert s.seed is None and s.group_rule == "sorted-last-10%"
 
 
+def test_legacy_split_without_a_test_part_trains_on_the_whole_root():
+    s = make_legacy_split(IDS[:30], test_fraction=0.0, val_fraction=0.2)
+    (f,) = s.folds
+    assert f.test == () and len(f.val) == 6 and list(f.train + f.val) == sorted(IDS[:30])
+    with pytest.raises(UserError, match="too few"):
+        make_legacy_split(IDS[:1], test_fraction=0.0)
+    with pytest.raises(UserError, match="test_fraction"):
+        make_legacy_split(IDS, test_fraction=-0.1)
+
+
 def test_split_errors():
     with pytest.raises(UserError, match="at least 2"):
         make_image_split(IDS, folds=1)

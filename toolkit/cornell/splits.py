@@ -13,7 +13,8 @@ Kinds:
   shuffled with the seed and each is given to the fold with the fewest images so far.
 * ``legacy``: the sorted split used by the reference repositories (there called object-wise):
   ids sorted by number, the last ``ceil(test_fraction * n)`` are the test part, the rest train.
-  One fold.
+  One fold. ``test_fraction`` 0 leaves the test part empty: a whole root trains and validates
+  (models meant for other scenes).
 
 Validation: for each fold, ``val`` is drawn from the non-test ids (for ``object``: whole
 objects) with ``default_rng([seed, fold])``; its size is ``round(val_fraction * n_non_test)``
@@ -325,15 +326,16 @@ def make_legacy_split(source, test_fraction: float = 0.1, val_fraction: float = 
 
     Args:
         source: a CornellDataset or a sequence of image ids.
-        test_fraction: share of images in the test part (0.1 gives the last 89 of 885).
+        test_fraction: share of images in the test part (0.1 gives the last 89 of 885); 0: no
+            test part, every id trains or validates (models for use on other scenes).
         val_fraction: share of the train part, taken from its end, used for validation.
     """
     ids, root = _ids_and_root(source)
-    if not 0.0 < test_fraction < 1.0 or not 0.0 <= val_fraction < 1.0:
-        raise UserError(f"split: need 0 < test_fraction < 1 and 0 <= val_fraction < 1, "
+    if not 0.0 <= test_fraction < 1.0 or not 0.0 <= val_fraction < 1.0:
+        raise UserError(f"split: need 0 <= test_fraction < 1 and 0 <= val_fraction < 1, "
                         f"got {test_fraction}, {val_fraction}")
     n_test = min(len(ids) - 1, math.ceil(test_fraction * len(ids) - 1e-9))
-    if n_test < 1:
+    if len(ids) < 2 or (n_test < 1 and test_fraction > 0):
         raise UserError(f"split: {len(ids)} images are too few for a legacy split")
     rest, test = ids[: len(ids) - n_test], ids[len(ids) - n_test:]
     n_val = min(len(rest) - 1, math.ceil(val_fraction * len(rest) - 1e-9))
