@@ -324,3 +324,29 @@ def test_a_clear_glass_whose_depth_the_sensor_sees_through_is_closed_from_its_pi
     denser = rim & np.kron(rng.random((H // 6 + 1, W // 6 + 1)) < 0.65, np.ones((6, 6), bool))[:H, :W]
     assert iou(segment_depth(flat_range(denser, height_m=0.09), SegmentConfig(fragment_close_px=0)), disc) < 0.5
     assert iou(segment_depth(flat_range(denser, height_m=0.09), cfg), disc) > 0.8
+
+
+def test_a_see_through_glass_keeps_its_opening_filled_though_its_rim_reads_the_table(monkeypatch):
+    # a clear glass (radius 40, 9 px wall) seen from above: the wall is a little darker than the
+    # table, its opening shows the table in colour, and the depth sensor sees through the wall
+    # in blocks (raised 9 cm in about a third of them, as in the synthetic glasses) and through the opening. The depth object
+    # comes in pieces and is closed; its rim then reads mostly the table, which alone would
+    # open the glass's opening as a strap loop's
+    import toolkit.segment as seg_mod
+
+    yy, xx = np.mgrid[0:H, 0:W]
+    r = np.hypot(xx - 320.0, yy - 240.0)
+    glass, opening = r <= 40, r <= 31
+    wall = glass & ~opening
+    rng = np.random.default_rng(5)
+    blocks = np.kron(rng.random((H // 6 + 1, W // 6 + 1)) < 0.35, np.ones((6, 6), bool))[:H, :W]
+    rgb = with_object(table_rgb(), wall, colour=(170, 170, 185))
+    depth = flat_range(wall & blocks, height_m=0.09)
+    seg = segment_image_mask(FakeScene(rgb, depth))
+    assert seg.info["table_holes"] == "depth in pieces: none opened" and "table_holes_px" not in seg.info
+    assert iou(seg.mask, glass) > 0.85 and seg.mask[opening].mean() > 0.9
+    # had the pieces not told that the sensor sees through it, the opening would be a hole
+    orig = seg_mod.depth_object_in_pieces
+    monkeypatch.setattr(seg_mod, "depth_object_in_pieces", lambda cand, cfg=None: (orig(cand, cfg)[0], False))
+    opened = segment_image_mask(FakeScene(rgb, depth))
+    assert opened.info["table_holes_px"] > 0.8 * opening.sum() and opened.mask[opening].mean() < 0.2

@@ -65,6 +65,8 @@ __all__ = [
     "segment_depth",
     "segment_rgb",
     "largest_object_component",
+    "depth_pieces_object",
+    "depth_object_in_pieces",
     "fill_holes",
     "table_holes",
     "fit_smooth_surface",
@@ -139,7 +141,12 @@ class SegmentConfig:
             below the weak threshold), enclosed by the object and at least this large, is a
             hole again (a goggles' strap loop, a roll of tape's opening): :func:`table_holes`.
             0 keeps every hole filled. Only with depth: colour alone cannot tell a clear lens
-            from the table seen through a loop.
+            from the table seen through a loop; and not where the depth object was closed from
+            pieces (:func:`depth_object_in_pieces`): the sensor sees through that object, so
+            table depth inside it is no loop (a see-through glass's opening had been opened as
+            a strap loop's in 4 of its 24 synthetic scenes at seeds 0, 1234 and 4242, the rim
+            reading the table in blocks; no strap loop's depth comes in pieces;
+            ``info["table_holes"]``).
         table_hole_rim_max_m / table_hole_rim_px: ... and only where the object around it is
             low (the median height of a ``table_hole_rim_px`` rim at most this): a strap or a
             frame lying flat is grasped on one piece, while a glass's or a cup's opening, within
@@ -421,6 +428,16 @@ def _touches_border(stats: np.ndarray, shape: tuple[int, int], margin_px: int) -
 
 
 def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
+    """The depth object from the raised pixels ``cand`` (``(H, W)`` bool): see
+    :func:`depth_object_in_pieces`, which also says whether the pieces were closed.
+
+    Returns:
+        ``(H, W)`` bool; all False when no component qualifies.
+    """
+    return depth_object_in_pieces(cand, config)[0]
+
+
+def depth_object_in_pieces(cand: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, bool]:
     """The depth object from the raised pixels ``cand`` (``(H, W)`` bool): their
     :func:`largest_object_component`, unless the object comes in pieces, then the pieces
     closed over the gaps between them (``fragment_close_px``). In pieces: the closing joins at
@@ -432,17 +449,18 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     image border or too large (the surround, the wall) are no pieces.
 
     Returns:
-        ``(H, W)`` bool; all False when no component qualifies.
+        ``(object (H, W) bool, closed)``: the object (all False when no component qualifies)
+        and whether it was closed from pieces (the sensor sees through it).
     """
     cfg = config or SegmentConfig()
     obj = largest_object_component(cand, cfg)
     r = cfg.fragment_close_px
     if r <= 0 or not obj.any():
-        return obj
+        return obj, False
     m = np.ascontiguousarray(cand, dtype=np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
     if n - 1 < cfg.fragment_min_pieces:  # too few pieces anywhere: nothing to join
-        return obj
+        return obj, False
     # the pieces within reach of the object (chains of bounding boxes 2 r apart), closed in a
     # window around them only (a large closing over the whole image costs tens of ms)
     x0, y0, w, h = cv2.boundingRect(obj.astype(np.uint8))
@@ -463,7 +481,7 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
             break
         box = grown
     if int(near.sum()) < cfg.fragment_min_pieces:  # too few pieces near it
-        return obj
+        return obj, False
     wx0, wy0 = max(int(box[0]) - 2 * r, 0), max(int(box[1]) - 2 * r, 0)
     wx1, wy1 = min(int(box[2]) + 2 * r, W_), min(int(box[3]) + 2 * r, H_)
     win = np.isin(labels[wy0:wy1, wx0:wx1], np.flatnonzero(piece) + 1).astype(np.uint8)  # pieces only
@@ -472,15 +490,15 @@ def depth_pieces_object(cand: np.ndarray, config: SegmentConfig | None = None) -
     whole = largest_object_component(closed, cfg)
     raised = cand & whole
     if not whole.any():
-        return obj
+        return obj, False
     n_pieces = cv2.connectedComponents(raised.astype(np.uint8), connectivity=8)[0] - 1
     n_obj, n_raised = int(obj.sum()), int(raised.sum())
     # a fifth of the raised pixels at least outside the kept object (a concave object with a few
     # specks of noise near it closes larger too, but its raised pixels are nearly all its own)
     scattered = int((raised & ~obj).sum()) >= 0.2 * n_raised
     if n_pieces >= cfg.fragment_min_pieces and scattered and (n_obj < 0.5 * n_raised or int(whole.sum()) > 2 * n_obj):
-        return whole
-    return obj
+        return whole, True
+    return obj, False
 
 
 def largest_object_component(mask: np.ndarray, config: SegmentConfig | None = None) -> np.ndarray:
@@ -903,12 +921,13 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
         return depth_cache[source]
 
     def depth_object(depth):
-        """(height (H, W) m, fit info, depth-alone object (H, W) bool), computed once."""
+        """(height (H, W) m, fit info, depth-alone object (H, W) bool, closed from pieces),
+        computed once."""
         if "object" not in depth_cache:
             height_m, finfo = height_above_table(depth, cfg)
             dist = colour_cue()[0] if cfg.fuse_rgb else None
             cand = depth_candidates_from_height(height_m, finfo, cfg, dist)
-            depth_cache["object"] = (height_m, finfo, depth_pieces_object(cand, cfg))
+            depth_cache["object"] = (height_m, finfo, *depth_object_in_pieces(cand, cfg))
         return depth_cache["object"]
 
     depth_done = False
@@ -927,7 +946,7 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
                 # depth object joins it where the two touch (a clear glass stands tall)
                 # (only where it misses at least half of the depth object: an object the
                 # background difference found whole keeps its exact outline)
-                _, _, d_obj = depth_object(depth)
+                _, _, d_obj, _ = depth_object(depth)
                 verdict, agreement = cross_check(d_obj, mask, cfg)
                 missed = int((d_obj & ~mask).sum()) >= 0.5 * max(int(d_obj.sum()), 1)
                 if d_obj.any() and verdict != "colour" and missed:
@@ -944,7 +963,7 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
                 tried[src if reason != "absent" else source] = reason
                 continue
             dist, cand_c, colour_obj = colour_cue()
-            height_m, finfo, mask = depth_object(depth)
+            height_m, finfo, mask, _ = depth_object(depth)
             verdict, confidence = cross_check(mask, colour_obj, cfg)
             extra = {"height_sigma_m": finfo["sigma_m"], "height_thresholds_m": [finfo["weak_m"], finfo["strong_m"]],
                      "depth_area_px": int(mask.sum()), "colour_area_px": int(colour_obj.sum())}
@@ -965,11 +984,16 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
         if cfg.table_hole_min_px > 0 and mask.any() and ("depth" in cfg.sources or "cloud" in cfg.sources):
             depth = depth_cue("depth")[0]
             if depth is not None:
-                height_m, finfo, _ = depth_object(depth)
-                holes = table_holes(mask, colour_cue()[0], height_m, depth > 0, finfo["weak_m"], cfg)
-                if holes.any():
-                    mask = mask & ~holes
-                    extra["table_holes_px"] = int(holes.sum())
+                height_m, finfo, _, see_through = depth_object(depth)
+                if see_through:
+                    # the depth object came in pieces: the sensor sees through it (a clear
+                    # glass), so the table's depth inside it is no loop of the object
+                    extra["table_holes"] = "depth in pieces: none opened"
+                else:
+                    holes = table_holes(mask, colour_cue()[0], height_m, depth > 0, finfo["weak_m"], cfg)
+                    if holes.any():
+                        mask = mask & ~holes
+                        extra["table_holes_px"] = int(holes.sum())
         area = int(mask.sum())
         if area >= cfg.min_area_px:
             tried[source] = "used"
