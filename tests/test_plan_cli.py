@@ -165,6 +165,17 @@ def test_bench_timing_rows_on_drawn_masks():
     assert all(r["median_ms"] > 0 and isinstance(r["ok"], bool) for r in rows)
 
 
+def test_bench_says_when_its_timing_scenes_are_drawn_masks(tmp_path, monkeypatch):
+    import argparse
+
+    from toolkit.benchmarks import planners as bench
+
+    monkeypatch.setattr(bench, "_synthetic_rows", lambda n: [])
+    rows = bench.run(argparse.Namespace(quick=True, repeat=1, cornell=str(tmp_path / "none"), synth_scenes=1))
+    assert [r["name"] for r in rows] == ["features planning", "sbconvnet planning"]
+    assert all("masks drawn with OpenCV: no Cornell root at" in r["note"] for r in rows)
+
+
 def test_cloud_mode_writes_the_planner_dict(tmp_path, monkeypatch):
     import dataclasses
 

@@ -12,7 +12,8 @@ Rows:
   (``<shared data>/cornell-sample``) and, when the generator exists, on seeded synthetic scenes;
   target >= 0.75.
 
-Scenes: the Cornell sample when present, else masks drawn with OpenCV (timing rows only).
+Scenes: the Cornell sample when present, else masks drawn with OpenCV (timing rows only; their
+``note`` says which).
 """
 
 from __future__ import annotations
@@ -165,6 +166,10 @@ def run(args: argparse.Namespace) -> list[dict]:
     root = Path(getattr(args, "cornell", None) or _default_cornell())
     n = 5 if quick else 30
     rows = _timing_rows(_inputs(root, n), repeat)
+    note = (f"scenes of {root}" if root.is_dir()
+            else f"masks drawn with OpenCV: no Cornell root at {root} (--cornell, GRASPTK_SHARED_DATA)")
+    for row in rows:
+        row["note"] = note
     if root.is_dir():
         rows += accuracy_rows(root, "cornell-sample" if root == _default_cornell() else str(root),
                               limit=n)
