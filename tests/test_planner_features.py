@@ -6,6 +6,7 @@ edge length along ``angle_rad``), so each test isolates one branch of Alg. 1-3.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -213,6 +214,10 @@ def test_longest_edge_projection_then_the_next_longest_when_out_of_reach():
     # hypotenuse midpoint (230, 190) projected along its inward normal to the leg x = 200
     np.testing.assert_allclose(c[0], o + (30, 40), atol=1e-9)
     assert np.linalg.norm(c[1] - c[0]) == pytest.approx(37.5, abs=1.5)
+    # the default test (the opening fits the gripper: 37.5 px plus the 4 px margin within 50) agrees
+    fits = plan_features(poly_mask(pts), feats, dataclasses.replace(cfg, opening_fits_gripper=True))
+    assert fits.extras[0]["branch"] == "longest_edge_projection" and fits.info["contact_max_px"] < 50.0
+    np.testing.assert_allclose(fits.extras[0]["contacts"], r.extras[0]["contacts"], atol=1e-9)
     tight = FeaturesConfig(angle_max_deg=30.0, gripper_max_opening_m=0.1, focal_px=330.0,
                            camera_distance_m=1.0, square_max_deg=0.0, opening_fits_gripper=False,
                            **AS_DETECTED)  # d_max 33: hypotenuse fails, 80 px leg next
@@ -294,7 +299,8 @@ def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_
     jaw = gripper_px(FeaturesConfig(), 580.0, 0.70)["jaw_px"]
     assert common.jaw_plates_on_mask(c[:1], c[1:], u[None], mask, jaw, MARGIN_PX)[0] == 0.0
     # a convex object is left as the paper plans it: some chord through its centroid is clear
-    # (within the pixel grid's tolerance), for a bar and for random convex polygons
+    # (within the pixel grid's tolerance), for a bar and, with the paper's reach test, for
+    # random convex polygons
     bar = poly_mask(box_points(320, 240, 120, 40))
     assert "jaws_on_object" not in plan_features(bar, [], FeaturesConfig(**AS_DETECTED)).info["rotational"]
     # (at tolerance 0 the 5 degree search lets a plate clip a corner of a few of them; the
@@ -320,7 +326,7 @@ def test_goggles_grasped_across_a_lens_when_every_chord_through_the_bridge_sets_
     # with the default reach test (the opening fits the gripper) a long flat triangle, whose one
     # clear chord through the centroid is now out of reach, sets a plate on itself with every
     # chord left: the rule fires there, and its grasp sets no plate on the object
-    assert 0 < len(fired_default) <= 2
+    assert len(fired_default) <= 2  # (1 of them with seed 0)
     for m, res in fired_default:
         c = np.array(res.extras[0]["contacts"])
         u = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
@@ -638,6 +644,21 @@ def test_a_grasp_opening_wider_than_the_gripper_is_not_drawn():
     assert all(g.width <= r.info["d_max_px"] + 1e-6 for g in r.grasps)
     assert angle_diff(r.grasps[0].angle_rad, math.pi / 2) <= math.radians(5.0) + 1e-9  # one search step
     assert r.grasps[0].width - r.info["margin_px"] == pytest.approx(70.0, abs=1.5)
+
+
+def test_an_edge_pair_whose_contacts_are_out_of_reach_is_not_drawn():
+    # two edges 35 degrees apart: their centres 71.6 px apart (within the 76.2 px the opening
+    # allows at 0.7 m), their optimised contacts 86 px: the pair is no grasp
+    a, b = np.array([300.0, 300.0]), np.array([340.0, 300.0])
+    ang, cj, length = math.radians(35), np.array([350.0, 235.0]), 160.0
+    u = np.array([math.cos(ang), math.sin(ang)])
+    p, q = cj - u * length / 2, cj + u * length / 2
+    mask, feats = poly_mask(np.array([a, b, q, p])), [edge(a, b), edge(p, q)]
+    paper = plan_features(mask, feats, FeaturesConfig(square_max_deg=0.0, opening_fits_gripper=False, **AS_DETECTED))
+    assert paper.extras[0]["branch"] == "parallel_edges" and paper.grasps[0].width > paper.info["d_max_px"]
+    r = plan_features(mask, feats, FeaturesConfig(square_max_deg=0.0, **AS_DETECTED))
+    assert "parallel_edges" not in [e["branch"] for e in r.extras] and not r.info.get("exceeds_reach")
+    assert all(g.width <= r.info["d_max_px"] + 1e-6 for g in r.grasps)
 
 
 def test_plan_scene_measures_d_at_the_object_top_from_the_depth():

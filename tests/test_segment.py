@@ -343,7 +343,7 @@ def test_a_see_through_glass_keeps_its_opening_filled_though_its_rim_reads_the_t
     rgb = with_object(table_rgb(), wall, colour=(170, 170, 185))
     depth = flat_range(wall & blocks, height_m=0.09)
     seg = segment_image_mask(FakeScene(rgb, depth))
-    assert seg.info["table_holes"] == "depth in pieces: none opened" and "table_holes_px" not in seg.info
+    assert seg.info["table_holes_kept_filled_px"] > 0.8 * opening.sum() and "table_holes_px" not in seg.info
     assert iou(seg.mask, glass) > 0.85 and seg.mask[opening].mean() > 0.9
     # had the pieces not told that the sensor sees through it, the opening would be a hole
     orig = seg_mod.depth_object_in_pieces

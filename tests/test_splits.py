@@ -142,6 +142,9 @@ def test_legacy_split_without_a_test_part_trains_on_the_whole_root():
     s = make_legacy_split(IDS[:30], test_fraction=0.0, val_fraction=0.2)
     (f,) = s.folds
     assert f.test == () and len(f.val) == 6 and list(f.train + f.val) == sorted(IDS[:30])
+    assert s.group_rule == "sorted, no test part"
+    with pytest.raises(UserError, match="use 0 for no test part"):
+        make_legacy_split(IDS, test_fraction=1e-12)
     with pytest.raises(UserError, match="too few"):
         make_legacy_split(IDS[:1], test_fraction=0.0)
     with pytest.raises(UserError, match="test_fraction"):

@@ -142,11 +142,11 @@ class SegmentConfig:
             hole again (a goggles' strap loop, a roll of tape's opening): :func:`table_holes`.
             0 keeps every hole filled. Only with depth: colour alone cannot tell a clear lens
             from the table seen through a loop; and not where the depth object was closed from
-            pieces (:func:`depth_object_in_pieces`): the sensor sees through that object, so
-            table depth inside it is no loop (a see-through glass's opening had been opened as
-            a strap loop's in 4 of its 24 synthetic scenes at seeds 0, 1234 and 4242, the rim
-            reading the table in blocks; no strap loop's depth comes in pieces;
-            ``info["table_holes"]``).
+            pieces (:func:`depth_object_in_pieces`), inside that object (its holes filled): the
+            sensor sees through it, so table depth inside it is no loop (a see-through glass's
+            opening had been opened as a strap loop's in 4 of its 24 synthetic scenes at seeds
+            0, 1234 and 4242, the rim reading the table in blocks; no strap loop's depth comes
+            in pieces; ``info["table_holes_kept_filled_px"]``).
         table_hole_rim_max_m / table_hole_rim_px: ... and only where the object around it is
             low (the median height of a ``table_hole_rim_px`` rim at most this): a strap or a
             frame lying flat is grasped on one piece, while a glass's or a cup's opening, within
@@ -984,16 +984,16 @@ def segment_image_mask(scene, config: SegmentConfig | None = None, rgb: np.ndarr
         if cfg.table_hole_min_px > 0 and mask.any() and ("depth" in cfg.sources or "cloud" in cfg.sources):
             depth = depth_cue("depth")[0]
             if depth is not None:
-                height_m, finfo, _, see_through = depth_object(depth)
-                if see_through:
+                height_m, finfo, d_obj, in_pieces = depth_object(depth)
+                holes = table_holes(mask, colour_cue()[0], height_m, depth > 0, finfo["weak_m"], cfg)
+                if in_pieces and (holes & d_obj).any():
                     # the depth object came in pieces: the sensor sees through it (a clear
-                    # glass), so the table's depth inside it is no loop of the object
-                    extra["table_holes"] = "depth in pieces: none opened"
-                else:
-                    holes = table_holes(mask, colour_cue()[0], height_m, depth > 0, finfo["weak_m"], cfg)
-                    if holes.any():
-                        mask = mask & ~holes
-                        extra["table_holes_px"] = int(holes.sum())
+                    # glass), so the table's depth inside it (its holes filled) is no loop
+                    extra["table_holes_kept_filled_px"] = int((holes & d_obj).sum())
+                    holes &= ~d_obj
+                if holes.any():
+                    mask = mask & ~holes
+                    extra["table_holes_px"] = int(holes.sum())
         area = int(mask.sum())
         if area >= cfg.min_area_px:
             tried[source] = "used"

@@ -38,7 +38,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="object-wise without z.txt: images per pseudo-object of consecutive "
                              "numbers (default 5)")
     parser.add_argument("--test-fraction", type=float, default=None,
-                        help="legacy split: share of the sorted ids at the end used as test (default 0.1)")
+                        help="legacy split: share of the sorted ids at the end used as test (default 0.1; "
+                             "0: no test part, every id trains or validates)")
     parser.add_argument("--out", default=None, help="split JSON to write (default splits.json)")
     add_config_args(parser)
 

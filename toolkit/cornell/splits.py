@@ -335,14 +335,17 @@ def make_legacy_split(source, test_fraction: float = 0.1, val_fraction: float = 
         raise UserError(f"split: need 0 <= test_fraction < 1 and 0 <= val_fraction < 1, "
                         f"got {test_fraction}, {val_fraction}")
     n_test = min(len(ids) - 1, math.ceil(test_fraction * len(ids) - 1e-9))
-    if len(ids) < 2 or (n_test < 1 and test_fraction > 0):
+    if len(ids) < 2:
         raise UserError(f"split: {len(ids)} images are too few for a legacy split")
+    if n_test < 1 and test_fraction > 0:
+        raise UserError(f"split: test_fraction {test_fraction} gives no test image of {len(ids)}; "
+                        f"use 0 for no test part")
     rest, test = ids[: len(ids) - n_test], ids[len(ids) - n_test:]
     n_val = min(len(rest) - 1, math.ceil(val_fraction * len(rest) - 1e-9))
     train, val = rest[: len(rest) - n_val], rest[len(rest) - n_val:]
-    pct = f"{test_fraction * 100:g}%"
+    rule = f"sorted-last-{test_fraction * 100:g}%" if n_test else "sorted, no test part"
     fold = Fold(tuple(train), tuple(val), tuple(test))
-    return Split("legacy", None, (fold,), root, len(ids), f"sorted-last-{pct}",
+    return Split("legacy", None, (fold,), root, len(ids), rule,
                  params={"test_fraction": test_fraction, "val_fraction": val_fraction})
 
 

@@ -22,7 +22,8 @@ Algorithm (:func:`plan_features`), in the paper's order:
    (the line joining the two edge centres makes an acute angle >= ``align_min_deg`` with edge
    ``i``, i.e. the edges face each other rather than being offset along their length), and the
    reach check: centre distance <= ``d_max = m * f / d`` px (``align_on: contacts`` measures
-   both on the optimised contact line instead). The chosen pair is **optimised**: the shorter
+   both on the optimised contact line instead; with ``opening_fits_gripper`` the contacts must
+   be within reach as well). The chosen pair is **optimised**: the shorter
    edge's centre is projected perpendicularly onto the longer edge's line (point K, kept within
    the longer edge); contacts = (shorter centre, K).
 3. **Single edge** (Alg. 3 line 1): one edge and a small area (``small_area_px``, a stick): grasp
@@ -42,9 +43,10 @@ Each candidate's contacts are then turned square to the sides they meet (by at m
 with holes (a strap loop the segmentation kept open) is grasped on one piece (no pair across
 a hole). The gripper is in metres (``gripper_max_opening_m``, ``jaw_m``, ``margin_m``) and in
 pixels at the object's distance d (the camera-to-table distance less the object's height from
-the depth) with the scene camera's f, as eq. 9 scales ``m``. Every reach test above compares
-the contacts' distance with ``d_max`` less the margin (``opening_fits_gripper``), so that the
-grasp's opening, contacts plus margin, fits the gripper's.
+the depth) with the scene camera's f, as eq. 9 scales ``m``. With ``opening_fits_gripper``
+every reach test above uses ``d_max`` less the margin, and the edge pairs' and the single
+edge's contacts must lie within it too, so that the grasp's opening, contacts plus margin,
+fits the gripper's (only Alg. 3's shortest chord, flagged ``exceeds_reach``, may exceed it).
 
 Each grasp: ``Grasp2D`` from the two contacts (opening = contact distance + the margin, jaw
 height the jaw, both in pixels at d) with extras ``contacts``, ``branch`` and ``pose_cm`` (eqs. 12-15: the midpoint and
@@ -106,8 +108,9 @@ class FeaturesConfig:
         margin_px / jaw_px: the same in pixels, overriding the metres when set (null).
         opening_fits_gripper: a grasp's opening (its contacts' distance plus the margin, the
             rectangle's width) must fit the gripper's maximum opening: every branch's reach test
-            compares the contacts' distance with ``d_max`` less the margin
-            (``info["contact_max_px"]``). False: the paper's test, contacts at most ``d_max``
+            uses ``d_max`` less the margin (``info["contact_max_px"]``), on the contacts as well
+            as the edge centres, and the single edge's grasp of a stick is tested too (the
+            longest-edge projection follows when it fails). False: the paper's test, contacts at most ``d_max``
             apart, which let the planner draw rectangles wider than the gripper opens (a goggles'
             bridge grasped lengthwise, a strap camera's body end to end). Not tuned: the opening
             is the rectangle's. On synthetic seed 1234 it turned goggles 38 -> 75 % and a strap
@@ -172,7 +175,9 @@ class FeaturesConfig:
             jaws clear, shortest first; ``info["rotational"]["through_halves"]``); 1 turns it
             off. 0.1: two pixels of a 20 px plate, the pixel grid's tolerance (at 0 the 5 degree
             search makes a plate clip a corner of 2 in 154 random convex polygons, and the rule
-            fired on them; at 0.1 on none, tested). On synthetic seed 0's goggles 88 vs 25 %
+            fired on them; at 0.1 on none with the paper's reach test, tested; with
+            ``opening_fits_gripper`` on 1, a long flat triangle whose one clear chord is out of
+            reach, where the rule's grasp keeps its plates clear). On synthetic seed 0's goggles 88 vs 25 %
             (0 and 0.05 the same, 0.25 75 %); every other set of seeds 0 and 1234 and the Cornell
             sample unchanged scene by scene (seed 1234's goggles, not tuned on: 38 vs 25 %).
         flat_parts: drop the flat appendages first (a strap or a cord lying on the table beside
@@ -244,6 +249,9 @@ class FeaturesConfig:
             raise ValueError("need angle_step_deg > 0 and angle_max_deg >= angle_start_deg")
         if min(self.focal_px or 1.0, self.camera_distance_m, self.gripper_max_opening_m) <= 0:
             raise ValueError("focal_px, camera_distance_m and gripper_max_opening_m must be > 0")
+        if self.opening_fits_gripper and self.margin_px is None and self.margin_m >= self.gripper_max_opening_m:
+            raise ValueError(f"margin_m ({self.margin_m}) must be below gripper_max_opening_m "
+                             f"({self.gripper_max_opening_m}): the opening is the contacts plus the margin")
         if self.align_on not in ("centres", "contacts"):
             raise ValueError(f"align_on must be centres or contacts, got {self.align_on!r}")
         if not 0 < self.rotation_step_deg <= 90:
@@ -390,6 +398,8 @@ def _parallel_pairs(edges, centroid, config: FeaturesConfig, d_max: float) -> li
     line = np.arctan2(diff[:, 1], diff[:, 0])
     align = np.degrees(angle_diff(line, ang[ii]))
     ok = (dtheta <= config.angle_max_deg + 1e-9) & (align >= config.align_min_deg) & (dist <= d_max)
+    if config.opening_fits_gripper:  # the optimised contacts too (edges not quite parallel)
+        ok &= np.linalg.norm(p2 - p1, axis=1) <= d_max
     # the threshold level at which each pair first qualifies (moving threshold)
     level = np.ceil(np.maximum(dtheta - config.angle_start_deg, 0.0) / config.angle_step_deg - 1e-9)
     idx = np.nonzero(ok)[0]
@@ -464,6 +474,12 @@ def _single_edge(edge: OrientedBox, shape) -> tuple[np.ndarray, np.ndarray]:
             return c + ext[0] * n, c + ext[1] * n
     half = max(edge.h, 1.0) / 2.0
     return c - half * n, c + half * n
+
+
+def _fits(pair, d_max: float, config: FeaturesConfig) -> bool:
+    """The pair's contacts within ``d_max`` (always, without ``opening_fits_gripper``: the
+    paper's single-edge grasp of a stick has no reach test)."""
+    return not config.opening_fits_gripper or float(np.linalg.norm(pair[1] - pair[0])) <= d_max
 
 
 def _rotational_search(shape, centroid, tests: dict, config: FeaturesConfig, d_max: float,
@@ -702,12 +718,13 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         info["rotational"] = rinfo
     branch, pairs = None, []
     parallel = _parallel_pairs(edges, centroid, cfg, dmax)
+    single = _single_edge(edges[0], shape) if len(edges) == 1 and shape.area_px <= cfg.small_area_px else None
     if parallel:
         branch = "parallel_edges"
         pairs = [(p1, p2) for p1, p2, _ in parallel]
         info["parallel_threshold_deg"] = parallel[0][2]
-    elif len(edges) == 1 and shape.area_px <= cfg.small_area_px:
-        branch, pairs = "single_edge", [_single_edge(edges[0], shape)]
+    elif single is not None and _fits(single, dmax, cfg):
+        branch, pairs = "single_edge", [single]
     elif edges:
         pairs = _longest_edge_projection(edges, shape, centroid, dmax)
         branch = "longest_edge_projection" if pairs else None
