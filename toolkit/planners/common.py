@@ -410,16 +410,25 @@ def jaw_plates_hit(a, b, u, boxes_corners, jaw_px: float, margin_px: float) -> n
     Returns:
         ``(N,)`` bool.
     """
+    plates, across = _jaw_plates(a, b, u, margin_px)
+    hit = np.zeros(len(across), dtype=bool)
+    if len(boxes_corners) == 0:
+        return hit
+    half_jaw = 0.5 * jaw_px * across
+    for end in plates:
+        hit |= segments_hit_boxes(end - half_jaw, end + half_jaw, boxes_corners).any(axis=1)
+    return hit
+
+
+def _jaw_plates(a, b, u, margin_px: float) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """Where a top-down gripper's two jaw plates come down for contacts ``a``, ``b`` (``(N, 2)``)
+    closing along ``u``: their centres, half the margin beyond each contact (where
+    :meth:`Grasp2D.from_contacts` puts the jaws), and the ``(N, 2)`` unit direction across the
+    closing one along which each plate lies."""
     a = np.asarray(a, np.float64).reshape(-1, 2)
     b = np.asarray(b, np.float64).reshape(-1, 2)
     u = np.asarray(u, np.float64).reshape(-1, 2)
-    hit = np.zeros(len(a), dtype=bool)
-    if len(boxes_corners) == 0:
-        return hit
-    half_jaw = 0.5 * jaw_px * np.column_stack([-u[:, 1], u[:, 0]])
-    for end in (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u):
-        hit |= segments_hit_boxes(end - half_jaw, end + half_jaw, boxes_corners).any(axis=1)
-    return hit
+    return (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u), np.column_stack([-u[:, 1], u[:, 0]])
 
 
 def jaw_plates_on_mask(a, b, u, mask: np.ndarray, jaw_px: float, margin_px: float) -> np.ndarray:
@@ -437,20 +446,12 @@ def jaw_plates_on_mask(a, b, u, mask: np.ndarray, jaw_px: float, margin_px: floa
     Returns:
         ``(N,)`` float in [0, 1], sampled every pixel along each plate (off the image: clear).
     """
-    a = np.asarray(a, np.float64).reshape(-1, 2)
-    b = np.asarray(b, np.float64).reshape(-1, 2)
-    u = np.asarray(u, np.float64).reshape(-1, 2)
+    plates, across = _jaw_plates(a, b, u, margin_px)
     m = np.asarray(mask, dtype=bool)
-    h, w = m.shape
     t = np.linspace(-0.5 * jaw_px, 0.5 * jaw_px, max(2, int(math.ceil(jaw_px)) + 1))
-    v = np.column_stack([-u[:, 1], u[:, 0]])
-    share = np.zeros(len(a))
-    for end in (a - 0.5 * margin_px * u, b + 0.5 * margin_px * u):
-        pts = end[:, None, :] + t[None, :, None] * v[:, None, :]
-        x, y = np.floor(pts[..., 0]).astype(np.int64), np.floor(pts[..., 1]).astype(np.int64)
-        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-        on = np.zeros(x.shape, dtype=bool)
-        on[inside] = m[y[inside], x[inside]]
+    share = np.zeros(len(across))
+    for end in plates:
+        on = inside(m, end[:, None, :] + t[None, :, None] * across[:, None, :])
         share = np.maximum(share, on.mean(axis=1))
     return share
 

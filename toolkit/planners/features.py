@@ -718,12 +718,12 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         info["rotational"] = rinfo
     branch, pairs = None, []
     parallel = _parallel_pairs(edges, centroid, cfg, dmax)
-    single = _single_edge(edges[0], shape) if len(edges) == 1 and shape.area_px <= cfg.small_area_px else None
     if parallel:
         branch = "parallel_edges"
         pairs = [(p1, p2) for p1, p2, _ in parallel]
         info["parallel_threshold_deg"] = parallel[0][2]
-    elif single is not None and _fits(single, dmax, cfg):
+    elif (len(edges) == 1 and shape.area_px <= cfg.small_area_px
+          and _fits(single := _single_edge(edges[0], shape), dmax, cfg)):
         branch, pairs = "single_edge", [single]
     elif edges:
         pairs = _longest_edge_projection(edges, shape, centroid, dmax)
