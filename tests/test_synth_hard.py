@@ -1,4 +1,4 @@
-"""The hard synthetic classes of issue 14 (tall boxes, low-contrast, straps and handles): exact
+"""The hard synthetic classes of issue 14 (tall boxes, low-contrast, straps, handles and clips): exact
 truth, and the default mix left as it was."""
 
 from __future__ import annotations
@@ -61,12 +61,12 @@ def test_low_contrast_classes_are_pale(tmp_path, name):
     assert rec["positives"]
 
 
-@pytest.mark.parametrize("name", ["hairbrush", "strap camera", "goggles"])
+@pytest.mark.parametrize("name", ["hairbrush", "strap camera", "goggles", "clip"])
 def test_handle_and_strap_classes_have_grasps_on_the_graspable_part(tmp_path, name):
     rec = _one_class(tmp_path, name)[0]
     kinds = {p["kind"] for p in rec["positives"]}
     assert kinds and kinds <= {"hairbrush": {"across_handle"}, "strap camera": {"parallel_faces"},
-                               "goggles": {"across_lens"}}[name]
+                               "goggles": {"across_lens"}, "clip": {"across_jaws", "across_spring"}}[name]
     sil = shapely.Polygon(rec["silhouette"]["exterior"], rec["silhouette"]["holes"])
     assert sil.convex_hull.area > 1.15 * sil.area  # not convex: the head, the strap loop
 
@@ -80,6 +80,26 @@ def test_goggles_truth_closes_across_the_lenses(tmp_path):
         assert rec["positives"] and {p["kind"] for p in rec["positives"]} == {"across_lens"}
         sil = shapely.Polygon(rec["silhouette"]["exterior"], rec["silhouette"]["holes"])
         assert all(sil.contains(shapely.Point(p["x"], p["y"])) for p in rec["positives"])
+
+
+def test_a_clip_is_grasped_across_its_jaws_and_spring_never_across_its_levers():
+    from toolkit.synth.shapes import clip
+
+    L, share = 0.10, 0.45
+    p = {"length_m": L, "width_m": 0.016, "height_m": 0.014, "lever_share": share, "lever_gap_m": 0.010}
+    obj = clip(p, lambda r: 24, np.random.default_rng(0))
+    part = obj.parts[0]
+    base = [t for t in part.F if np.all(part.V[t, 2] < 1e-9)]  # the bottom cap's triangles
+    outline = shapely.union_all([shapely.Polygon(part.V[t, :2]) for t in base])
+    x_pivot = L / 2 - share * L
+    # the V between the levers is open: on the axis near the lever ends there is no clip
+    assert not outline.contains(shapely.Point(L / 2 - 0.002, 0.0))
+    assert outline.contains(shapely.Point(-L / 4, 0.0)) and outline.convex_hull.area > 1.1 * outline.area
+    assert {g.kind for g in obj.grasps} == {"across_jaws", "across_spring"}
+    for g in obj.grasps:
+        assert abs(g.dir[1]) == pytest.approx(1.0)  # closing across the clip (y), never along it
+        assert g.point_m[0] <= x_pivot + 1e-9  # on the jaws or the spring, not on the levers
+    assert obj.grasps[1].kind == "across_spring"  # second, so a scene with few grasps has it
 
 
 def test_the_depth_sensor_sees_the_table_through_a_clear_glass(tmp_path):

@@ -1,8 +1,8 @@
 # grasptk synth --config configs/synth-pretrain.yaml: the synthetic pre-training scenes of the
 # learned-routes recipe (configs/train/*-synth-pretrain.yaml, grasptk demo --data ROOT): every
 # default category (configs/synth.yaml) and every hard class of real Cornell beyond its sample
-# (configs/synth-hard.yaml: tall printed boxes in perspective, pale / clear / thin objects, straps
-# and handles), all weighted alike, so the models see the classes the sample lacks. A category mix,
+# (configs/synth-hard.yaml: tall printed boxes in perspective, pale / clear / thin objects, straps,
+# handles and clips), all weighted alike, so the models see the classes the sample lacks. A category mix,
 # not tuned. Everything not set here is the default.
 objects:
   category_weights:
@@ -31,3 +31,4 @@ objects:
     hairbrush: 1.0
     goggles: 1.0
     strap camera: 1.0
+    clip: 1.0

@@ -40,7 +40,8 @@ DEFAULT_CATEGORIES: dict[str, dict] = {
 
 # The hard classes of real Cornell scenes beyond its sample (issue 14): tall printed boxes seen in
 # perspective, pale / clear / thin objects close to the table's colour, and non-convex objects
-# with straps and handles. Available to every config (``category_weights`` picks them, see
+# with straps and handles, and spring clips (``lever_share``: the share of the length that is
+# lever; ``lever_gap_m``: the gap between the lever ends). Available to every config (``category_weights`` picks them, see
 # ``configs/synth-hard.yaml``) but not in the default mix, so seeded default sets stay as they
 # were. ``colour_value`` / ``colour_saturation`` override the object's colour ranges (HSV);
 # ``depth_through`` makes the depth sensor see through the object (:data:`SENSOR_KEYS`).
@@ -61,6 +62,8 @@ HARD_CATEGORIES: dict[str, dict] = {
                 "strap_reach_m": [0.06, 0.09]},
     "strap camera": {"shape": "strap_camera", "length_m": [0.10, 0.12], "width_m": [0.045, 0.060],
                      "height_m": [0.055, 0.070], "strap_m": [0.008, 0.012], "strap_reach_m": [0.05, 0.08]},
+    "clip": {"shape": "clip", "length_m": [0.07, 0.11], "width_m": [0.012, 0.020], "height_m": [0.010, 0.018],
+             "lever_share": [0.38, 0.5], "lever_gap_m": [0.006, 0.014]},
 }
 COLOUR_KEYS = ("colour_value", "colour_saturation")
 #: ``depth_through``: the share of a transparent object's pixels where the depth sensor's light

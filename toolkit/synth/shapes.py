@@ -420,6 +420,28 @@ def strap_camera(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
                        info={"strap": True, "top_face_outline": M.ccw(body)}, flat_parts=1)
 
 
+def clip(p: dict, res: Res, rng: np.random.Generator) -> ObjectModel:
+    """Spring clip (clothes peg, bag clip) lying on its side, seen in profile: closed jaws (-x),
+    a wider spring block, and two lever arms (+x) spreading apart with a V-shaped gap between
+    them. Grasps across the closed jaws and across the spring block, closing along y; the levers
+    are no grasp (they open the clip). Not convex: the gap between the levers."""
+    L, w, h = p["length_m"], p["width_m"], p["height_m"]
+    lever, spread, arm = p["lever_share"] * L, p["lever_gap_m"], 0.38 * w
+    x0, x1 = -L / 2, L / 2
+    xp = x1 - lever  # the pivot: jaws before it, levers after it
+    spring = (0.12 * L, 1.35 * w)
+    jaws = shapely.box(x0, -w / 2, xp, w / 2)
+    block = shapely.box(xp - spring[0] / 2, -spring[1] / 2, xp + spring[0] / 2, spring[1] / 2)
+    arms = [shapely.Polygon([(xp, s * (w / 2 - arm)), (x1, s * (spread / 2)), (x1, s * (spread / 2 + arm)),
+                             (xp, s * w / 2)]) for s in (-1, 1)]
+    outline = shapely.union_all([jaws, block, *arms]).simplify(1e-5)
+    xy = M.ccw(np.asarray(outline.exterior.coords)[:-1])
+    jaw_at = [_g(x0 + f * (xp - spring[0] / 2 - x0), 0, h / 2, Y, "across_jaws") for f in (0.5, 0.3, 0.7)]
+    grasps = [jaw_at[0], _g(xp, 0, h / 2, Y, "across_spring"), *jaw_at[1:]]
+    return ObjectModel([M.extrude(xy, 0.0, h)], grasps, long_axis=X, height_m=h,
+                       radius_m=float(np.linalg.norm(xy, axis=1).max()), info={"outline": "clip"})
+
+
 def _drop_short_edges(xy: np.ndarray, min_len: float) -> np.ndarray:
     """Merge vertices closer than ``min_len`` (keeps generated polygons free of slivers)."""
     keep = [xy[0]]
@@ -451,4 +473,5 @@ SHAPES: dict[str, Callable[[dict, Res, np.random.Generator], ObjectModel]] = {
     "hairbrush": hairbrush,
     "goggles": goggles,
     "strap_camera": strap_camera,
+    "clip": clip,
 }
