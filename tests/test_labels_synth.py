@@ -55,3 +55,18 @@ def test_bench_labels_quick(cornell_sample, monkeypatch):
     assert rows["synth_mask_iou_median"]["n_scenes"] == 12
     assert "nearly straight" in rows["synth_edges_precision"]["note"]
     assert rows["convert_edges_scenes_per_s"]["value"] > 0
+
+
+def test_bench_labels_without_the_cornell_sample_still_writes_its_json(tmp_path, monkeypatch):
+    """No sample beside the checkout: the row says so with no value (JSON has no NaN; a NaN
+    value made the atomic writer refuse the file after every figure had been computed)."""
+    import json
+
+    from toolkit.cli import main
+
+    monkeypatch.setenv("GRASPTK_SHARED_DATA", str(tmp_path / "absent"))
+    out = tmp_path / "labels.json"
+    assert main(["bench", "labels", "--quick", "--out", str(out)]) == 0
+    rows = {r["name"]: r for r in json.loads(out.read_text())["rows"]}
+    assert rows["cornell"]["value"] is None and "no Cornell sample" in rows["cornell"]["note"]
+    assert rows["synth_mask_iou_median"]["value"] > 0.9

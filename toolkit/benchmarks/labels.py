@@ -277,7 +277,7 @@ def run(args) -> list[dict]:
                                      + (f"; lowest (segmented masks): {worst_txt}" if which == "seg" else "")})
         rows += hard_class_rows(2 if quick else 8)
     else:
-        rows.append({"name": "synth_quality", "value": float("nan"), "target": "", "ok": None,
+        rows.append({"name": "synth_quality", "value": None, "target": "", "ok": None,
                      "note": "toolkit.synth not available"})
     sample = _shared_data() / "cornell-sample"
     if sample.is_dir():
@@ -294,6 +294,6 @@ def run(args) -> list[dict]:
                      "target": "<= 100 (20 scenes/s on 2 cores)", "ok": s["cpu_ms"] <= 100,
                      "note": f"in-process CPU time; 2 free cores -> {2000 / s['cpu_ms']:.0f} scenes/s"})
     else:
-        rows.append({"name": "cornell", "value": float("nan"), "target": "", "ok": None,
+        rows.append({"name": "cornell", "value": None, "target": "", "ok": None,
                      "note": f"no Cornell sample at {sample}"})
     return rows

@@ -92,12 +92,12 @@ def real_rows(repeat: int) -> list[dict]:
             within = all(lim.min_width_m <= w <= lim.max_width_m for w in widths) and \
                 all(s >= lim.min_width_m for s in seps)
             contact_mm = max((float(pc.nearest_distances(np.array(g["contacts"]), cloud).max()) * 1000
-                              for g in grasps), default=float("nan"))
+                              for g in grasps), default=None)  # None: no grasp (JSON has no NaN)
             row = {"name": f"real/{planner.name}/{rel}", "n_points": len(cloud),
                    "n_objects": len(res["objects"]), "n_grasps": len(grasps),
                    "median_ms": median_ms(lambda p=path, pl=planner, c=cfg: pl.plan_cloud_file(p, c),
                                            max(1, repeat // 3)),
-                   "within_limits": within, "max_contact_to_cloud_mm": round(contact_mm, 4)}
+                   "within_limits": within, "max_contact_to_cloud_mm": None if contact_mm is None else round(contact_mm, 4)}
             ok = bool(grasps) and within and contact_mm < 1.0
             if planner.name == "primitives" and res["objects"]:
                 obj = res["objects"][0]
@@ -149,7 +149,7 @@ def scene_rows(repeat: int) -> list[dict]:
                 g = hits[0]["grasps"]
                 ok = ok and bool(g)  # every expected object is grasped (issue 16)
                 dist = max((float(pc.nearest_distances(np.array(x["contacts"]), cloud).max())
-                            for x in g), default=float("nan"))
+                            for x in g), default=0.0)  # only read when there are grasps
                 row[name] = (f"{len(g)} grasps, contacts <= {1000 * dist:.3f} mm from the cloud" if g
                              else hits[0].get("reason", "no grasp"))
             row["ok"] = bool(ok)
