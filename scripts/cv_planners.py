@@ -37,7 +37,7 @@ VARIATIONS = {
                  "margin_m": [0.008, 0.012, 0.016], "tall_min_m": [0.05, 0.07],
                  "hole_min_px": [150.0, 1e9], "flat_parts": [True, False], "open_tops": [True, False],
                  "face_obstacles": [True, False], "jaws_on_object_max": [0.0, 0.1, 0.25, 1.0],
-                 "opening_fits_gripper": [True, False]},
+                 "opening_fits_gripper": [True, False], "min_width_frac": [0.0, 0.15, 0.25, 0.35]},
     "sbconvnet": {"base": ["local_width", "minor_axis"], "width_weight": [1.0, 2.0, 4.0],
                   "jaw_m": [0.020, 0.024, 0.028], "margin_m": [0.008, 0.012, 0.016],
                   "min_width_frac": [0.15, 0.25, 0.35], "flat_parts": [True, False], "open_tops": [True, False]},

@@ -712,3 +712,67 @@ def test_a_holed_object_is_grasped_on_one_piece_not_across_its_loop():
         gripper_max_opening_m=0.2, **AS_DETECTED))
     assert solid.grasps[0].width - MARGIN_PX > 100.0
     assert common.crosses_hole(common.mask_shape(mask), (266, 240), (374, 240))
+
+
+def _strapped_goggles(tilt_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Goggles drawn with cv2: two lenses (26 x 19 px semi-axes) 62 px apart, a bridge, and an
+    8 px strap looping below them (a U: the loop makes the mask holed), turned by ``tilt_deg``
+    (counter-clockwise as seen). Returns the mask and the lenses' centres ``(2, 2)``."""
+    m = np.zeros((H, W), np.uint8)
+    c = (320, 220)
+    for sx in (-1, 1):
+        cv2.ellipse(m, (c[0] + sx * 31, c[1]), (26, 19), 0, 0, 360, 1, -1)
+    cv2.rectangle(m, (c[0] - 10, c[1] - 4), (c[0] + 10, c[1] + 5), 1, -1)
+    cv2.ellipse(m, c, (54, 62), 0, 0, 180, 1, 8)
+    rot = cv2.getRotationMatrix2D((float(c[0]), float(c[1])), tilt_deg, 1.0)
+    mask = cv2.warpAffine(m, rot, (W, H), flags=cv2.INTER_NEAREST).astype(bool)
+    lenses = np.array([[c[0] - 31, c[1], 1.0], [c[0] + 31, c[1], 1.0]]) @ rot.T
+    return mask, lenses
+
+
+def test_thick_core_drops_a_strap_and_keeps_the_body():
+    m = np.zeros((H, W), np.uint8)
+    cv2.circle(m, (300, 240), 30, 1, -1)
+    m[236:244, 330:420] = 1  # an 8 px strap off the disc
+    shape = common.mask_shape(m.astype(bool))
+    assert common.thickness_px(shape) == pytest.approx(61.0, abs=2.0)  # the disc's diameter
+    core = common.thick_core(shape)
+    assert not core[236:244, 345:420].any() and core[240, 300]
+    ys, xs = np.nonzero(core)
+    assert (xs.mean() + 0.5, ys.mean() + 0.5) == pytest.approx((300.5, 240.5), abs=1.0)
+    assert abs(shape.centroid[0] - 300.5) > 5.0  # the whole mask's centroid is pulled off
+
+
+@pytest.mark.parametrize("tilt", [0.0, 20.0, 50.0, 70.0, 110.0])
+def test_strapped_goggles_grasped_across_a_lens_through_its_own_centre(tilt):
+    """Through the halves, each half's point is its thick core's centroid (the lens's centre):
+    with the half's whole centroid, the strap and bridge pulled it off the lens and the shortest
+    chord through it turned 5-10 degrees off the short axis."""
+    mask, lenses = _strapped_goggles(tilt)
+    r = plan_features(mask, detect_features("labeller", mask, None), FeaturesConfig(), focal_px=580.0,
+                      distance_m=0.68)
+    assert r.info["branch"] == "rotational_search" and r.info["rotational"]["through_halves"] > 0
+    g = r.grasps[0]
+    assert np.min(np.linalg.norm(lenses - [g.x, g.y], axis=1)) <= 4.0  # a lens's centre
+    short_axis = math.radians(90.0 - tilt)  # the image's y points down: the turn is -tilt
+    assert angle_diff(g.angle_rad, short_axis) <= math.radians(5.0)
+
+
+def test_a_strap_is_no_edge_pair_or_projection_grasp():
+    """``min_width_frac``: turned 35 degrees, the labeller's one edge lies on the strap, and its
+    projection closes across the strap's 8 px; a grasp that narrow beside 38 px lenses is on a
+    strap, so the branch has no pair and the rotational search grasps a lens."""
+    mask, lenses = _strapped_goggles(35.0)
+    feats = detect_features("labeller", mask, None)
+    kw = {"focal_px": 580.0, "distance_m": 0.68}
+    paper = plan_features(mask, feats, FeaturesConfig(min_width_frac=0.0), **kw)
+    assert paper.info["branch"] == "longest_edge_projection" and paper.grasps[0].width - 2 * MARGIN_PX < 12.0
+    r = plan_features(mask, feats, FeaturesConfig(), **kw)
+    assert r.info["thin_pairs"] >= 1 and r.info["branch"] == "rotational_search"
+    g = r.grasps[0]
+    assert np.min(np.linalg.norm(lenses - [g.x, g.y], axis=1)) <= 4.0
+    assert angle_diff(g.angle_rad, math.radians(55.0)) <= math.radians(5.0)
+    # a uniformly thin object (a pen) is its own thickest part: its edge pair stays
+    pen = poly_mask(box_points(320, 240, 140, 10))
+    res = plan_features(pen, detect_features("labeller", pen, None), FeaturesConfig(), **kw)
+    assert res.info["branch"] == "parallel_edges" and "thin_pairs" not in res.info

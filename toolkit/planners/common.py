@@ -253,6 +253,42 @@ def nearest_inside(shape: MaskShape, point) -> np.ndarray:
     return pix[int(np.argmin(np.sum((pix - p) ** 2, axis=1)))]
 
 
+def _padded_crop(shape: MaskShape, pad: int = 2) -> tuple[np.ndarray, int, int]:
+    """The mask's bounding box with ``pad`` background pixels around it: ``(crop (h, w) bool,
+    x0, y0)``, the crop's pixel ``(r, c)`` is the image's ``(y0 - pad + r, x0 - pad + c)``."""
+    x0, y0, x1, y1 = (int(v) for v in shape.bbox_xyxy)
+    crop = np.zeros((y1 - y0 + 1 + 2 * pad, x1 - x0 + 1 + 2 * pad), bool)
+    crop[pad:-pad, pad:-pad] = shape.mask[y0:y1 + 1, x0:x1 + 1]
+    return crop, x0, y0
+
+
+def thickness_px(shape: MaskShape) -> float:
+    """The object's thickest part in pixels: twice its largest inscribed radius (the maximum
+    of the mask's distance transform)."""
+    from scipy import ndimage
+
+    return 2.0 * float(ndimage.distance_transform_edt(_padded_crop(shape)[0]).max())
+
+
+def thick_core(shape: MaskShape, frac: float = 0.5) -> np.ndarray:
+    """``(H, W)`` bool: the mask opened by a disc of radius ``frac`` x its largest inscribed
+    radius: its bodies (a goggles' lenses) without the parts thinner than ``frac`` of the
+    thickest part (a strap, a bridge, a cord). Not tuned: 0.5 keeps every part at least half as
+    thick as the thickest, so a body's centroid is its own."""
+    import cv2
+
+    pad = 2
+    crop, x0, y0 = _padded_crop(shape, pad)
+    r = int(round(frac * 0.5 * thickness_px(shape)))
+    c8 = crop.astype(np.uint8)
+    if r >= 1:
+        c8 = cv2.morphologyEx(c8, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    out = np.zeros_like(shape.mask, dtype=bool)
+    h, w = crop.shape
+    out[y0:y0 + h - 2 * pad, x0:x0 + w - 2 * pad] = c8[pad:-pad, pad:-pad].astype(bool)
+    return out
+
+
 def piece_middle(shape: MaskShape, point) -> np.ndarray:
     """The middle of the piece of object nearest ``point`` ``(2,)``: ``point`` itself when it
     lies on the mask, else the nearest object pixel moved, along the line from ``point``
@@ -677,10 +713,8 @@ def local_width_grasp(shape: MaskShape, reach_px: float, jaw_px: float, margin_p
     """
     from scipy import ndimage
 
-    x0, y0, x1, y1 = (int(v) for v in shape.bbox_xyxy)
     pad = 2
-    crop = np.zeros((y1 - y0 + 1 + 2 * pad, x1 - x0 + 1 + 2 * pad), bool)
-    crop[pad:-pad, pad:-pad] = shape.mask[y0:y1 + 1, x0:x1 + 1]
+    crop, x0, y0 = _padded_crop(shape, pad)
     dt, idx = ndimage.distance_transform_edt(crop, return_indices=True)
     c = dt[1:-1, 1:-1]
     ridge = (c > 0) & (((c >= dt[1:-1, :-2]) & (c >= dt[1:-1, 2:]))

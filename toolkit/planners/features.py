@@ -130,6 +130,14 @@ class FeaturesConfig:
             grasped on one piece: edge pairs whose contact line crosses a hole are dropped, and
             the rotational search turns about the middle of the piece nearest the centroid
             (:func:`toolkit.planners.common.piece_middle`) with chords along that piece.
+        min_width_frac: an edge branch's pair whose contacts are closer than this share of the
+            object's thickest part (twice its largest inscribed radius) closes on a strap or a
+            cord beside a body (a goggles' strap, one lever of a clip): it is no candidate, and
+            the branch that has no other gives way to the next (the rotational search last;
+            ``info["thin_pairs"]`` counts them); 0 turns it off. The concept and value of the
+            sbconvnet base's ``min_width_frac`` (chosen there by object-wise CV); here
+            (2026-12-17) it turned goggles 88 -> 100 % (seed 0) and 75 -> 88 % (seed 4242) and
+            clips 88 -> 100 % (seed 0), no scene of the sample or any other set changed.
         max_grasps: ranked candidates kept per scene.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".
@@ -171,8 +179,10 @@ class FeaturesConfig:
             the object itself (more than this share of a plate on the mask,
             :func:`toolkit.planners.common.jaw_plates_on_mask`: the centroid lies on a bridge
             between two parts, a goggles' lenses, a pair of glasses), the rotational search
-            takes chords through each half's centroid instead (the run of the mask through it,
-            jaws clear, shortest first; ``info["rotational"]["through_halves"]``); 1 turns it
+            takes chords through each half's centroid instead (the centroid of the half's thick
+            core, the lens without its strap, since 2026-12-17: synthetic seed 1234's goggles
+            75 -> 100 %, no other scene changed; the run of the mask through it, jaws clear,
+            shortest first; ``info["rotational"]["through_halves"]``); 1 turns it
             off. 0.1: two pixels of a 20 px plate, the pixel grid's tolerance (at 0 the 5 degree
             search makes a plate clip a corner of 2 in 154 random convex polygons, and the rule
             fired on them; at 0.1 on none with the paper's reach test, tested; with
@@ -241,6 +251,7 @@ class FeaturesConfig:
     opening_fits_gripper: bool = True
     distance_from_depth: bool = True
     hole_min_px: float = num(150.0, 1.0, None)
+    min_width_frac: float = num(0.25, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if not (self.source == "labeller" or self.source.startswith("model:")):
@@ -482,6 +493,20 @@ def _fits(pair, d_max: float, config: FeaturesConfig) -> bool:
     return not config.opening_fits_gripper or float(np.linalg.norm(pair[1] - pair[0])) <= d_max
 
 
+def _wide_enough(shape, config: FeaturesConfig, info: dict) -> Callable[[tuple], bool]:
+    """``test(pair) -> bool``: the pair's contacts are at least ``config.min_width_frac`` of the
+    object's thickest part apart (:func:`toolkit.planners.common.thickness_px`), not a strap or
+    a cord beside a body. Counts the pairs it refuses in ``info["thin_pairs"]``."""
+    least = config.min_width_frac * common.thickness_px(shape) if config.min_width_frac > 0 else 0.0
+
+    def test(pair) -> bool:
+        ok = float(np.linalg.norm(np.asarray(pair[1], float) - np.asarray(pair[0], float))) >= least
+        if not ok:
+            info["thin_pairs"] = info.get("thin_pairs", 0) + 1
+        return ok
+    return test
+
+
 def _rotational_search(shape, centroid, tests: dict, config: FeaturesConfig, d_max: float,
                        holed: bool | None = None, margin_px: float = 0.0, jaw_px: float = 0.0):
     """Alg. 3 lines 3-10 / eq. 11: shortest chord through the centroid avoiding corner boxes.
@@ -542,12 +567,15 @@ def _rotational_search(shape, centroid, tests: dict, config: FeaturesConfig, d_m
 def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float, margin_px: float,
                     on_max: float) -> list[tuple]:
     """Chords through the centroids of the mask's two halves (cut across its major axis at
-    ``centroid``, the search's point; each centroid moved onto the mask when it falls in a
-    hole), each the run of the mask through that point (one part, not across a gap),
+    ``centroid``, the search's point), each the centroid of the half's thick core
+    (:func:`toolkit.planners.common.thick_core`: a goggles' lens without the strap and bridge
+    beside it, whose pixels pulled the half's centroid off the lens and made its shortest chord
+    oblique) and moved onto the mask when it falls in a hole; each chord the run of the mask
+    through that point (one part, not across a gap),
     within ``d_max``, clear of the search's ``tests`` and with at most ``on_max`` of a jaw
     plate on the mask; shortest first over both halves."""
     major, _ = common.principal_axes(shape)
-    ys, xs = np.nonzero(shape.mask)
+    ys, xs = np.nonzero(common.thick_core(shape))  # the bodies: a lens without its strap
     pts = np.column_stack([xs + 0.5, ys + 0.5])
     side = (pts - centroid) @ major
     out = []
@@ -717,16 +745,17 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         ranked += [("rotational_search", p) for p in pairs]
         info["rotational"] = rinfo
     branch, pairs = None, []
-    parallel = _parallel_pairs(edges, centroid, cfg, dmax)
+    wide = _wide_enough(shape, cfg, info)
+    parallel = [t for t in _parallel_pairs(edges, centroid, cfg, dmax) if wide(t)]
     if parallel:
         branch = "parallel_edges"
         pairs = [(p1, p2) for p1, p2, _ in parallel]
         info["parallel_threshold_deg"] = parallel[0][2]
     elif (len(edges) == 1 and shape.area_px <= cfg.small_area_px
-          and _fits(single := _single_edge(edges[0], shape), dmax, cfg)):
+          and _fits(single := _single_edge(edges[0], shape), dmax, cfg) and wide(single)):
         branch, pairs = "single_edge", [single]
     elif edges:
-        pairs = _longest_edge_projection(edges, shape, centroid, dmax)
+        pairs = [p for p in _longest_edge_projection(edges, shape, centroid, dmax) if wide(p)]
         branch = "longest_edge_projection" if pairs else None
     # rotational first: its best chord leads, the edge branches' grasps follow, then its others
     ranked[1:1] = [(branch, p) for p in pairs]
