@@ -3,8 +3,9 @@
 For each planner (and for the scene segmentation both use: ``segment``, scored by the mean of
 both planners) the shipped defaults and one-at-a-time variations of each tuned value
 (``VARIATIONS``) are scored per scene (top-1, full image, exact IoU) on the Cornell sample and
-on seeded synthetic sets: the default classes and the hard classes
-(``configs/synth-hard.yaml``: tall boxes, low-contrast, straps and handles). Then, for
+on seeded synthetic sets: the default classes, the hard classes
+(``configs/synth-hard.yaml``: tall boxes, low-contrast, straps, handles and clips) and the
+mugs and cups alone (``ALONE_CLASSES``). Then, for
 each of the 5 object-wise folds of the sample, the setting with the best mean of (sample
 training-fold accuracy, synthetic tuning accuracy) is chosen and scored on the held-out fold;
 the held-out accuracies give mean +- std. The synthetic tuning seed (0) is never a reported
@@ -81,11 +82,16 @@ def _generate(root: Path, seed: int, weights: dict | None, n: int) -> Path:
     return root
 
 
+# default classes that rules are made for (a mug's handle, an open top), scored alone like the
+# hard classes: the default mix holds only a few scenes of each
+ALONE_CLASSES = ("mug", "cup")
+
+
 def _synthetic_sets(tmp: Path, seed: int, per_class: int) -> dict[str, Path]:
     from toolkit.synth.config import HARD_CATEGORIES
 
     sets = {"default": _generate(tmp / f"default-{seed}", seed, None, 30)}
-    for name in HARD_CATEGORIES:
+    for name in (*HARD_CATEGORIES, *ALONE_CLASSES):
         sets[name] = _generate(tmp / f"{name.replace(' ', '_')}-{seed}", seed, {name: 1.0}, per_class)
     return sets
 
