@@ -796,3 +796,69 @@ def test_jaw_plates_sit_half_the_margin_beyond_the_contacts():
     assert not hit(box(93.0, 96.0, 111.0, 115.0))  # beyond the jaw's end
     g = Grasp2D.from_contacts(a[0], b[0], height=20.0, margin_px=10.0)
     assert g.width == pytest.approx(50.0)  # the plates are the rectangle's short sides
+
+
+def _mug_in_perspective(sweep=(9.0, 5.0), handle_below=False):
+    """A mug drawn in perspective: its rim a disc (radius 30 px at (300, 240)), the body under it
+    the disc swept by ``sweep`` px (toward the point under the camera), a handle stub 12 px wide
+    off the body along -x (``handle_below``: along +y). Returns ``(whole, face, handle)`` masks."""
+    face = np.zeros((H, W), np.uint8)
+    cv2.circle(face, (300, 240), 30, 1, -1)
+    body = np.zeros((H, W), np.uint8)
+    for t in np.linspace(0.0, 1.0, 12):
+        cv2.circle(body, (int(round(300 + t * sweep[0])), int(round(240 + t * sweep[1]))), 30, 1, -1)
+    handle = rect_mask(250, 236, 276, 248) & ~body.astype(bool)
+    if handle_below:  # turned a quarter about the rim's centre: off the body along +y
+        handle = rect_mask(294, 275, 306, 301) & ~body.astype(bool)
+    return body.astype(bool) | handle, face.astype(bool), handle
+
+
+def test_appendages_are_what_lies_beyond_the_body_under_the_top_face():
+    whole, face, handle = _mug_in_perspective()
+    app = common.appendages_mask(whole, face)
+    assert (app & handle).sum() >= 0.8 * handle.sum()  # the handle
+    body = whole & ~handle
+    assert (app & body & ~cv2.dilate(handle.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)).sum() <= 40
+    # lifted to the rim's height: swept back toward the face (here toward -x, -y) by the body's sweep
+    ys, xs = np.nonzero(app)
+    assert xs.min() < np.nonzero(handle)[1].min() - 4
+    # a face that is the whole object (a box seen from straight above) has none
+    assert not common.appendages_mask(face, face).any()
+
+
+def test_a_base_closing_onto_a_mugs_handle_turns_square_to_it():
+    whole, face, handle = _mug_in_perspective()
+    shape = common.mask_shape(face)
+    app = common.appendages_mask(whole, face)
+    onto = Grasp2D.from_contacts((270.0, 240.0), (330.0, 240.0), height=20.0, margin_px=14.0)  # along x
+    g, info = common.clear_of_appendages(shape, onto, app, 20.0, 14.0, 90.0)
+    assert info["blocked"] and angle_diff(g.angle_rad, math.pi / 2) <= math.radians(10)
+    assert math.hypot(g.x - 300, g.y - 240) < 3 and abs(g.width - 14.0 - 61.0) < 4
+    square = Grasp2D.from_contacts((300.0, 210.0), (300.0, 270.0), height=20.0, margin_px=14.0)
+    same, info = common.clear_of_appendages(shape, square, app, 20.0, 14.0, 90.0)
+    assert same is square and "blocked" not in info
+    # nothing beyond the body: nothing to clear
+    assert common.clear_of_appendages(shape, onto, np.zeros((H, W), bool), 20.0, 14.0, 90.0)[0] is onto
+
+
+@pytest.mark.parametrize("appendages", [True, False])
+def test_sbconvnet_on_a_mug_closes_across_its_body_not_onto_its_handle(monkeypatch, appendages):
+    # the local-width base on the round rim closes at about 85 degrees (the pixel grid picks
+    # it): onto a handle below the mug
+    whole, face, handle = _mug_in_perspective(handle_below=True)
+    depth = np.full((H, W), 0.9)
+    depth[whole] = 0.9 - 0.05  # the body's sides and the handle: below the rim
+    depth[face] = 0.9 - 0.10
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[whole] = (40, 60, 160)
+    monkeypatch.setattr(common, "planner_object_mask", lambda scene, config=None: (whole, "fake", {}))
+    r = SBConvNetPlanner().plan_scene(_FakeScene(rgb, depth), SBConvNetConfig(segmentation="scene",
+                                                                               appendages=appendages))
+    assert r.info["top_face"]["cut"]
+    g = r.grasps[0]
+    if appendages:
+        assert r.info["appendages"]["blocked"]
+        assert angle_diff(g.angle_rad, 0.0) <= math.radians(30)  # across the body
+    else:
+        assert "appendages" not in r.info
+        assert angle_diff(g.angle_rad, math.pi / 2) <= math.radians(10)  # onto the handle

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.errors import UserError
-from toolkit.geometry import Grasp2D
+from toolkit.geometry import Grasp2D, angle_diff
 from toolkit.models import DEFAULT_CONF
 
 __all__ = [
@@ -29,6 +29,8 @@ __all__ = [
     "line_extents",
     "nearest_inside",
     "piece_middle",
+    "thickness_px",
+    "thick_core",
     "ray_first_exit",
     "segments_hit_boxes",
     "jaw_plates_hit",
@@ -46,6 +48,8 @@ __all__ = [
     "height_map_m",
     "top_face_mask",
     "without_flat_parts",
+    "appendages_mask",
+    "clear_of_appendages",
     "planning_mask",
     "planner_object_mask",
     "load_predictor",
@@ -1020,6 +1024,133 @@ def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: 
     out[y0:y1, x0:x1] &= ~drop
     info["cut"] = True
     return out, info
+
+
+def _line_kernel(dx: float, dy: float) -> np.ndarray:
+    """``(2k+1, 2k+1)`` uint8 kernel of the segment from its centre to ``(dx, dy)``: dilating by
+    it is the Minkowski sum with that segment (a mask swept along it)."""
+    import cv2
+
+    k = int(math.ceil(max(abs(dx), abs(dy))))
+    ker = np.zeros((2 * k + 1, 2 * k + 1), np.uint8)
+    cv2.line(ker, (k, k), (int(round(k + dx)), int(round(k + dy))), 1, 1)
+    return ker
+
+
+def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: the parts of a tall object beyond the body under its top face (a mug's
+    handle), where they would be seen at the face's height.
+
+    In perspective the body below a top face shows as the face swept along one image
+    displacement (toward the point under the camera). That displacement is searched: the face
+    dilated by a segment (:func:`_line_kernel`; lengths to half the face's diameter, 4 px and
+    30 degrees apart, then 1 px and 5 degrees about the best) that covers the most of ``whole``
+    less what it spills off it. What of ``whole`` lies more than 2 px beyond that body is an
+    appendage; it is then swept back by the same displacement, to where a part lower than the
+    face would stand at the face's height, since a jaw coming down beside the face meets it
+    there. Empty when ``face`` explains all of ``whole``.
+
+    Args:
+        whole: ``(H, W)`` bool, the object (its flat parts already dropped).
+        face: ``(H, W)`` bool, its top face (:func:`top_face_mask`).
+    """
+    import cv2
+
+    m = np.asarray(whole, bool) | np.asarray(face, bool)
+    out = np.zeros(m.shape, dtype=bool)
+    if not m.any() or not np.any(face):
+        return out
+    half_diam = math.sqrt(float(np.count_nonzero(face)) / math.pi)  # the longest sweep tried
+    ys, xs = np.nonzero(m)
+    pad = 4 + int(math.ceil(half_diam))  # room for the sweep back
+    y0, x0 = max(int(ys.min()) - pad, 0), max(int(xs.min()) - pad, 0)
+    y1, x1 = int(ys.max()) + pad + 1, int(xs.max()) + pad + 1
+    W = np.asarray(whole, bool)[y0:y1, x0:x1]
+    F = np.asarray(face, bool)[y0:y1, x0:x1].astype(np.uint8)
+
+    def score(dx: float, dy: float):
+        sw = cv2.dilate(F, _line_kernel(dx, dy)).astype(bool)
+        inside_n = int(np.count_nonzero(sw & W))
+        return 2 * inside_n - int(np.count_nonzero(sw)), sw
+
+    best = (2 * int(np.count_nonzero(F.astype(bool) & W)) - int(F.sum()), F.astype(bool), (0.0, 0.0))
+    coarse = [(L, math.radians(a)) for L in np.arange(4.0, half_diam + 1e-9, 4.0) for a in range(0, 360, 30)]
+    for L, t in coarse:
+        sc, sw = score(L * math.cos(t), L * math.sin(t))
+        if sc > best[0]:
+            best = (sc, sw, (L, t))
+    L0, t0 = best[2]
+    if L0 > 0:
+        for L in np.arange(max(L0 - 3.0, 1.0), L0 + 3.0 + 1e-9, 1.0):
+            for da in range(-15, 16, 5):
+                t = t0 + math.radians(da)
+                sc, sw = score(L * math.cos(t), L * math.sin(t))
+                if sc > best[0]:
+                    best = (sc, sw, (L, t))
+    body = cv2.dilate(best[1].astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    app = (W & ~body).astype(np.uint8)
+    L, t = best[2]
+    if L > 0 and app.any():
+        app = cv2.dilate(app, _line_kernel(-L * math.cos(t), -L * math.sin(t)))
+    out[y0:y1, x0:x1] = app.astype(bool)
+    return out
+
+
+def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray, jaw_px: float,
+                        margin_px: float, reach_px: float, length_tol: float = 0.25,
+                        on_max: float = 0.1, step_deg: float = 5.0) -> tuple[Grasp2D, dict]:
+    """``grasp`` turned about its centre so that its jaws clear the object's appendages.
+
+    When more than ``on_max`` of a jaw plate (:func:`jaw_plates_on_mask`) lands on
+    ``appendages`` (:func:`appendages_mask`), the chords of ``shape`` through the grasp's centre
+    every ``step_deg`` (the run of the mask: one part) that are at most ``1 + length_tol`` times
+    its own and, with ``margin_px``, within ``reach_px`` are candidates; the chord in the middle
+    of the widest run of directions whose plates are clear is taken (a mug's round rim: across
+    the body, square to the handle), or, when that one is no candidate, the clear candidate
+    farthest in angle from every blocked direction. Kept as it is when its plates are clear
+    or no candidate is. Returns ``(grasp, info)``; ``info["turned_deg"]`` when turned.
+    """
+    app = np.asarray(appendages, bool)
+    if not app.any():
+        return grasp, {}
+    c = np.array([grasp.x, grasp.y], dtype=np.float64)
+
+    def chords(theta: np.ndarray):
+        u = np.column_stack([np.cos(theta), np.sin(theta)])
+        ext = line_extents(shape, c, u, run=True)
+        a, b = c[None] + ext[:, :1] * u, c[None] + ext[:, 1:] * u
+        with np.errstate(invalid="ignore"):
+            on = jaw_plates_on_mask(a, b, u, app, jaw_px, margin_px)
+        return a, b, ext[:, 1] - ext[:, 0], on > on_max
+
+    _, _, own_len, own_hit = chords(np.array([grasp.angle_rad]))
+    if not np.isfinite(own_len[0]) or not own_hit[0]:
+        return grasp, {"appendages_px": int(app.sum())}
+    theta = np.radians(np.arange(0.0, 180.0, step_deg))
+    a, b, length, hit = chords(theta)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(length) & (length <= (1.0 + length_tol) * own_len[0]) & (length + margin_px <= reach_px)
+    free = ok & ~hit
+    info: dict[str, Any] = {"appendages_px": int(app.sum()), "blocked": True}
+    if not free.any() or not hit.any():
+        return grasp, info
+    # the middle of the widest run of unblocked directions (angles mod pi), if its chord is a
+    # candidate and clear; else the candidate farthest from every blocked direction
+    blocked = np.sort(theta[hit])
+    gaps = np.diff(np.concatenate([blocked, blocked[:1] + math.pi]))
+    j = int(np.argmax(gaps))
+    mid = np.array([(blocked[j] + gaps[j] / 2.0) % math.pi])
+    ma, mb, m_len, m_hit = chords(mid)
+    if (np.isfinite(m_len[0]) and not m_hit[0] and m_len[0] <= (1.0 + length_tol) * own_len[0]
+            and m_len[0] + margin_px <= reach_px):
+        p0, p1 = ma[0], mb[0]
+    else:
+        gap = np.abs((theta[:, None] - blocked[None, :] + math.pi / 2) % math.pi - math.pi / 2).min(axis=1)
+        k = int(np.argmax(np.where(free, gap, -1.0)))
+        p0, p1 = a[k], b[k]
+    turned = Grasp2D.from_contacts(p0, p1, height=grasp.height, margin_px=margin_px, score=grasp.score)
+    info["turned_deg"] = float(np.degrees(angle_diff(turned.angle_rad, grasp.angle_rad)))
+    return turned, info
 
 
 def planning_mask(depth: np.ndarray | None, mask: np.ndarray, config,

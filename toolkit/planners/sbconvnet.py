@@ -90,11 +90,22 @@ class SBConvNetConfig:
         tall_min_m / top_band_frac: an object is tall above this height; its top face is the
             mask where the height is within ``top_band_frac`` of the top.
         open_tops: an open cup's rim is its top face
-            (:func:`toolkit.planners.common.top_face_mask`). Off here: on the rim alone the
-            local-width base has no handle to turn from and closes onto it (8 synthetic mugs
-            of seed 0: 88 % with it off, 38 % on); the object-wise CV's tuning sets tie (sample
-            93.3 % over all 30 scenes, synthetic seed 0 99.2 % either way, 2026-12-17). The features planner,
-            whose rotational search avoids the handle's features, has it on.
+            (:func:`toolkit.planners.common.top_face_mask`). On since 2026-12-17, with
+            ``appendages``: on the rim alone the local-width base had no handle to turn from and
+            closed onto it (8 synthetic mugs of seed 0: 88 % off, 38 % on), so it was off, and
+            on the whole mug the base closed along the handle's axis (mugs alone at seeds 0 /
+            1234 / 4242: 88 / 62 / 88 %; with both on 100 / 100 / 88 %).
+        appendages: on a tall object's top face, the base's jaws must clear the object's
+            appendages (a mug's handle beyond the body under the face,
+            :func:`toolkit.planners.common.appendages_mask`): a base whose plate lands on one is
+            turned about its centre, among chords at most ``1 + parallel_tol`` times its own, to
+            the clear direction farthest from every blocked one
+            (:func:`toolkit.planners.common.clear_of_appendages`; ``info["appendages"]``).
+            Not tuned (the plate share is the features planner's ``jaws_on_object_max``, the
+            pixel grid's tolerance); with ``open_tops`` it turned the mugs above and one of
+            synthetic seed 0's default mix, lost one mug of seed 4242 (a base 30 degrees off the
+            handle's axis, clear of it, where the truth has none), and changed no Cornell
+            sample scene nor any other synthetic set (per scene).
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
         conf: confidence threshold for model outputs (the base model and the detector); None (the
             default): each model's own validated one, where its validation F1 peaked
@@ -191,7 +202,8 @@ class SBConvNetConfig:
     top_face: bool = True
     tall_min_m: float = num(0.05, 0.0, 5.0)
     top_band_frac: float = num(0.1, 0.0, 1.0)
-    open_tops: bool = False
+    open_tops: bool = True
+    appendages: bool = True
     detector: str | None = None
     conf: float | None = num(None, 0.0, 1.0)
     base_top_k: int = num(5, 1, 1000)
@@ -479,26 +491,35 @@ def _assumed_scale(config: SBConvNetConfig, mask_hw: tuple[int, ...]) -> SBConvN
 
 
 def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig,
-                   reach_px_: float | None = None) -> Grasp2D | None:
+                   reach_px_: float | None = None, appendages: np.ndarray | None = None,
+                   info: dict | None = None) -> Grasp2D | None:
     """Training-free base: across the narrowest graspable part near the centre
     (``base: local_width``, within ``reach_px_``, default the config's reach) or along the minor
-    axis through the centroid (``minor_axis``). Lengths the config leaves in metres are taken at
-    Cornell's assumed camera and ``camera_distance_m`` (a planner converts them for its scene
-    first: :func:`in_pixels`)."""
+    axis through the centroid (``minor_axis``); with ``appendages`` (``(H, W)`` bool,
+    :func:`toolkit.planners.common.appendages_mask`) turned so that its jaws clear them
+    (:func:`toolkit.planners.common.clear_of_appendages`, what it did in
+    ``info["appendages"]``). Lengths the config leaves in metres are taken at Cornell's assumed
+    camera and ``camera_distance_m`` (a planner converts them for its scene first:
+    :func:`in_pixels`)."""
     shape = common.mask_shape(mask, config.min_mask_area_px) if mask is not None else None
     if shape is None:
         return None
     config = _assumed_scale(config, mask.shape)
+    if reach_px_ is None:
+        reach_px_ = config.max_opening_px
     if config.base == "local_width":
-        if reach_px_ is None:
-            reach_px_ = config.max_opening_px
         g, _, _ = common.local_width_grasp(shape, reach_px_, config.jaw_px,
                                            config.margin_px, config.min_width_px,
                                            config.width_weight, config.parallel_tol,
                                            min_width_frac=config.min_width_frac)
-        return g
-    g, _ = common.minor_axis_grasp(shape, config.jaw_px, config.margin_px,
-                                   run=config.extent == "run")
+    else:
+        g, _ = common.minor_axis_grasp(shape, config.jaw_px, config.margin_px,
+                                       run=config.extent == "run")
+    if appendages is not None:
+        g, what = common.clear_of_appendages(shape, g, appendages, config.jaw_px, config.margin_px,
+                                             reach_px_, config.parallel_tol)
+        if info is not None:
+            info["appendages"] = what
     return g
 
 
@@ -658,6 +679,7 @@ class SBConvNetPlanner:
             seg_mode = "grabcut" if (model_path is not None or cfg.detector) else "scene"
         info["segmentation"] = seg_mode
         height_m = None
+        appendages = None
         from toolkit.data import scene_camera
 
         focal = scene_camera(scene, image_wh)[0].fx
@@ -675,6 +697,15 @@ class SBConvNetPlanner:
                 info.update(mask_info)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
+        if cfg.appendages and info.get("top_face", {}).get("cut"):
+            # the object the face was cut from (its flat parts dropped: a jaw may come down over
+            # a strap): what lies beyond the body under the face (planning time)
+            body = object_mask
+            if info.get("flat_parts", {}).get("cut"):
+                body = common.without_flat_parts(depth, body, px_per_m=px_per_m)[0]
+            appendages = common.appendages_mask(body, scene_mask)
+        app_ms = (time.perf_counter() - t1) * 1e3
+        t1 = time.perf_counter()
         # the hand in pixels at the object's distance (the scene camera; the height from the depth)
         cfg = in_pixels(cfg, focal, common.object_distance_m(cfg.camera_distance_m, height_m))
         info.update(reach_px=cfg.max_opening_px, jaw_px=cfg.jaw_px, margin_px=cfg.margin_px, focal_px=focal)
@@ -684,7 +715,7 @@ class SBConvNetPlanner:
             bases = sorted(bases, key=lambda g: -g.score)[: cfg.base_top_k]
             info["model_bases"] = len(bases)
         else:
-            g = geometric_base(scene_mask, cfg)
+            g = geometric_base(scene_mask, cfg, appendages=appendages, info=info)
             bases = [] if g is None else [g]
         det_box = None
         if cfg.detector:
@@ -700,7 +731,7 @@ class SBConvNetPlanner:
         # segmentation for the post-processing
         grasps, extras, calibrations = [], [], []
         reasons = [] if bases else [no_base]
-        plan_ms = 0.0
+        plan_ms = app_ms
         shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
         check = model_path is not None and cfg.model_check
 
@@ -756,7 +787,7 @@ class SBConvNetPlanner:
             # the training-free base on the scene segmentation: beside the model's rectangles, or
             # in place of them when none was feasible
             tp = time.perf_counter()
-            g = geometric_base(scene_mask, cfg)
+            g = geometric_base(scene_mask, cfg, appendages=appendages, info=info)
             r = plan_sbconvnet(rgb, scene_mask, g, depth, cfg) if g is not None else PlanResult([], [])
             plan_ms += (time.perf_counter() - tp) * 1e3
             if r.grasps:

@@ -11,7 +11,8 @@ flat_parts: true            # drop flat appendages first: a strap or cord lying 
 top_face: true              # tall objects: plan on the top face (depth needed)
 tall_min_m: 0.05            # tall above this height
 top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
-open_tops: false            # an open cup's rim as its top face: off (its base would close onto a mug's handle; features has it on)
+open_tops: true             # an open cup's rim as its top face (with appendages on: alone its base closed onto a mug's handle)
+appendages: true            # on a top face, the base's jaws clear the parts beyond the body under it (a mug's handle): turned about its centre
 detector: null              # household detector seeding GrabCut: PATH or detector:PATH
 conf: null                  # model outputs' confidence threshold; null: each model's validated one (its F1 peak), else 0.25; 0: keep all
 base_top_k: 5               # base rectangles calibrated per scene (model source)
