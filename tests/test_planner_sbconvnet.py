@@ -822,8 +822,13 @@ def test_appendages_are_what_lies_beyond_the_body_under_the_top_face():
     # lifted to the rim's height: swept back toward the face (here toward -x, -y) by the body's sweep
     ys, xs = np.nonzero(app)
     assert xs.min() < np.nonzero(handle)[1].min() - 4
-    # a face that is the whole object (a box seen from straight above) has none
+    # a face that is the whole object (a box seen from straight above) has none, nor has a
+    # body with a few pixels of ragged outline (a 5 x 6 px bump), as a review found it did
     assert not common.appendages_mask(face, face).any()
+    plain, _, _ = _mug_in_perspective()
+    plain &= ~handle
+    bump = rect_mask(341, 237, 346, 243) & ~plain  # 30 px beyond the body (104 px swept back without the filter)
+    assert bump.any() and not common.appendages_mask(plain | bump, face).any()
 
 
 def test_a_base_closing_onto_a_mugs_handle_turns_square_to_it():

@@ -16,7 +16,7 @@ Rows:
   figure counting them. 120 scenes of seed ``SYNTH_SEED``, which no threshold was set on.
   The same figures on the *true* masks (``*_truemask``) separate extraction from segmentation.
 * ``hard_<class>_labels``: the same on the hard classes of issue 14 (``HARD_CATEGORIES``: tall
-  boxes, pale / clear / thin objects, straps and handles; 8 scenes a class, 2 with ``--quick``,
+  boxes, pale / clear / thin objects, straps, handles and clips; 8 scenes a class, 2 with ``--quick``,
   of seed ``SYNTH_SEED``): the value is the segmented masks' median IoU, the note gives the
   edges' and corners' counts on them (matched, found, true; edges found on nearly straight
   stretches left out, as above). Reported without a target (``ok`` is None):

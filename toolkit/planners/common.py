@@ -51,6 +51,7 @@ __all__ = [
     "appendages_mask",
     "clear_of_appendages",
     "planning_mask",
+    "planning_parts",
     "planner_object_mask",
     "load_predictor",
     "parse_model_source",
@@ -895,8 +896,8 @@ def top_face_mask(depth: np.ndarray | None, mask: np.ndarray, tall_min_m: float 
         depth: ``(H, W)`` float metres, or None.
         mask: ``(H, W)`` bool object mask.
         tall_min_m / band_frac / min_area_frac: see above.
-        open_tops: compare the bands filled (the planners' ``open_tops``: features on,
-            sbconvnet off).
+        open_tops: compare the bands filled (the planners' ``open_tops``, on for both:
+            sbconvnet's since it clears appendages).
 
     Returns:
         ``(mask (H, W) bool, info)`` with ``tall``, ``height_m``, ``flat_top`` and, when cut,
@@ -1026,15 +1027,24 @@ def without_flat_parts(depth: np.ndarray | None, mask: np.ndarray, height_frac: 
     return out, info
 
 
-def _line_kernel(dx: float, dy: float) -> np.ndarray:
-    """``(2k+1, 2k+1)`` uint8 kernel of the segment from its centre to ``(dx, dy)``: dilating by
-    it is the Minkowski sum with that segment (a mask swept along it)."""
+def _swept(mask: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    """``mask`` (uint8) swept along the segment from 0 to ``(dx, dy)`` px: the union of its copies
+    shifted by every point of it (the Minkowski sum). ``cv2.dilate`` takes the kernel's offsets
+    as where to read from, so the segment is drawn to ``-(dx, dy)``."""
     import cv2
 
     k = int(math.ceil(max(abs(dx), abs(dy))))
     ker = np.zeros((2 * k + 1, 2 * k + 1), np.uint8)
-    cv2.line(ker, (k, k), (int(round(k + dx)), int(round(k + dy))), 1, 1)
-    return ker
+    cv2.line(ker, (k, k), (int(round(k - dx)), int(round(k - dy))), 1, 1)
+    return cv2.dilate(mask, ker)
+
+
+# appendages_mask: the sweep is searched on a copy scaled so the face's radius is at most this
+# (the search's cost grows with the face; the sweep is then applied at full size)
+_SWEEP_SEARCH_RADIUS_PX = 24.0
+# appendages_mask: an appendage is at least this share of the face's area (a handle; a few
+# pixels of ragged outline are not)
+_APPENDAGE_MIN_FRAC = 0.02
 
 
 def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
@@ -1043,9 +1053,11 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
 
     In perspective the body below a top face shows as the face swept along one image
     displacement (toward the point under the camera). That displacement is searched: the face
-    dilated by a segment (:func:`_line_kernel`; lengths to half the face's diameter, 4 px and
-    30 degrees apart, then 1 px and 5 degrees about the best) that covers the most of ``whole``
-    less what it spills off it. What of ``whole`` lies more than 2 px beyond that body is an
+    swept (:func:`_swept`; lengths to the face's radius, 4 px and 30 degrees apart, then 1 px
+    and 5 degrees about the best, on a copy scaled to a radius of at most
+    ``_SWEEP_SEARCH_RADIUS_PX``) to cover the most of ``whole`` less what it spills off it.
+    What of ``whole`` lies more than 2 px beyond that body, opened by a 3 px square and in
+    pieces of at least ``_APPENDAGE_MIN_FRAC`` of the face's area (not a ragged outline), is an
     appendage; it is then swept back by the same displacement, to where a part lower than the
     face would stand at the face's height, since a jaw coming down beside the face meets it
     there. Empty when ``face`` explains all of ``whole``.
@@ -1058,53 +1070,64 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
 
     m = np.asarray(whole, bool) | np.asarray(face, bool)
     out = np.zeros(m.shape, dtype=bool)
-    if not m.any() or not np.any(face):
+    face_px = int(np.count_nonzero(face))
+    if not m.any() or face_px == 0:
         return out
-    half_diam = math.sqrt(float(np.count_nonzero(face)) / math.pi)  # the longest sweep tried
+    radius = math.sqrt(face_px / math.pi)  # the longest sweep tried
     ys, xs = np.nonzero(m)
-    pad = 4 + int(math.ceil(half_diam))  # room for the sweep back
+    pad = 4 + int(math.ceil(radius))  # room for the sweep back
     y0, x0 = max(int(ys.min()) - pad, 0), max(int(xs.min()) - pad, 0)
     y1, x1 = int(ys.max()) + pad + 1, int(xs.max()) + pad + 1
     W = np.asarray(whole, bool)[y0:y1, x0:x1]
     F = np.asarray(face, bool)[y0:y1, x0:x1].astype(np.uint8)
+    scale = min(1.0, _SWEEP_SEARCH_RADIUS_PX / radius)
+    if scale < 1.0:
+        size = (max(1, round(F.shape[1] * scale)), max(1, round(F.shape[0] * scale)))
+        Fs = cv2.resize(F, size, interpolation=cv2.INTER_NEAREST)
+        Ws = cv2.resize(W.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+    else:
+        Fs, Ws = F, W
 
-    def score(dx: float, dy: float):
-        sw = cv2.dilate(F, _line_kernel(dx, dy)).astype(bool)
-        inside_n = int(np.count_nonzero(sw & W))
-        return 2 * inside_n - int(np.count_nonzero(sw)), sw
+    def score(L: float, t: float) -> int:
+        sw = _swept(Fs, L * math.cos(t), L * math.sin(t)).astype(bool)
+        return 2 * int(np.count_nonzero(sw & Ws)) - int(np.count_nonzero(sw))
 
-    best = (2 * int(np.count_nonzero(F.astype(bool) & W)) - int(F.sum()), F.astype(bool), (0.0, 0.0))
-    coarse = [(L, math.radians(a)) for L in np.arange(4.0, half_diam + 1e-9, 4.0) for a in range(0, 360, 30)]
-    for L, t in coarse:
-        sc, sw = score(L * math.cos(t), L * math.sin(t))
-        if sc > best[0]:
-            best = (sc, sw, (L, t))
-    L0, t0 = best[2]
+    best = (score(0.0, 0.0), 0.0, 0.0)
+    for L in np.arange(4.0, radius * scale + 1e-9, 4.0):
+        for a in range(0, 360, 30):
+            sc = score(L, math.radians(a))
+            if sc > best[0]:
+                best = (sc, L, math.radians(a))
+    _, L0, t0 = best
     if L0 > 0:
         for L in np.arange(max(L0 - 3.0, 1.0), L0 + 3.0 + 1e-9, 1.0):
             for da in range(-15, 16, 5):
-                t = t0 + math.radians(da)
-                sc, sw = score(L * math.cos(t), L * math.sin(t))
+                sc = score(L, t0 + math.radians(da))
                 if sc > best[0]:
-                    best = (sc, sw, (L, t))
-    body = cv2.dilate(best[1].astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    app = (W & ~body).astype(np.uint8)
-    L, t = best[2]
-    if L > 0 and app.any():
-        app = cv2.dilate(app, _line_kernel(-L * math.cos(t), -L * math.sin(t)))
+                    best = (sc, L, t0 + math.radians(da))
+    dx, dy = best[1] / scale * math.cos(best[2]), best[1] / scale * math.sin(best[2])
+    body = cv2.dilate(_swept(F, dx, dy), np.ones((5, 5), np.uint8)).astype(bool)
+    app = cv2.morphologyEx((W & ~body).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(app, connectivity=8)
+    keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= _APPENDAGE_MIN_FRAC * face_px) + 1
+    app = np.isin(labels, keep).astype(np.uint8)
+    if app.any() and (dx or dy):
+        app = _swept(app, -dx, -dy)
     out[y0:y1, x0:x1] = app.astype(bool)
     return out
 
 
 def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray, jaw_px: float,
                         margin_px: float, reach_px: float, length_tol: float = 0.25,
-                        on_max: float = 0.1, step_deg: float = 5.0) -> tuple[Grasp2D, dict]:
+                        on_max: float = 0.1, step_deg: float = 5.0,
+                        min_length_px: float = 0.0) -> tuple[Grasp2D, dict]:
     """``grasp`` turned about its centre so that its jaws clear the object's appendages.
 
     When more than ``on_max`` of a jaw plate (:func:`jaw_plates_on_mask`) lands on
     ``appendages`` (:func:`appendages_mask`), the chords of ``shape`` through the grasp's centre
     every ``step_deg`` (the run of the mask: one part) that are at most ``1 + length_tol`` times
-    its own and, with ``margin_px``, within ``reach_px`` are candidates; the chord in the middle
+    its own, at least ``min_length_px`` and, with ``margin_px``, within ``reach_px`` are
+    candidates; the chord in the middle
     of the widest run of directions whose plates are clear is taken (a mug's round rim: across
     the body, square to the handle), or, when that one is no candidate, the clear candidate
     farthest in angle from every blocked direction. Kept as it is when its plates are clear
@@ -1128,8 +1151,12 @@ def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray
         return grasp, {"appendages_px": int(app.sum())}
     theta = np.radians(np.arange(0.0, 180.0, step_deg))
     a, b, length, hit = chords(theta)
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(length) & (length <= (1.0 + length_tol) * own_len[0]) & (length + margin_px <= reach_px)
+    def candidate(n: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return (np.isfinite(n) & (n <= (1.0 + length_tol) * own_len[0]) & (n >= min_length_px)
+                    & (n + margin_px <= reach_px))
+
+    ok = candidate(length)
     free = ok & ~hit
     info: dict[str, Any] = {"appendages_px": int(app.sum()), "blocked": True}
     if not free.any() or not hit.any():
@@ -1141,8 +1168,7 @@ def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray
     j = int(np.argmax(gaps))
     mid = np.array([(blocked[j] + gaps[j] / 2.0) % math.pi])
     ma, mb, m_len, m_hit = chords(mid)
-    if (np.isfinite(m_len[0]) and not m_hit[0] and m_len[0] <= (1.0 + length_tol) * own_len[0]
-            and m_len[0] + margin_px <= reach_px):
+    if candidate(m_len)[0] and not m_hit[0]:
         p0, p1 = ma[0], mb[0]
     else:
         gap = np.abs((theta[:, None] - blocked[None, :] + math.pi / 2) % math.pi - math.pi / 2).min(axis=1)
@@ -1151,6 +1177,25 @@ def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray
     turned = Grasp2D.from_contacts(p0, p1, height=grasp.height, margin_px=margin_px, score=grasp.score)
     info["turned_deg"] = float(np.degrees(angle_diff(turned.angle_rad, grasp.angle_rad)))
     return turned, info
+
+
+def planning_parts(depth: np.ndarray | None, mask: np.ndarray, config, px_per_m: float = 580.0 / 0.7,
+                   appendages: bool = False) -> tuple[np.ndarray, float | None, dict, np.ndarray | None]:
+    """:func:`planning_mask`, and with ``appendages`` the object's appendages off its top face
+    (:func:`appendages_mask` of the mask after its flat parts went, before the face was cut;
+    None when no face was cut): ``(mask, height_m, info, appendages)``."""
+    m = np.asarray(mask, dtype=bool)
+    info: dict[str, Any] = {}
+    if not m.any():
+        return m, None, info, None
+    if config.flat_parts:
+        m, info["flat_parts"] = without_flat_parts(depth, m, px_per_m=px_per_m)
+    if config.top_face:
+        face, info["top_face"] = top_face_mask(depth, m, config.tall_min_m, config.top_band_frac,
+                                               open_tops=config.open_tops)
+        app = appendages_mask(m, face) if appendages and info["top_face"].get("cut") else None
+        return face, info["top_face"].get("height_m"), info, app
+    return m, object_height_m(depth, m), info, None
 
 
 def planning_mask(depth: np.ndarray | None, mask: np.ndarray, config,
@@ -1173,17 +1218,7 @@ def planning_mask(depth: np.ndarray | None, mask: np.ndarray, config,
         ``(mask (H, W) bool, object height in metres or None, info)``; ``info`` holds
         ``flat_parts`` and ``top_face`` (each function's info) for the steps taken.
     """
-    m = np.asarray(mask, dtype=bool)
-    info: dict[str, Any] = {}
-    if not m.any():
-        return m, None, info
-    if config.flat_parts:
-        m, info["flat_parts"] = without_flat_parts(depth, m, px_per_m=px_per_m)
-    if config.top_face:
-        m, info["top_face"] = top_face_mask(depth, m, config.tall_min_m, config.top_band_frac,
-                                            open_tops=config.open_tops)
-        return m, info["top_face"].get("height_m"), info
-    return m, object_height_m(depth, m), info
+    return planning_parts(depth, mask, config, px_per_m)[:3]
 
 
 # --------------------------------------------------------------------------------------------

@@ -570,19 +570,26 @@ def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float
     ``centroid``, the search's point), each the centroid of the half's thick core
     (:func:`toolkit.planners.common.thick_core`: a goggles' lens without the strap and bridge
     beside it, whose pixels pulled the half's centroid off the lens and made its shortest chord
-    oblique) and moved onto the mask when it falls in a hole; each chord the run of the mask
+    oblique; the half's mask where its core has under 20 pixels, a smaller lens) and moved onto
+    the mask when it falls in a hole; each chord the run of the mask
     through that point (one part, not across a gap),
     within ``d_max``, clear of the search's ``tests`` and with at most ``on_max`` of a jaw
     plate on the mask; shortest first over both halves."""
     major, _ = common.principal_axes(shape)
-    ys, xs = np.nonzero(common.thick_core(shape))  # the bodies: a lens without its strap
-    pts = np.column_stack([xs + 0.5, ys + 0.5])
-    side = (pts - centroid) @ major
+
+    def halves(mask: np.ndarray) -> list[np.ndarray]:
+        ys, xs = np.nonzero(mask)
+        pts = np.column_stack([xs + 0.5, ys + 0.5])
+        side = (pts - centroid) @ major
+        return [pts[side < 0], pts[side > 0]]
+
     out = []
-    for half in (side < 0, side > 0):
-        if half.sum() < 20:
+    # each half's thick core (a lens without its strap), or its mask where it has none
+    for core, whole in zip(halves(common.thick_core(shape)), halves(shape.mask)):
+        pts = core if len(core) >= 20 else whole
+        if len(pts) < 20:
             continue
-        c = common.nearest_inside(shape, pts[half].mean(axis=0))  # a lens's hole: onto its frame
+        c = common.nearest_inside(shape, pts.mean(axis=0))  # a lens's hole: onto its frame
         ext = common.line_extents(shape, c, u, run=True)
         ok = np.all(np.isfinite(ext), axis=1) & (ext[:, 1] - ext[:, 0] <= d_max)
         if not ok.any():

@@ -105,7 +105,9 @@ class SBConvNetConfig:
             pixel grid's tolerance); with ``open_tops`` it turned the mugs above and one of
             synthetic seed 0's default mix, lost one mug of seed 4242 (a base 30 degrees off the
             handle's axis, clear of it, where the truth has none), and changed no Cornell
-            sample scene nor any other synthetic set (per scene).
+            sample scene nor any other synthetic set (per scene). The object-wise CV keeps both
+            (synthetic seed 0 98.6 %, 92.6 % without appendages, 97.1 % without open tops;
+            the sample ties).
         detector: household detector (``PATH`` or ``detector:PATH``) seeding GrabCut, or None.
         conf: confidence threshold for model outputs (the base model and the detector); None (the
             default): each model's own validated one, where its validation F1 peaked
@@ -516,8 +518,9 @@ def geometric_base(mask: np.ndarray | None, config: SBConvNetConfig,
         g, _ = common.minor_axis_grasp(shape, config.jaw_px, config.margin_px,
                                        run=config.extent == "run")
     if appendages is not None:
+        least = max(config.min_width_px, config.min_width_frac * common.thickness_px(shape))
         g, what = common.clear_of_appendages(shape, g, appendages, config.jaw_px, config.margin_px,
-                                             reach_px_, config.parallel_tol)
+                                             reach_px_, config.parallel_tol, min_length_px=least)
         if info is not None:
             info["appendages"] = what
     return g
@@ -693,19 +696,12 @@ class SBConvNetPlanner:
             if seg_info.get("error"):
                 info["segmentation_error"] = seg_info["error"]
             if scene_mask is not None and scene_mask.any():
-                scene_mask, height_m, mask_info = common.planning_mask(depth, scene_mask, cfg, px_per_m)
+                # the face planned on, and what lies beyond the body under it (a mug's handle)
+                scene_mask, height_m, mask_info, appendages = common.planning_parts(
+                    depth, scene_mask, cfg, px_per_m, appendages=cfg.appendages)
                 info.update(mask_info)
         t1 = time.perf_counter()
         timing["segmentation"] += (t1 - t0) * 1e3
-        if cfg.appendages and info.get("top_face", {}).get("cut"):
-            # the object the face was cut from (its flat parts dropped: a jaw may come down over
-            # a strap): what lies beyond the body under the face (planning time)
-            body = object_mask
-            if info.get("flat_parts", {}).get("cut"):
-                body = common.without_flat_parts(depth, body, px_per_m=px_per_m)[0]
-            appendages = common.appendages_mask(body, scene_mask)
-        app_ms = (time.perf_counter() - t1) * 1e3
-        t1 = time.perf_counter()
         # the hand in pixels at the object's distance (the scene camera; the height from the depth)
         cfg = in_pixels(cfg, focal, common.object_distance_m(cfg.camera_distance_m, height_m))
         info.update(reach_px=cfg.max_opening_px, jaw_px=cfg.jaw_px, margin_px=cfg.margin_px, focal_px=focal)
@@ -731,7 +727,7 @@ class SBConvNetPlanner:
         # segmentation for the post-processing
         grasps, extras, calibrations = [], [], []
         reasons = [] if bases else [no_base]
-        plan_ms = app_ms
+        plan_ms = 0.0
         shape0 = common.mask_shape(scene_mask, cfg.min_mask_area_px) if scene_mask is not None else None
         check = model_path is not None and cfg.model_check
 
