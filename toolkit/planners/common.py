@@ -1042,9 +1042,10 @@ def _swept(mask: np.ndarray, dx: float, dy: float) -> np.ndarray:
 # appendages_mask: the sweep is searched on a copy scaled so the face's radius is at most this
 # (the search's cost grows with the face; the sweep is then applied at full size)
 _SWEEP_SEARCH_RADIUS_PX = 24.0
-# appendages_mask: an appendage is at least this share of the face's area (a handle; a few
-# pixels of ragged outline are not)
-_APPENDAGE_MIN_FRAC = 0.02
+# appendages_mask: an appendage is a piece of at least this many pixels (a handle is a few
+# hundred; a ragged outline's blobs, a segmentation's noise, are a few pixels wide whatever
+# the object's size)
+_APPENDAGE_MIN_PX = 40
 
 
 def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
@@ -1057,8 +1058,7 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
     and 5 degrees about the best, on a copy scaled to a radius of at most
     ``_SWEEP_SEARCH_RADIUS_PX``) to cover the most of ``whole`` less what it spills off it.
     What of ``whole`` lies more than 2 px beyond that body, opened by a 3 px square and in
-    pieces of at least ``_APPENDAGE_MIN_FRAC`` of the face's area (not a ragged outline), is an
-    appendage; it is then swept back by the same displacement, to where a part lower than the
+    pieces of at least ``_APPENDAGE_MIN_PX`` pixels (not a ragged outline), is an appendage; it is then swept back by the same displacement, to where a part lower than the
     face would stand at the face's height, since a jaw coming down beside the face meets it
     there. Empty when ``face`` explains all of ``whole``.
 
@@ -1109,7 +1109,7 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
     body = cv2.dilate(_swept(F, dx, dy), np.ones((5, 5), np.uint8)).astype(bool)
     app = cv2.morphologyEx((W & ~body).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(app, connectivity=8)
-    keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= _APPENDAGE_MIN_FRAC * face_px) + 1
+    keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= _APPENDAGE_MIN_PX) + 1
     app = np.isin(labels, keep).astype(np.uint8)
     if app.any() and (dx or dy):
         app = _swept(app, -dx, -dy)
