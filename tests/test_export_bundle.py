@@ -149,6 +149,17 @@ def test_predict_cli_with_pt_and_bad_input(run_dir, tmp_path):
     assert main(["predict", str(run_dir / "weights" / "best.pt"), "--images", str(img), "--out", str(out),
                  "--conf", "0.001"]) == 0
     assert json.loads(out.read_text())["images"][0]["width"] == 96
+    # a folder with a truncated image: the good one is predicted, the bad one skipped and named
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    (folder / "good.png").write_bytes(img.read_bytes())
+    (folder / "bad.png").write_bytes(img.read_bytes()[:40])
+    assert main(["predict", str(run_dir / "export"), "--images", str(folder), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert len(res["images"]) == 1 and [Path(k["path"]).name for k in res["skipped"]] == ["bad.png"]
+    assert "decode" in res["skipped"][0]["reason"]
+    (folder / "good.png").unlink()  # nothing readable left: exit 2
+    assert main(["predict", str(run_dir / "export"), "--images", str(folder), "--out", str(out)]) == 2
     assert main(["predict", str(run_dir / "export"), "--images", str(tmp_path / "none"), "--out", str(out)]) == 2
     assert main(["predict", str(tmp_path / "no.pt"), "--images", str(img), "--out", str(out)]) == 2
 
