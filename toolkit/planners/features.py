@@ -137,7 +137,9 @@ class FeaturesConfig:
             ``info["thin_pairs"]`` counts them); 0 turns it off. The concept and value of the
             sbconvnet base's ``min_width_frac`` (chosen there by object-wise CV); here
             (2026-12-17) it turned goggles 88 -> 100 % (seed 0) and 75 -> 88 % (seed 4242) and
-            clips 88 -> 100 % (seed 0), no scene of the sample or any other set changed.
+            clips 88 -> 100 % (seed 0), no scene of the sample or any other set changed; the
+            object-wise CV keeps it (synthetic seed 0 99.4 %, 97.1 % at 0, 98.3 % at 0.15;
+            0.35 ties).
         max_grasps: ranked candidates kept per scene.
         min_mask_area_px: a smaller mask counts as a failed segmentation.
         area_ratio_ok: [lo, hi] range of A_e / A_g for "features represent the object".

@@ -98,8 +98,8 @@ class SBConvNetConfig:
         appendages: on a tall object's top face, the base's jaws must clear the object's
             appendages (a mug's handle beyond the body under the face,
             :func:`toolkit.planners.common.appendages_mask`): a base whose plate lands on one is
-            turned about its centre, among chords at most ``1 + parallel_tol`` times its own, to
-            the clear direction farthest from every blocked one
+            turned about its centre, among chords at most ``1 + parallel_tol`` times its own and
+            at least its least width, to the middle of the widest run of clear directions
             (:func:`toolkit.planners.common.clear_of_appendages`; ``info["appendages"]``).
             Not tuned (the plate share is the features planner's ``jaws_on_object_max``, the
             pixel grid's tolerance); with ``open_tops`` it turned the mugs above and one of
