@@ -1058,9 +1058,10 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
     and 5 degrees about the best, on a copy scaled to a radius of at most
     ``_SWEEP_SEARCH_RADIUS_PX``) to cover the most of ``whole`` less what it spills off it.
     What of ``whole`` lies more than 2 px beyond that body, opened by a 3 px square and in
-    pieces of at least ``_APPENDAGE_MIN_PX`` pixels (not a ragged outline), is an appendage; it is then swept back by the same displacement, to where a part lower than the
-    face would stand at the face's height, since a jaw coming down beside the face meets it
-    there. Empty when ``face`` explains all of ``whole``.
+    pieces of at least ``_APPENDAGE_MIN_PX`` pixels (not a ragged outline), is an appendage;
+    it is then swept back by the same displacement, to where a part lower than the face would
+    stand at the face's height, since a jaw coming down beside the face meets it there. Empty
+    when ``face`` explains all of ``whole``.
 
     Args:
         whole: ``(H, W)`` bool, the object (its flat parts already dropped).
@@ -1108,7 +1109,7 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
     dx, dy = best[1] / scale * math.cos(best[2]), best[1] / scale * math.sin(best[2])
     body = cv2.dilate(_swept(F, dx, dy), np.ones((5, 5), np.uint8)).astype(bool)
     app = cv2.morphologyEx((W & ~body).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(app, connectivity=8)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(app, connectivity=8)
     keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= _APPENDAGE_MIN_PX) + 1
     app = np.isin(labels, keep).astype(np.uint8)
     if app.any() and (dx or dy):
@@ -1127,10 +1128,9 @@ def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray
     ``appendages`` (:func:`appendages_mask`), the chords of ``shape`` through the grasp's centre
     every ``step_deg`` (the run of the mask: one part) that are at most ``1 + length_tol`` times
     its own, at least ``min_length_px`` and, with ``margin_px``, within ``reach_px`` are
-    candidates; the chord in the middle
-    of the widest run of directions whose plates are clear is taken (a mug's round rim: across
-    the body, square to the handle), or, when that one is no candidate, the clear candidate
-    farthest in angle from every blocked direction. Kept as it is when its plates are clear
+    candidates; the chord in the middle of the widest run of directions whose plates are clear
+    is taken (a mug's round rim: across the body, square to the handle), or, when that one is
+    no candidate, the clear candidate farthest in angle from every blocked direction. Kept as it is when its plates are clear
     or no candidate is. Returns ``(grasp, info)``; ``info["turned_deg"]`` when turned.
     """
     app = np.asarray(appendages, bool)
@@ -1151,13 +1151,13 @@ def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray
         return grasp, {"appendages_px": int(app.sum())}
     theta = np.radians(np.arange(0.0, 180.0, step_deg))
     a, b, length, hit = chords(theta)
+
     def candidate(n: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             return (np.isfinite(n) & (n <= (1.0 + length_tol) * own_len[0]) & (n >= min_length_px)
                     & (n + margin_px <= reach_px))
 
-    ok = candidate(length)
-    free = ok & ~hit
+    free = candidate(length) & ~hit
     info: dict[str, Any] = {"appendages_px": int(app.sum()), "blocked": True}
     if not free.any() or not hit.any():
         return grasp, info
