@@ -8,6 +8,7 @@ import numpy as np
 from toolkit.segment import (
     SegmentConfig,
     largest_object_component,
+    rgb_distance,
     segment_background,
     segment_depth,
     segment_image_mask,
@@ -77,6 +78,38 @@ def test_rgb_alone_finds_the_object():
     assert iou(m, truth) > 0.95
 
 
+def lit(img, gains):
+    """``img`` under a camera gain per channel (an exposure, a light's colour), 8-bit."""
+    return np.clip(img.astype(np.float64) * np.asarray(gains), 0, 255).astype(np.uint8)
+
+
+def test_rgb_under_a_warm_cast_finds_the_object():
+    """A warm light gives the table a chroma above 20 (the old grey seed then held no table
+    pixel); the table is seeded around its own median colour instead."""
+    truth = object_mask()
+    img = lit(with_object(table_rgb(), truth, (90, 85, 80)), (1.12, 1.0, 0.78))
+    _, info = rgb_distance(img)
+    assert info["inlier_frac"] > 0.5
+    assert iou(segment_rgb(img), truth) > 0.95
+
+
+def test_rgb_in_a_dim_room_measures_distances_as_on_a_lit_table():
+    """At 0.55 exposure a grey object's Lab distance to the table falls below ``rgb_thresh``;
+    scaled to a table of ``min_table_lightness`` it is found as in the lit scene."""
+    truth = object_mask()
+    scene = with_object(table_rgb(), truth, (90, 85, 80))
+    dim = lit(scene, (0.55, 0.55, 0.55))
+    d_lit, info_lit = rgb_distance(scene)
+    d_dim, info_dim = rgb_distance(dim)
+    assert info_lit["table_lightness"] > 85 and 45 < info_dim["table_lightness"] < 60
+    # a table lit at least as the sample's is measured as it is
+    assert np.array_equal(d_lit, rgb_distance(scene, SegmentConfig(min_table_lightness=0))[0])
+    assert np.median(rgb_distance(dim, SegmentConfig(min_table_lightness=0))[0][truth]) < SegmentConfig().rgb_thresh
+    assert abs(np.median(d_dim[truth]) / np.median(d_lit[truth]) - 1) < 0.15
+    assert iou(segment_rgb(dim), truth) > 0.95
+    assert not segment_rgb(dim, SegmentConfig(min_table_lightness=0)).any()
+
+
 def test_depth_finds_box_on_tilted_plane():
     truth = object_mask()
     m = segment_depth(tilted_range(truth))
@@ -136,6 +169,40 @@ def test_cornell_sample_grasp_centres_inside_mask(cornell_sample):
         total += len(g)
     assert total > 0
     assert inside / total >= 0.9
+
+
+class LitScene:
+    """A Cornell scene seen under other light: its RGB times ``gains`` per channel, depth as taken."""
+
+    def __init__(self, scene, gains):
+        self._scene, self._gains = scene, gains
+
+    def rgb(self):
+        return lit(self._scene.rgb(), self._gains)
+
+    def depth(self):
+        return self._scene.depth()
+
+    def cloud(self):
+        return None
+
+    def background_rgb(self):
+        return None
+
+
+def test_cornell_sample_in_a_dim_room_or_warm_light_segments_as_lit(cornell_sample):
+    """Sample scenes whose masks were lost at 0.6 exposure (the colour cue's distances shrank, so
+    the depth object or a fragment won) or under a warm cast (the grey table seed held no
+    pixel) keep the mask they have as taken."""
+    from toolkit.cornell import CornellDataset
+
+    ds = CornellDataset(cornell_sample)
+    cases = [(i, (0.6, 0.6, 0.6)) for i in ("pcd0107", "pcd0108", "pcd0109", "pcd0118", "pcd0129")]
+    cases += [(i, (1.15, 1.0, 0.85)) for i in ("pcd0106", "pcd0118")]
+    for image_id, gains in cases:
+        scene = ds.scene(image_id)
+        as_taken = segment_image_mask(scene).mask
+        assert iou(segment_image_mask(LitScene(scene, gains)).mask, as_taken) > 0.9, (image_id, gains)
 
 
 def test_hole_policy():

@@ -24,8 +24,10 @@ One object mask per scene, from the best source the scene has, in this order:
    foreground there unless clearly raised (``sure_height_m``). The source stays ``depth``. With
    a background image, the depth object that touches the background difference joins it.
 3. ``rgb``: Cornell's light table top. The table's colour is modelled the same way (a quadratic
-   surface per Lab channel fitted robustly to the bright, low-chroma pixels), pixels far from it
-   are candidates, and GrabCut, seeded from the chosen candidate component, refines the outline
+   surface per Lab channel fitted robustly to the bright pixels near the table's median colour,
+   so a colour cast does not empty the seed), pixels far from it (the distance measured as on a
+   table at least as light as the Cornell sample's, so a dim room does not shrink it) are
+   candidates, and GrabCut, seeded from the chosen candidate component, refines the outline
    inside a small window around it.
 
 Every source gives a candidate mask; :func:`largest_object_component` then keeps the object:
@@ -105,6 +107,13 @@ class SegmentConfig:
             (:func:`cross_check`); a depth object this many times smaller than a colour object it
             touches is fused with it (a raised part of a mostly flat object).
         lightness_weight: weight of the L channel in Lab distances (< 1 keeps shadows background).
+        min_table_lightness: colour distances are measured as on a table of at least this CIE
+            lightness (L*): on a dimmer table (a dim room, a short exposure) every Lab distance
+            shrinks about as the table's lightness does (0.65 for 0.62 on the Cornell sample
+            darkened to 0.6 of its values), so they are scaled by this over the table's
+            lightness (``info["table_lightness"]`` of :func:`rgb_distance`). 80 is just below the
+            sample's dimmest table (L* 82.5-88.4; no sample or synthetic scene is scaled), not
+            fitted. 0 measures every table as it is.
         grabcut: refine RGB and background-difference masks with GrabCut.
         grabcut_iters: GrabCut iterations.
         grabcut_margin_px: window margin around the seed component for GrabCut.
@@ -202,6 +211,7 @@ class SegmentConfig:
     rgb_weak_thresh: float = num(11.0, 0.0, 442.0)
     cross_check_ratio: float = num(4.0, 1.0, 1e6)
     lightness_weight: float = num(0.5, 0.0, 10.0)
+    min_table_lightness: float = num(80.0, 0.0, 100.0)
     grabcut: bool = True
     grabcut_iters: int = num(3, 0, 50)
     grabcut_margin_px: int = num(20, 0, 10000)
@@ -681,20 +691,34 @@ def segment_depth(depth_m: np.ndarray, config: SegmentConfig | None = None) -> n
 def rgb_distance(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
     """Lab distance of every pixel to the fitted table-top colour.
 
+    The table is seeded with the brighter 60 % of the pixels whose chroma lies near their median
+    colour (the table fills most of the scene; under a coloured light its colour is not grey),
+    and the distance is scaled up on a table darker than ``min_table_lightness``.
+
     Args:
         rgb: ``(H, W, 3)`` uint8.
 
     Returns:
-        ``(H, W)`` float32 distance and fit info.
+        ``(H, W)`` float32 distance and fit info (``inlier_frac``, ``mad``, ``table_lightness``:
+        the seed's median L*).
     """
     cfg = config or SegmentConfig()
     lab = cv2.GaussianBlur(_lab(rgb), (5, 5), 0)
-    chroma = np.hypot(lab[..., 1], lab[..., 2])
     light = lab[..., 0]
-    # the table top: the brightest low-chroma layer; seed with pixels above the median lightness
-    valid = (chroma < 20.0) & (light >= np.percentile(light[::4, ::4], 40))
+    # the table top: the brightest layer of the table's own hue; seed with the pixels in the
+    # brighter 60 % whose chroma lies within 20 of their median colour (a colour cast moves
+    # the table's chroma, so the median colour, not grey, is the reference)
+    bright = light >= np.percentile(light[::4, ::4], 40)
+    table_lab = np.median(lab[::4, ::4][bright[::4, ::4]], axis=0)
+    valid = bright & (np.hypot(lab[..., 1] - table_lab[1], lab[..., 2] - table_lab[2]) < 20.0)
     surface, info = fit_smooth_surface(lab, valid, cfg.fit_stride_px, 6, inlier_floor=6.0)
-    return _lab_distance(lab, surface, cfg.lightness_weight), info
+    dist = _lab_distance(lab, surface, cfg.lightness_weight)
+    # a dim exposure shrinks every Lab distance: measure them as on a table lit to the
+    # least lightness the thresholds were set on
+    info["table_lightness"] = float(table_lab[0])
+    if 0.0 < table_lab[0] < cfg.min_table_lightness:
+        dist = dist * np.float32(cfg.min_table_lightness / table_lab[0])
+    return dist, info
 
 
 def rgb_candidates(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:

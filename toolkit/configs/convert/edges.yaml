@@ -14,6 +14,7 @@ segment:                    # toolkit.segment.SegmentConfig
   rgb_weak_thresh: 11.0     # weak colour evidence (with low_height_m)
   cross_check_ratio: 4.0    # depth object this many times smaller than the colour one: speck or part
   lightness_weight: 0.5     # L counts half: soft shadows stay table
+  min_table_lightness: 80.0 # colour distances measured as on a table at least this light (L*; a dim room)
   grabcut: true
   grabcut_iters: 3
   grabcut_margin_px: 20
