@@ -268,6 +268,29 @@ def test_depth_matches_the_noise_free_render():
     assert obj.any() and np.all(res.depth_m[rows, cols] == got.astype(np.float32))
 
 
+def test_exposure_and_light_colour_scale_the_image_only():
+    """``table.exposure`` and ``illuminant_tint`` scale each channel of the image by the session's
+    ``light_rgb`` (recorded with the scene); the geometry, depth and truth are drawn as without
+    them, and the defaults render the scene as lit."""
+    from toolkit.synth.config import TableConfig
+
+    cfg = SynthConfig()
+    dim = SynthConfig(table=TableConfig(exposure=[0.6, 0.6], illuminant_tint=0.1))
+    spec = D.sample_object(SEED, 0, cfg)
+    plain, s_dim = D.sample_session(SEED, 0, cfg), D.sample_session(SEED, 0, dim)
+    assert plain.light_rgb == (1.0, 1.0, 1.0)
+    gains = np.asarray(s_dim.light_rgb)
+    assert np.all(np.abs(gains / 0.6 - 1) <= 0.1 + 1e-9) and np.ptp(gains) > 0
+    assert s_dim.camera.K.tolist() == plain.camera.K.tolist() and s_dim.table_rgb == plain.table_rgb
+    a = D.render_scene(0, SEED, spec, plain, cfg)
+    b = D.render_scene(0, SEED, spec, s_dim, dim)
+    assert np.array_equal(a.depth_m, b.depth_m) and np.array_equal(a.mask, b.mask)
+    assert a.record["positives"] == b.record["positives"] and np.allclose(b.record["light_rgb"], gains, atol=1e-4)
+    table = ~a.mask & (a.rgb.min(axis=2) > 60) & (a.rgb.max(axis=2) < 250)
+    ratio = np.median(b.rgb[table].astype(float) / a.rgb[table], axis=0)
+    assert np.allclose(ratio, gains, atol=0.02)
+
+
 @pytest.mark.parametrize("category", sorted(DEFAULT_CATEGORIES))
 def test_every_category_renders_with_valid_positives(category):
     cfg = SynthConfig(objects=ObjectConfig(category_weights={category: 1.0}))

@@ -22,6 +22,8 @@ table:
   floor_albedo: [0.22, 0.42]
   floor_texture: 0.25
   light_elevation_deg: [55.0, 80.0]
+  exposure: [1.0, 1.0]  # the camera's gain per session (1: as lit)
+  illuminant_tint: 0.0  # per-channel jitter of the light's colour (0: white light)
   ambient: 0.42
   diffuse: 0.62
   specular: 0.18

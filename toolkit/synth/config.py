@@ -99,6 +99,10 @@ class TableConfig:
     floor_albedo: list[float] = num([0.22, 0.42], 0.0, 1.0, pair=True)
     floor_texture: float = num(0.25, 0.0, 1.0)  # relative amplitude of the floor's blotchy texture
     light_elevation_deg: list[float] = num([55.0, 80.0], 0.0, 90.0, pair=True)
+    # the camera's exposure gain and the light's colour (its white balance), per session: 1 and
+    # 0 render the scene as lit; configs/synth-lighting.yaml varies them (dim, warm, cool rooms)
+    exposure: list[float] = num([1.0, 1.0], 0.0, 10.0, pair=True)
+    illuminant_tint: float = num(0.0, 0.0, 1.0)  # per-channel jitter of the light's colour
     ambient: float = num(0.42, 0.0, 2.0)
     diffuse: float = num(0.62, 0.0, 2.0)
     specular: float = num(0.18, 0.0, 2.0)

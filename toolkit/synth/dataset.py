@@ -131,8 +131,11 @@ def sample_session(seed: int, j: int, cfg: SynthConfig) -> R.Session:
     el = math.radians(_u(rng, tc.light_elevation_deg))
     az = float(rng.uniform(0, 2 * math.pi))
     light = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+    texture_seed = int(rng.integers(2**31))
+    # drawn last, so the draws above (and every earlier set) stay as they were
+    light_rgb = _u(rng, tc.exposure) * (1.0 + rng.uniform(-tc.illuminant_tint, tc.illuminant_tint, 3))
     return R.Session(j + 1, cam, centre, size, tc.thickness_m, table_rgb, floor_rgb, light,
-                     int(rng.integers(2**31)))
+                     texture_seed, tuple(float(v) for v in light_rgb))
 
 
 def scene_layout(n_scenes: int, cfg: SynthConfig) -> tuple[list[int], list[int], int, int]:
@@ -318,6 +321,7 @@ def _scene_record(i: int, spec: ObjectSpec, session: R.Session, T: np.ndarray, p
         **({"depth_through": spec.depth_through} if spec.depth_through > 0 else {}),
         "object_pattern": {"kind": spec.pattern, "rgb2": list(spec.rgb2), "size_m": list(spec.pattern_size_m)},
         "light_dir_world": list(session.light_dir),
+        "light_rgb": list(session.light_rgb),
         "mask": f"{folder}/{image_id}mask.png",
         "mask_area_px": int(mask.sum()),
         "bbox_xyxy": list(poly.bounds),

@@ -132,6 +132,7 @@ class Session:
     floor_rgb: tuple[float, float, float]
     light_dir: tuple[float, float, float]
     texture_seed: int
+    light_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)  # exposure x the light's colour, per channel
 
 
 @dataclass
@@ -371,6 +372,7 @@ def render(s: Session, obj: tuple[np.ndarray, np.ndarray, np.ndarray] | None, ma
         spec = np.clip(np.einsum("kc,kc->k", n, half), 0, None) ** tcfg.shininess
         shade[obj_px] += tcfg.specular * spec[:, None]
     shade *= (1.0 - tcfg.vignetting * _radial2(w, h)).reshape(-1, 1)
+    shade *= np.asarray(s.light_rgb, np.float32)
     return View(np.clip(shade, 0, 1).reshape(h, w, 3), z.reshape(h, w), kind.reshape(h, w))
 
 
