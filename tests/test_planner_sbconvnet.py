@@ -508,14 +508,26 @@ def test_a_mugs_handle_left_out_of_its_top_face_still_blocks_the_jaws(monkeypatc
 
     monkeypatch.setattr(cm, "planner_object_mask", lambda scene, config=None: (mask, "fake", {}))
     angles = {}
-    for on in (True, False):
-        r = FeaturesPlanner().plan_scene(_FakeScene(rgb, depth), FeaturesConfig(face_obstacles=on))
+    # (face_obstacles, appendage_obstacles): the labeller's features off the face, the handle
+    # found in the mask itself (what lies beyond the body under the face), both, neither
+    for rules in ((True, True), (True, False), (False, True), (False, False)):
+        cfg = FeaturesConfig(face_obstacles=rules[0], appendage_obstacles=rules[1])
+        r = FeaturesPlanner().plan_scene(_FakeScene(rgb, depth), cfg)
         assert r.info["top_face"]["cut"] and r.info["branch"] == "rotational_search"
         g = r.grasps[0]
         assert math.hypot(g.x - 300, g.y - 240) < 6  # across the opening
-        angles[on] = angle_diff(g.angle_rad, 0.0)
-    assert angles[True] >= math.radians(30)
-    assert angles[False] < math.radians(10)  # without the rule: closing onto the handle
+        angles[rules] = angle_diff(g.angle_rad, 0.0)
+        if rules[1]:
+            assert r.info["appendages_px"] > 0.8 * handle.sum()
+            if not rules[0]:
+                assert r.info["rotational"]["discarded_by_appendages"] > 0
+            c = np.array(r.extras[0]["contacts"])
+            u = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+            jaw, margin = r.info["jaw_px"], r.info["margin_px"]
+            assert cm.jaw_plates_on_mask(c[:1], c[1:], u[None], handle, jaw, margin)[0] <= 0.1
+    assert min(angles[(True, True)], angles[(True, False)]) >= math.radians(30)
+    assert angles[(False, True)] >= math.radians(25)
+    assert angles[(False, False)] < math.radians(10)  # without either rule: closing onto the handle
 
 
 def test_a_rounded_top_is_not_cut_to_a_strip():

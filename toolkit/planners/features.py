@@ -178,6 +178,17 @@ class FeaturesConfig:
             Edges as well as corners: chosen on synthetic seed 0's default mix, 93.3 vs 86.7 %
             with corners only (its mugs; the same with the plates half or a whole margin out),
             every other set and the Cornell sample equal.
+        appendage_obstacles: ... and the object's appendages off that face, found in the mask
+            itself (:func:`toolkit.planners.common.appendages_mask`: what lies beyond the body
+            the face sweeps out in perspective, a mug's handle; sbconvnet's ``appendages``):
+            a chord with more than ``jaws_on_object_max`` of a jaw plate on them is discarded
+            after the face obstacles' test, while some chord is left. The labeller finds a
+            handle's curved sides and where it meets the body only on some outlines: with the
+            planning mask dilated or eroded by a pixel, 5 mugs of synthetic seeds 0 / 1234 /
+            4242 lost their face obstacles and were grasped across the handle; with this rule
+            all 6 of those jittered scenes are right, no scene of any set is lost (mean over
+            the mask as segmented, dilated and eroded: 330 sample and synthetic scenes 92.9 ->
+            93.5 %, the sample 83.3 % both; as segmented 95.7 % both).
         jaws_on_object_max: when every chord through the centroid would set a jaw plate down on
             the object itself (more than this share of a plate on the mask,
             :func:`toolkit.planners.common.jaw_plates_on_mask`: the centroid lies on a bridge
@@ -246,6 +257,7 @@ class FeaturesConfig:
     top_band_frac: float = num(0.1, 0.0, 1.0)
     open_tops: bool = True
     face_obstacles: bool = True
+    appendage_obstacles: bool = True
     jaws_on_object_max: float = num(0.1, 0.0, 1.0)
     square_max_deg: float = num(30.0, 0.0, 90.0)
     square_rotational: bool = False
@@ -616,16 +628,21 @@ def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
 
 
 def _chord_tests(corner_boxes: np.ndarray | None, obstacle_boxes: np.ndarray | None, jaw_px: float,
-                 margin_px: float) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
+                 margin_px: float, appendages: np.ndarray | None = None,
+                 on_max: float = 0.1) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
     """What the rotational search keeps its chords clear of, by name (``corners``: the chord
     crosses a corner box; ``obstacles``: a jaw plate meets an obstacle box,
-    :func:`common.jaw_plates_hit`), each ``test(a (N, 2), b (N, 2), u (N, 2)) -> (N,) bool``;
-    the ones with no boxes are left out."""
+    :func:`common.jaw_plates_hit`; ``appendages``: more than ``on_max`` of a jaw plate lies on
+    the ``(H, W)`` bool appendage mask, :func:`common.jaw_plates_on_mask`), each
+    ``test(a (N, 2), b (N, 2), u (N, 2)) -> (N,) bool``; the ones with nothing to test are
+    left out."""
     tests = {}
     if corner_boxes is not None and len(corner_boxes):
         tests["corners"] = lambda a, b, u: common.segments_hit_boxes(a, b, corner_boxes).any(axis=1)
     if obstacle_boxes is not None and len(obstacle_boxes):
         tests["obstacles"] = lambda a, b, u: common.jaw_plates_hit(a, b, u, obstacle_boxes, jaw_px, margin_px)
+    if appendages is not None and appendages.any():
+        tests["appendages"] = lambda a, b, u: common.jaw_plates_on_mask(a, b, u, appendages, jaw_px, margin_px) > on_max
     return tests
 
 
@@ -663,7 +680,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                   config: FeaturesConfig | None = None,
                   image_wh: tuple[int, int] | None = None, focal_px: float | None = None,
                   features_from_mask: bool = False, distance_m: float | None = None,
-                  obstacles: Sequence[OrientedBox] = ()) -> PlanResult:
+                  obstacles: Sequence[OrientedBox] = (), appendages: np.ndarray | None = None) -> PlanResult:
     """Plan grasps from an object mask and edge/corner features (the paper's Alg. 1-3).
 
     Args:
@@ -679,6 +696,11 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
             ``config.camera_distance_m``).
         obstacles: edge / corner boxes of the object off ``mask`` (``face_obstacles``): the
             rotational search's jaws avoid them as well as ``features``' corners.
+        appendages: ``(H, W)`` bool, the object's appendages off its top face
+            (``appendage_obstacles``, :func:`toolkit.planners.common.appendages_mask`): the
+            rotational search's chords whose jaw plates land on them (more than
+            ``jaws_on_object_max`` of a plate) are discarded after the obstacles', while some
+            chord is left.
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -715,7 +737,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
             # the detections do not outline the segmented object (or are too few to test): the
             # labeller's features of the mask stand in for them
             result = plan_features(mask, detect_features("labeller", mask, None), cfg, image_wh, focal,
-                                   features_from_mask=True, distance_m=dist, obstacles=obstacles)
+                                   features_from_mask=True, distance_m=dist, obstacles=obstacles, appendages=appendages)
             model_info = {k: info[k] for k in ("n_edges", "n_corners", "shape") if k in info}
             result.info.update(model_features=model_info, fallback="labeller")
             for extra in result.extras:
@@ -743,7 +765,10 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     if obstacle_boxes is not None:
         info["face_obstacles"] = len(obstacles)
     # what the rotational search's chords keep clear of, and its squared chords too
-    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"])
+    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"],
+                         appendages, cfg.jaws_on_object_max)
+    if appendages is not None:
+        info["appendages_px"] = int(np.count_nonzero(appendages))
 
     def rotational_search():
         return _rotational_search(shape, centroid, tests, cfg, dmax, holed, gpx["margin_px"], gpx["jaw_px"])
@@ -859,12 +884,13 @@ class FeaturesPlanner:
 
         camera, cam_source = scene_camera(scene, (rgb.shape[1], rgb.shape[0]))
         focal = cfg.focal_px if cfg.focal_px is not None else camera.fx
-        mask_info, height_m, obstacles = {}, None, []
+        mask_info, height_m, obstacles, appendages = {}, None, [], None
         if (cfg.top_face or cfg.flat_parts or cfg.distance_from_depth) and mask is not None and mask.any():
             depth_fn = getattr(scene, "depth_or_derived", None) or getattr(scene, "depth", None)
             depth = depth_fn() if callable(depth_fn) else None
             whole = mask
-            mask, height_m, mask_info = common.planning_mask(depth, mask, cfg, focal / cfg.camera_distance_m)
+            mask, height_m, mask_info, appendages = common.planning_parts(
+                depth, mask, cfg, focal / cfg.camera_distance_m, appendages=cfg.appendage_obstacles)
             if cfg.face_obstacles and mask_info.get("top_face", {}).get("cut"):
                 obstacles = common.off_mask_features(whole, mask)
         t1 = time.perf_counter()
@@ -876,7 +902,7 @@ class FeaturesPlanner:
                     else cfg.camera_distance_m)
         result = plan_features(mask, features, cfg, image_wh=(rgb.shape[1], rgb.shape[0]), focal_px=focal,
                                features_from_mask=cfg.source == "labeller", distance_m=distance,
-                               obstacles=obstacles)
+                               obstacles=obstacles, appendages=appendages)
         timing["planning"] = (time.perf_counter() - t2) * 1e3
         info = dict(result.info, segmentation=seg_source, source=cfg.source,
                     focal_px=focal, focal_source="config" if cfg.focal_px is not None else cam_source)

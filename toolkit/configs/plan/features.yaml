@@ -28,6 +28,7 @@ tall_min_m: 0.05            # tall above this height
 top_band_frac: 0.1          # top face = height within this share of the top (>= 8 mm)
 open_tops: true             # an open cup's or glass's rim is its top face
 face_obstacles: true        # ... and the whole outline's edges and corners off the face (a mug's handle) block the rotational search's jaws
+appendage_obstacles: true   # ... and so do the appendages beyond the body under the face, found in the mask (common.appendages_mask)
 jaws_on_object_max: 0.1     # every chord through the centroid sets a jaw on the object (goggles' bridge): chords through each half's thick core's centroid (1: off)
 min_width_frac: 0.25        # edge pairs closer than this share of the thickest part are on a strap or cord: no candidate (0: off; sbconvnet's value)
 margin_px: null             # opening = contact distance + margin, px (null: margin_m at the object's distance)
