@@ -8,8 +8,8 @@ seeded, and scores both training-free planners on each copy (top-1, full image, 
 same scoring as ``scripts/cv_planners.py``), with the scene mask's IoU to the mask of the
 unperturbed scene and the share of the truth's grasp centres inside the mask
 (:func:`toolkit.benchmarks.labels.cornell_coverage`). It also scores the scenes as taken with
-the planning mask dilated or eroded by one pixel (``MASK_JITTERS``): how far a figure moves
-with the segmentation's own uncertainty. Nothing is tuned on it: it reports.
+the segmented object mask dilated or eroded by one pixel (``MASK_JITTERS``): how far a figure
+moves with the segmentation's own uncertainty. Nothing is tuned on it: it reports.
 
 Usage::
 
@@ -61,16 +61,17 @@ PERTURBATIONS = {
 }
 
 
-# the planners' mask itself changed by one pixel (the segmentation's own uncertainty): every
-# scene as taken, its mask dilated or eroded by a 3 x 3 square before planning
-MASK_JITTERS = {"mask_dil1": ("planning mask dilated 1 px", "dilate"),
-                "mask_ero1": ("planning mask eroded 1 px", "erode")}
+# the segmented object mask changed by one pixel (the segmentation's own uncertainty): every
+# scene as taken, its object mask dilated or eroded by a 3 x 3 square before the planners take
+# their planning mask from it (a tall object's top face is then cut from the changed mask)
+MASK_JITTERS = {"mask_dil1": ("object mask dilated 1 px", "dilate"),
+                "mask_ero1": ("object mask eroded 1 px", "erode")}
 
 
 @contextlib.contextmanager
 def jittered_masks(op: str):
-    """Within the block, the planners' scene mask (``common.planner_object_mask``) is
-    ``cv2.<op>``-ed with a 3 x 3 square."""
+    """Within the block, the planners' segmented object mask (``common.planner_object_mask``)
+    is ``cv2.<op>``-ed with a 3 x 3 square."""
     import cv2
 
     from toolkit.planners import common
@@ -105,7 +106,9 @@ def perturb_root(src: Path, dst: Path, name: str) -> Path:
         if f_rgb is not None and p.name.endswith("r.png"):
             Image.fromarray(f_rgb(np.asarray(Image.open(p).convert("RGB")), rng)).save(out)
         elif f_depth is not None and p.name.endswith("d.tiff"):
-            tifffile.imwrite(out, f_depth(tifffile.imread(p).astype(np.float64), rng).astype(np.float32))
+            d = tifffile.imread(p).astype(np.float64)
+            valid = np.isfinite(d) & (d > 0)  # holes stay holes
+            tifffile.imwrite(out, np.where(valid, f_depth(d, rng), d).astype(np.float32))
         else:
             shutil.copyfile(p, out)
     return dst

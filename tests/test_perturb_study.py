@@ -57,3 +57,18 @@ def test_jittered_masks_grow_the_planning_mask_and_restore_it(study, synth_root)
         assert grown.sum() > mask.sum() and np.all(grown[mask])
         raise RuntimeError("the block fails")
     assert common.planner_object_mask is orig
+    with study.jittered_masks("erode"):
+        shrunk = common.planner_object_mask(scene)[0]
+    assert 0 < shrunk.sum() < mask.sum() and np.all(mask[shrunk])
+    assert common.planner_object_mask is orig
+
+
+def test_depth_noise_leaves_the_holes_as_holes(study, tmp_path):
+    src = tmp_path / "src" / "01"
+    src.mkdir(parents=True)
+    d = np.full((4, 5), 0.7, np.float32)
+    d[0, 0], d[1, 1] = 0.0, np.nan
+    tifffile.imwrite(src / "pcd0100d.tiff", d)
+    out = study.perturb_root(tmp_path / "src", tmp_path / "out", "doff")
+    got = tifffile.imread(out / "01" / "pcd0100d.tiff")
+    assert got[0, 0] == 0.0 and np.isnan(got[1, 1]) and np.allclose(got[2:], 0.75)

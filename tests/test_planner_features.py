@@ -597,6 +597,25 @@ def test_a_rotational_chord_squared_onto_an_obstacle_keeps_its_found_contacts():
     k0, k1 = _square(shape, (p0, p1), "rotational_search", cfg, 200.0, 20.0, tests=_chord_tests(corner, None, 20.0, 10.0))
     assert np.array_equal(k0, p0) and np.array_equal(k1, p1)
     assert _chord_tests(None, None, 20.0, 10.0) == {}
+    assert _chord_tests(None, None, 20.0, 10.0, np.zeros((H, W), bool)) == {}  # no appendage pixel
+
+
+def test_appendage_obstacles_change_nothing_where_no_top_face_is_cut(monkeypatch):
+    """A mug-like outline (a body with a handle tab) only 2 cm tall: no top face is cut, so no
+    appendage is sought, and the plan is the same with the rule on or off."""
+    mask = _mug()
+    depth = np.where(mask, 0.9 - 0.02, 0.9)
+    rgb = np.full((H, W, 3), 225, np.uint8)
+    rgb[mask] = (40, 60, 160)
+
+    class Scene(_FakeScene):
+        def depth(self):
+            return depth
+
+    monkeypatch.setattr(common, "planner_object_mask", lambda scene, config=None: (mask, "fake", {}))
+    on, off = (FeaturesPlanner().plan_scene(Scene(rgb), FeaturesConfig(appendage_obstacles=v)) for v in (True, False))
+    assert not on.info["top_face"].get("cut") and "appendages_px" not in on.info
+    assert [g.corners().tolist() for g in on.grasps] == [g.corners().tolist() for g in off.grasps]
 
 
 def test_features_turns_a_pair_from_a_skewed_edge_square_to_the_bar():

@@ -528,6 +528,10 @@ def test_a_mugs_handle_left_out_of_its_top_face_still_blocks_the_jaws(monkeypatc
     assert min(angles[(True, True)], angles[(True, False)]) >= math.radians(30)
     assert angles[(False, True)] >= math.radians(25)
     assert angles[(False, False)] < math.radians(10)  # without either rule: closing onto the handle
+    # the bridge rule's switch (jaws_on_object_max 1: off) leaves the appendages' test on
+    r = FeaturesPlanner().plan_scene(_FakeScene(rgb, depth), FeaturesConfig(
+        face_obstacles=False, appendage_obstacles=True, jaws_on_object_max=1.0))
+    assert r.info["rotational"]["discarded_by_appendages"] > 0
 
 
 def test_a_rounded_top_is_not_cut_to_a_strip():

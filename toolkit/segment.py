@@ -80,6 +80,9 @@ SOURCES = ("background", "depth", "cloud", "rgb")
 # bounding box's outline (a box reaching in from one side: up to about a quarter); the
 # dark surround, the floor beyond the table's edge or a wall run along the border (about half).
 BORDER_CONTACT_FRAC = 0.3
+# the colour distances on a dim table are scaled up by at most this (``min_table_lightness``):
+# a table below L* 20 is a black image, whose noise no scaling turns into contrast
+MAX_DIM_SCALE = 4.0
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,7 @@ class SegmentConfig:
             darkened to 0.6 of its values), so they are scaled by this over the table's
             lightness (``info["table_lightness"]`` of :func:`rgb_distance`). 80 is just below the
             sample's dimmest table (L* 82.5-88.4; no sample or synthetic scene is scaled), not
-            fitted. 0 measures every table as it is.
+            fitted. 0 measures every table as it is; the scale is at most 4 (``MAX_DIM_SCALE``).
         grabcut: refine RGB and background-difference masks with GrabCut.
         grabcut_iters: GrabCut iterations.
         grabcut_margin_px: window margin around the seed component for GrabCut.
@@ -691,16 +694,17 @@ def segment_depth(depth_m: np.ndarray, config: SegmentConfig | None = None) -> n
 def rgb_distance(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[np.ndarray, dict]:
     """Lab distance of every pixel to the fitted table-top colour.
 
-    The table is seeded with the brighter 60 % of the pixels whose chroma lies near their median
-    colour (the table fills most of the scene; under a coloured light its colour is not grey),
-    and the distance is scaled up on a table darker than ``min_table_lightness``.
+    The table is seeded with the pixels of the image's brighter 60 % whose chroma lies within 20
+    of that brighter part's median colour (the table fills most of the scene; under a coloured
+    light its colour is not grey), and the distance is scaled up on a table darker than
+    ``min_table_lightness`` (by at most ``MAX_DIM_SCALE``).
 
     Args:
         rgb: ``(H, W, 3)`` uint8.
 
     Returns:
         ``(H, W)`` float32 distance and fit info (``inlier_frac``, ``mad``, ``table_lightness``:
-        the seed's median L*).
+        the median L* of the image's brighter 60 %, the table's lightness).
     """
     cfg = config or SegmentConfig()
     lab = cv2.GaussianBlur(_lab(rgb), (5, 5), 0)
@@ -717,7 +721,7 @@ def rgb_distance(rgb: np.ndarray, config: SegmentConfig | None = None) -> tuple[
     # least lightness the thresholds were set on
     info["table_lightness"] = float(table_lab[0])
     if 0.0 < table_lab[0] < cfg.min_table_lightness:
-        dist = dist * np.float32(cfg.min_table_lightness / table_lab[0])
+        dist = dist * np.float32(min(cfg.min_table_lightness / table_lab[0], MAX_DIM_SCALE))
     return dist, info
 
 

@@ -78,6 +78,9 @@ __all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape
 BRANCHES = ("parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
 #: what the planner does when a model's features poorly represent the segmented object
 UNREPRESENTATIVE = ("rotational", "labeller", "edges")
+#: the share of a jaw plate that may lie on an appendage (``appendage_obstacles``): two pixels
+#: of a 20 px plate, the pixel grid's tolerance, as sbconvnet's ``clear_of_appendages``
+APPENDAGE_PLATE_MAX = 0.1
 
 
 @dataclass(frozen=True)
@@ -181,14 +184,15 @@ class FeaturesConfig:
         appendage_obstacles: ... and the object's appendages off that face, found in the mask
             itself (:func:`toolkit.planners.common.appendages_mask`: what lies beyond the body
             the face sweeps out in perspective, a mug's handle; sbconvnet's ``appendages``):
-            a chord with more than ``jaws_on_object_max`` of a jaw plate on them is discarded
+            a chord with more than 0.1 of a jaw plate on them (the pixel grid's tolerance, as
+            sbconvnet's; :data:`APPENDAGE_PLATE_MAX`) is discarded
             after the face obstacles' test, while some chord is left. The labeller finds a
             handle's curved sides and where it meets the body only on some outlines: with the
-            planning mask dilated or eroded by a pixel, 5 mugs of synthetic seeds 0 / 1234 /
-            4242 lost their face obstacles and were grasped across the handle; with this rule
-            all 6 of those jittered scenes are right, no scene of any set is lost (mean over
-            the mask as segmented, dilated and eroded: 330 sample and synthetic scenes 92.9 ->
-            93.5 %, the sample 83.3 % both; as segmented 95.7 % both).
+            object mask dilated or eroded by a pixel, 5 mugs of synthetic seeds 0 / 1234 /
+            4242 lost their face obstacles in 6 runs (one mug both ways) and were grasped
+            across the handle; with this rule all 6 are right, no scene of any set is lost
+            (mean over the mask as segmented, dilated and eroded: 352 sample and synthetic
+            scenes 92.9 -> 93.5 %, the sample 83.3 % both; as segmented 95.7 % both).
         jaws_on_object_max: when every chord through the centroid would set a jaw plate down on
             the object itself (more than this share of a plate on the mask,
             :func:`toolkit.planners.common.jaw_plates_on_mask`: the centroid lies on a bridge
@@ -531,9 +535,9 @@ def _rotational_search(shape, centroid, tests: dict, config: FeaturesConfig, d_m
 
     ``tests`` (:func:`_chord_tests`) are what the chords must keep clear of, in order, each
     while some chord is left: the corner boxes, then the obstacles (feature boxes off the
-    planning mask, a handle left out by the top face), which the jaws' plates (``jaw_px`` long,
-    across the chord, half of ``margin_px`` beyond each end, where the grasp's opening puts
-    them) must avoid.
+    planning mask, a handle left out by the top face), then the appendages' mask (the handle
+    found in the mask), which the jaws' plates (``jaw_px`` long, across the chord, half of
+    ``margin_px`` beyond each end, where the grasp's opening puts them) must avoid.
 
     Returns:
         ``(pairs best first, info)``; info says whether corners had to be ignored.
@@ -551,7 +555,7 @@ def _rotational_search(shape, centroid, tests: dict, config: FeaturesConfig, d_m
     b = centroid[None] + ext[:, 1:] * u
     length = ext[:, 1] - ext[:, 0]
     info: dict[str, Any] = {"n_lines": int(len(theta)), "holed": bool(holed)}
-    # the corners first, then the parts off the face, each while some chord is left
+    # the corners first, then the parts off the face (features, then the appendages), each while some chord is left
     for key, test in tests.items():
         hit = test(a, b, u)
         if np.any(valid & ~hit):
@@ -629,7 +633,7 @@ def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
 
 def _chord_tests(corner_boxes: np.ndarray | None, obstacle_boxes: np.ndarray | None, jaw_px: float,
                  margin_px: float, appendages: np.ndarray | None = None,
-                 on_max: float = 0.1) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
+                 on_max: float = APPENDAGE_PLATE_MAX) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
     """What the rotational search keeps its chords clear of, by name (``corners``: the chord
     crosses a corner box; ``obstacles``: a jaw plate meets an obstacle box,
     :func:`common.jaw_plates_hit`; ``appendages``: more than ``on_max`` of a jaw plate lies on
@@ -699,8 +703,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         appendages: ``(H, W)`` bool, the object's appendages off its top face
             (``appendage_obstacles``, :func:`toolkit.planners.common.appendages_mask`): the
             rotational search's chords whose jaw plates land on them (more than
-            ``jaws_on_object_max`` of a plate) are discarded after the obstacles', while some
-            chord is left.
+            :data:`APPENDAGE_PLATE_MAX` of a plate) are discarded after the obstacles', while
+            some chord is left.
 
     Returns:
         A :class:`PlanResult` with ranked grasps and per-grasp extras ``contacts``, ``branch``,
@@ -766,7 +770,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         info["face_obstacles"] = len(obstacles)
     # what the rotational search's chords keep clear of, and its squared chords too
     tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"],
-                         appendages, cfg.jaws_on_object_max)
+                         appendages)
     if appendages is not None:
         info["appendages_px"] = int(np.count_nonzero(appendages))
 
