@@ -185,8 +185,8 @@ class FeaturesConfig:
             itself (:func:`toolkit.planners.common.appendages_mask`: what lies beyond the body
             the face sweeps out in perspective, a mug's handle; sbconvnet's ``appendages``):
             a chord with more than 0.1 of a jaw plate on them (the pixel grid's tolerance, as
-            sbconvnet's; :data:`APPENDAGE_PLATE_MAX`) is discarded
-            after the face obstacles' test, while some chord is left. The labeller finds a
+            sbconvnet's; :data:`APPENDAGE_PLATE_MAX`) is discarded after the face obstacles'
+            test, while some chord is left. The labeller finds a
             handle's curved sides and where it meets the body only on some outlines: with the
             object mask dilated or eroded by a pixel, 5 mugs of synthetic seeds 0 / 1234 /
             4242 lost their face obstacles in 6 runs (one mug both ways) and were grasped
