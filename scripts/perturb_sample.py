@@ -114,17 +114,19 @@ def perturb_root(src: Path, dst: Path, name: str) -> Path:
     return dst
 
 
-def mask_ious(a_root: Path, b_root: Path) -> list[float]:
-    """IoU of each scene's mask in ``b_root`` to the same scene's mask in ``a_root``."""
+def scene_masks(root: Path) -> dict[str, np.ndarray]:
+    """Each scene's segmented ``(H, W)`` bool mask, by id."""
     from toolkit.cornell import CornellDataset
     from toolkit.segment import segment_image_mask
 
-    a, b = CornellDataset(a_root), CornellDataset(b_root)
-    out = []
-    for i in a.ids:
-        ma, mb = segment_image_mask(a.scene(i)).mask, segment_image_mask(b.scene(i)).mask
-        out.append(float((ma & mb).sum() / max((ma | mb).sum(), 1)))
-    return out
+    ds = CornellDataset(root)
+    return {i: segment_image_mask(ds.scene(i)).mask for i in ds.ids}
+
+
+def mask_ious(reference: dict[str, np.ndarray], root: Path) -> list[float]:
+    """IoU of each scene's mask in ``root`` to the same scene's ``reference`` mask."""
+    masks = scene_masks(root)
+    return [float((m & masks[i]).sum() / max((m | masks[i]).sum(), 1)) for i, m in reference.items()]
 
 
 def main(argv=None) -> int:
@@ -144,7 +146,7 @@ def main(argv=None) -> int:
     unknown = set(names) - set(known)
     if unknown:
         ap.error(f"unknown perturbations {sorted(unknown)}; known: {', '.join(known)}")
-    rows = {}
+    rows, reference = {}, None
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         for name in ["none", *names]:
@@ -157,7 +159,9 @@ def main(argv=None) -> int:
                 continue
             root = args.cornell if name == "none" else perturb_root(args.cornell, work / name, name)
             acc = {p: cv._acc(cv._correct(p, {}, root)) for p in ("features", "sbconvnet")}
-            ious = [1.0] if name == "none" else mask_ious(args.cornell, root)
+            if name != "none" and reference is None:
+                reference = scene_masks(args.cornell)  # the masks as taken, segmented once
+            ious = [1.0] if name == "none" else mask_ious(reference, root)
             rows[name] = {"what": "as taken" if name == "none" else PERTURBATIONS[name][0],
                           **{f"{p}_top1": a for p, a in acc.items()},
                           "mask_iou_mean": float(np.mean(ious)), "masks_below_0.9": int(sum(v < 0.9 for v in ious)),

@@ -1046,6 +1046,10 @@ _SWEEP_SEARCH_RADIUS_PX = 24.0
 # hundred; a ragged outline's blobs, a segmentation's noise, are a few pixels wide whatever
 # the object's size)
 _APPENDAGE_MIN_PX = 40
+#: the share of a jaw plate that may lie on an appendage (:func:`clear_of_appendages`, the
+#: features planner's ``appendage_obstacles``): two pixels of a 20 px plate, the pixel grid's
+#: tolerance
+APPENDAGE_PLATE_MAX = 0.1
 
 
 def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
@@ -1120,7 +1124,7 @@ def appendages_mask(whole: np.ndarray, face: np.ndarray) -> np.ndarray:
 
 def clear_of_appendages(shape: MaskShape, grasp: Grasp2D, appendages: np.ndarray, jaw_px: float,
                         margin_px: float, reach_px: float, length_tol: float = 0.25,
-                        on_max: float = 0.1, step_deg: float = 5.0,
+                        on_max: float = APPENDAGE_PLATE_MAX, step_deg: float = 5.0,
                         min_length_px: float = 0.0) -> tuple[Grasp2D, dict]:
     """``grasp`` turned about its centre so that its jaws clear the object's appendages.
 

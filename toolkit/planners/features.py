@@ -78,9 +78,6 @@ __all__ = ["FeaturesConfig", "FeaturesPlanner", "plan_features", "abstract_shape
 BRANCHES = ("parallel_edges", "longest_edge_projection", "single_edge", "rotational_search")
 #: what the planner does when a model's features poorly represent the segmented object
 UNREPRESENTATIVE = ("rotational", "labeller", "edges")
-#: the share of a jaw plate that may lie on an appendage (``appendage_obstacles``): two pixels
-#: of a 20 px plate, the pixel grid's tolerance, as sbconvnet's ``clear_of_appendages``
-APPENDAGE_PLATE_MAX = 0.1
 
 
 @dataclass(frozen=True)
@@ -185,8 +182,8 @@ class FeaturesConfig:
             itself (:func:`toolkit.planners.common.appendages_mask`: what lies beyond the body
             the face sweeps out in perspective, a mug's handle; sbconvnet's ``appendages``):
             a chord with more than 0.1 of a jaw plate on them (the pixel grid's tolerance, as
-            sbconvnet's; :data:`APPENDAGE_PLATE_MAX`) is discarded after the face obstacles'
-            test, while some chord is left. The labeller finds a
+            sbconvnet's: :data:`toolkit.planners.common.APPENDAGE_PLATE_MAX`) is discarded
+            after the face obstacles' test, while some chord is left. The labeller finds a
             handle's curved sides and where it meets the body only on some outlines: with the
             object mask dilated or eroded by a pixel, 5 mugs of synthetic seeds 0 / 1234 /
             4242 lost their face obstacles in 6 runs (one mug both ways) and were grasped
@@ -633,7 +630,7 @@ def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
 
 def _chord_tests(corner_boxes: np.ndarray | None, obstacle_boxes: np.ndarray | None, jaw_px: float,
                  margin_px: float, appendages: np.ndarray | None = None,
-                 on_max: float = APPENDAGE_PLATE_MAX) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
+                 on_max: float = common.APPENDAGE_PLATE_MAX) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
     """What the rotational search keeps its chords clear of, by name (``corners``: the chord
     crosses a corner box; ``obstacles``: a jaw plate meets an obstacle box,
     :func:`common.jaw_plates_hit`; ``appendages``: more than ``on_max`` of a jaw plate lies on
@@ -703,7 +700,7 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
         appendages: ``(H, W)`` bool, the object's appendages off its top face
             (``appendage_obstacles``, :func:`toolkit.planners.common.appendages_mask`): the
             rotational search's chords whose jaw plates land on them (more than
-            :data:`APPENDAGE_PLATE_MAX` of a plate) are discarded after the obstacles', while
+            :data:`toolkit.planners.common.APPENDAGE_PLATE_MAX` of a plate) are discarded after the obstacles', while
             some chord is left.
 
     Returns:

@@ -101,8 +101,8 @@ class SBConvNetConfig:
             turned about its centre, among chords at most ``1 + parallel_tol`` times its own and
             at least its least width, to the middle of the widest run of clear directions
             (:func:`toolkit.planners.common.clear_of_appendages`; ``info["appendages"]``).
-            Not tuned (the plate share is the features planner's ``jaws_on_object_max``, the
-            pixel grid's tolerance); with ``open_tops`` it turned the mugs above and one of
+            Not tuned (the plate share is
+            :data:`toolkit.planners.common.APPENDAGE_PLATE_MAX`, the pixel grid's tolerance); with ``open_tops`` it turned the mugs above and one of
             synthetic seed 0's default mix, lost one mug of seed 4242 (a base 30 degrees off the
             handle's axis, clear of it, where the truth has none), and changed no Cornell
             sample scene nor any other synthetic set (per scene). The object-wise CV keeps both
