@@ -155,8 +155,11 @@ def test_plan_killed_three_times_resumes_byte_identical(reference_set, tmp_path)
     assert _kill_when(common + ["--out", str(out)], lines, 1)
     assert not out.exists()  # nothing half-written: the predictions appear when every scene is done
     last_killed = [_kill_when(common + ["--out", str(out)], lines, at) for at in (N_SCENES // 2, N_SCENES - 1)][-1]
+    # a kill that lands after the last scene (the predictions already renamed into place, the
+    # process not yet gone) leaves nothing to resume
+    finished_before_kill = out.exists() and not journal.exists()
     done = _finish(common + ["--out", str(out)])
-    assert "resuming" in done.stderr or not last_killed  # a kill that lands after the last scene leaves nothing to resume
+    assert "resuming" in done.stderr or not last_killed or finished_before_kill
     assert out.read_bytes() == (tmp_path / "ref" / "p.jsonl").read_bytes()
     assert out.with_name("p.config.json").read_bytes() == (tmp_path / "ref" / "p.config.json").read_bytes()
     assert not journal.exists()
