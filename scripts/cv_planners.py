@@ -11,16 +11,23 @@ training-fold accuracy, synthetic tuning accuracy) is chosen and scored on the h
 the held-out accuracies give mean +- std. The synthetic tuning seed (0) is never a reported
 figure: the synthetic figures use seed 1234, per hard class.
 
+With ``--mask-jitter`` every scene is scored over its object mask as segmented, dilated and
+eroded by one pixel (``MASK_OPS``; the mean of the three), for the choice as for the figures:
+a rule is then chosen because it holds under the segmentation's own uncertainty, not because of
+the one mask the sample's light gave. The held-out figures are given both on the mask as
+segmented (``cv_mean``) and over the three (``cv_mean_ops``). It takes 3x the time.
+
 Usage::
 
     PYTHONPATH=. python scripts/cv_planners.py [--cornell ROOT] [--out eval/cv_planners.json]
         [--planner features|sbconvnet|segment|both|all] [--per-class 8] [--synth-dir DIR]
-        [--defaults-only]
+        [--mask-jitter] [--defaults-only]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import sys
 import tempfile
@@ -98,38 +105,70 @@ def _synthetic_sets(tmp: Path, seed: int, per_class: int) -> dict[str, Path]:
     return sets
 
 
-def _correct(planner: str, settings: dict, root: Path) -> dict[str, float]:
-    """Top-1 correctness per scene id (1.0 / 0.0; for ``segment`` the mean over both planners)."""
-    import functools
+# the segmented object mask as taken and changed by one pixel (a 3 x 3 square): ``--mask-jitter``
+# scores every scene over all three, so that a rule is chosen that holds under the
+# segmentation's own uncertainty rather than on the one mask it happened to give
+MASK_OPS = ("id", "dilate", "erode")
 
+
+@contextlib.contextmanager
+def object_masks(segment: dict | None = None, op: str = "id"):
+    """Within the block, the planners' segmented object mask (``common.planner_object_mask``)
+    is taken with the ``SegmentConfig`` fields ``segment`` (None: the scene's own) and, for ``op``
+    ``dilate`` or ``erode``, ``cv2.<op>``-ed with a 3 x 3 square before the planners take their
+    planning mask (a tall object's top face) from it. The original is restored on leaving."""
+    import cv2
+    import numpy as np
+
+    from toolkit.planners import common
+    from toolkit.segment import SegmentConfig
+
+    orig = common.planner_object_mask
+    seg_config = SegmentConfig(**segment) if segment else None
+
+    def changed(scene, config=None):
+        mask, source, info = orig(scene, config if config is not None else seg_config)
+        if mask is not None and op != "id":
+            mask = getattr(cv2, op)(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        return mask, source, info
+
+    common.planner_object_mask = changed
+    try:
+        yield
+    finally:
+        common.planner_object_mask = orig
+
+
+def _correct_by_op(planner: str, settings: dict, root: Path, ops: tuple[str, ...] = ("id",)) -> dict:
+    """``{op: {scene id: top-1 correctness}}`` for each mask change in ``ops`` (``MASK_OPS``):
+    1.0 / 0.0 for one planner, for ``segment`` the mean over both planners."""
     from toolkit.cornell import CornellDataset
     from toolkit.metrics import MetricConfig, evaluate
-    from toolkit.planners import common
     from toolkit.planners.features import FeaturesConfig, FeaturesPlanner
     from toolkit.planners.sbconvnet import SBConvNetConfig, SBConvNetPlanner
-    from toolkit.segment import SegmentConfig
 
     seg = {k.split(".", 1)[1]: v for k, v in settings.items() if k.startswith("segment.")}
     own = {k: v for k, v in settings.items() if not k.startswith("segment.")}
     runs = [(FeaturesPlanner(), FeaturesConfig), (SBConvNetPlanner(), SBConvNetConfig)]
     if planner != "segment":
         runs = [runs[0]] if planner == "features" else [runs[1]]
-    orig = common.planner_object_mask
-    if seg:
-        common.planner_object_mask = functools.partial(orig, config=SegmentConfig(**seg))
-    try:
-        ds = CornellDataset(root)
-        out = {}
-        for i in ds.ids:
-            sc = ds.scene(i)
-            ok = []
-            for p, C in runs:
-                r = p.plan_scene(sc, C(**own))
-                ok.append(float(evaluate({i: r.grasps}, {i: sc.positive_corners()}, MetricConfig(top_k=1)).accuracy >= 1.0))
-            out[i] = sum(ok) / len(ok)
-    finally:
-        common.planner_object_mask = orig
+    ds = CornellDataset(root)
+    out = {}
+    for op in ops:
+        out[op] = {}
+        with object_masks(seg or None, op):
+            for i in ds.ids:
+                sc = ds.scene(i)
+                ok = [float(evaluate({i: r.grasps}, {i: sc.positive_corners()}, MetricConfig(top_k=1)).accuracy >= 1.0)
+                      for r in (p.plan_scene(sc, C(**own)) for p, C in runs)]
+                out[op][i] = sum(ok) / len(ok)
     return out
+
+
+def _correct(planner: str, settings: dict, root: Path, ops: tuple[str, ...] = ("id",)) -> dict[str, float]:
+    """Top-1 correctness per scene id, the mean over the mask changes ``ops``."""
+    by_op = _correct_by_op(planner, settings, root, ops)
+    return {i: statistics.mean(by_op[op][i] for op in ops) for i in by_op[ops[0]]}
 
 
 def _acc(correct: dict[str, bool], ids=None) -> float:
@@ -137,39 +176,66 @@ def _acc(correct: dict[str, bool], ids=None) -> float:
     return sum(correct[i] for i in ids) / max(len(ids), 1)
 
 
-def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: dict[str, Path]) -> dict:
+def _mean_over(by_op: dict) -> dict[str, float]:
+    """Per scene, the mean of ``{op: {id: score}}`` over its ops."""
+    return {i: statistics.mean(c[i] for c in by_op.values()) for i in next(iter(by_op.values()))}
+
+
+def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: dict[str, Path],
+           ops: tuple[str, ...] = ("id",)) -> dict:
+    """Object-wise 5-fold CV of ``planner``'s variations, each scene scored over the mask
+    changes ``ops``; the held-out figures are given on the mask as taken (``test_accuracy``)
+    and, with more than one op, over all of them (``test_accuracy_ops``)."""
     from toolkit.cornell import CornellDataset, splits
 
     split = splits.make_object_split(CornellDataset(sample), folds=5, seed=0, val_fraction=0.0)
     settings = _settings(planner)
     table = []
     for s in settings:
-        sample_c = _correct(planner, s, sample)
-        synth_c = {k: _correct(planner, s, r) for k, r in tune_sets.items()}
+        sample_by_op = _correct_by_op(planner, s, sample, ops)
+        synth_c = {k: _correct(planner, s, r, ops) for k, r in tune_sets.items()}
         synth_acc = statistics.mean(_acc(c) for c in synth_c.values())
-        table.append({"settings": s, "sample": sample_c, "synth_tune": synth_acc})
-        print(f"{planner} {s}: sample {_acc(sample_c):.3f} synthetic(seed {TUNE_SEED}) {synth_acc:.3f}", flush=True)
+        table.append({"settings": s, "sample": _mean_over(sample_by_op), "sample_id": sample_by_op.get("id"),
+                      "synth_tune": synth_acc})
+        print(f"{planner} {s}: sample {_acc(table[-1]['sample']):.3f} synthetic(seed {TUNE_SEED}) "
+              f"{synth_acc:.3f} (over masks {','.join(ops)})", flush=True)
     folds = []
+    ids = list(table[0]["sample"])
     for k, fold in enumerate(split.folds):
         test = list(fold.test)
-        train = [i for i in sample_c if i not in set(test)]
+        train = [i for i in ids if i not in set(test)]
         best = max(table, key=lambda t: (0.5 * _acc(t["sample"], train) + 0.5 * t["synth_tune"]))
-        folds.append({"fold": k, "chosen": best["settings"], "test_ids": test,
-                      "test_accuracy": _acc(best["sample"], test)})
+        row = {"fold": k, "chosen": best["settings"], "test_ids": test}
+        if best["sample_id"] is not None:
+            row["test_accuracy"] = _acc(best["sample_id"], test)
+        if len(ops) > 1:
+            row["test_accuracy_ops"] = _acc(best["sample"], test)
+        folds.append(row)
     default: dict = {}
     dflt = next((t for t in table if t["settings"] == default), None)
-    dflt_folds = [_acc(dflt["sample"], f.test) for f in split.folds] if dflt else []
     rep = {k: _acc(_correct(planner, default, r)) for k, r in report_sets.items()}
-    accs = [f["test_accuracy"] for f in folds]
-    return {"planner": planner, "protocol": "full image, exact IoU, top-1", "split": "object-wise 5-fold (seed 0)",
-            "group_rule": getattr(split, "group_rule", None),
-            "cv_mean": statistics.mean(accs), "cv_std": statistics.pstdev(accs), "folds": folds,
-            "default": default, "default_fold_mean": statistics.mean(dflt_folds) if dflt_folds else None,
-            "default_fold_std": statistics.pstdev(dflt_folds) if dflt_folds else None,
-            "default_sample_accuracy": _acc(dflt["sample"]) if dflt else None,
-            "synthetic_report_seed": REPORT_SEED, "synthetic_report": rep,
-            "grid": [{"settings": t["settings"], "sample": _acc(t["sample"]), "synth_tune": t["synth_tune"]}
-                     for t in table]}
+    if len(ops) > 1:
+        rep_ops = {k: _acc(_correct(planner, default, r, ops)) for k, r in report_sets.items()}
+    out = {"planner": planner, "protocol": "full image, exact IoU, top-1", "split": "object-wise 5-fold (seed 0)",
+           "group_rule": getattr(split, "group_rule", None), "mask_ops": list(ops), "folds": folds,
+           "default": default, "synthetic_report_seed": REPORT_SEED, "synthetic_report": rep,
+           "grid": [{"settings": t["settings"], "sample": _acc(t["sample"]), "synth_tune": t["synth_tune"]}
+                    for t in table]}
+    if len(ops) > 1:
+        out["synthetic_report_ops"] = rep_ops
+    for key, suffix in (("test_accuracy", ""), ("test_accuracy_ops", "_ops")):
+        accs = [f[key] for f in folds if key in f]
+        if accs:
+            out[f"cv_mean{suffix}"], out[f"cv_std{suffix}"] = statistics.mean(accs), statistics.pstdev(accs)
+    if dflt:
+        for col, suffix in (("sample_id", ""), ("sample", "_ops")):
+            if dflt[col] is None or (suffix and len(ops) == 1):
+                continue
+            per_fold = [_acc(dflt[col], f.test) for f in split.folds]
+            out[f"default_fold_mean{suffix}"] = statistics.mean(per_fold)
+            out[f"default_fold_std{suffix}"] = statistics.pstdev(per_fold)
+            out[f"default_sample_accuracy{suffix}"] = _acc(dflt[col])
+    return out
 
 
 def defaults_figures(planner: str, sample: Path, report_sets: dict[str, Path]) -> dict:
@@ -208,6 +274,9 @@ def main() -> int:
     ap.add_argument("--per-class", type=int, default=8, help="synthetic scenes per hard class")
     ap.add_argument("--out", default=str(REPO / "eval" / "cv_planners.json"))
     ap.add_argument("--synth-dir", default=None, help="keep the generated synthetic sets here (reused)")
+    ap.add_argument("--mask-jitter", action="store_true",
+                    help="score every scene over its object mask as segmented, dilated and eroded by 1 px "
+                         "(3x the time): the rules chosen are those that hold under the segmentation's uncertainty")
     ap.add_argument("--defaults-only", action="store_true",
                     help="score the shipped defaults only (per-fold sample accuracy, synthetic report)")
     args = ap.parse_args()
@@ -231,8 +300,13 @@ def main() -> int:
             print(f"wrote {args.out}")
             return 0
         tune = _synthetic_sets(Path(tmp) / "tune", TUNE_SEED, args.per_class)
-        results = [run_cv(p, Path(args.cornell), tune, report) for p in planners]
+        ops = MASK_OPS if args.mask_jitter else ("id",)
+        results = [run_cv(p, Path(args.cornell), tune, report, ops) for p in planners]
     for r in results:
+        if "cv_mean_ops" in r:
+            print(f"{r['planner']} over masks {r['mask_ops']}: CV {100 * r['cv_mean_ops']:.1f} +- "
+                  f"{100 * r['cv_std_ops']:.1f} %, defaults {100 * r['default_fold_mean_ops']:.1f} +- "
+                  f"{100 * r['default_fold_std_ops']:.1f} % per fold")
         print(f"{r['planner']}: object-wise 5-fold CV {100 * r['cv_mean']:.1f} +- {100 * r['cv_std']:.1f} % "
               f"(chosen per fold: {[f['chosen'] for f in r['folds']]}); defaults "
               f"{100 * r['default_fold_mean']:.1f} +- {100 * r['default_fold_std']:.1f} % per fold, "

@@ -20,7 +20,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import contextlib
 import shutil
 import sys
 import tempfile
@@ -31,6 +30,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "scripts"))
+
+import cv_planners as cv  # noqa: E402
 
 
 def _rgb(f):
@@ -68,27 +69,10 @@ MASK_JITTERS = {"mask_dil1": ("object mask dilated 1 px", "dilate"),
                 "mask_ero1": ("object mask eroded 1 px", "erode")}
 
 
-@contextlib.contextmanager
 def jittered_masks(op: str):
-    """Within the block, the planners' segmented object mask (``common.planner_object_mask``)
-    is ``cv2.<op>``-ed with a 3 x 3 square."""
-    import cv2
-
-    from toolkit.planners import common
-
-    orig = common.planner_object_mask
-
-    def jittered(scene, config=None):
-        mask, source, info = orig(scene, config)
-        if mask is not None:
-            mask = getattr(cv2, op)(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        return mask, source, info
-
-    common.planner_object_mask = jittered
-    try:
-        yield
-    finally:
-        common.planner_object_mask = orig
+    """A context: within it the planners' segmented object mask is ``cv2.<op>``-ed with a 3 x 3
+    square (:func:`cv_planners.object_masks`)."""
+    return cv.object_masks(op=op)
 
 
 def perturb_root(src: Path, dst: Path, name: str) -> Path:
@@ -130,8 +114,6 @@ def mask_ious(reference: dict[str, np.ndarray], root: Path) -> list[float]:
 
 
 def main(argv=None) -> int:
-    import cv_planners as cv
-
     from toolkit.benchmarks.labels import cornell_coverage
     from toolkit.io import atomic_write_json
 
