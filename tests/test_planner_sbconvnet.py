@@ -696,7 +696,12 @@ def test_feasible_on_object_names_what_is_wrong():
     far = Grasp2D(340.0 + 0.5 * cfg.jaw_px + 3.0, 240.0, 0.0, 40.0, 20.0, 1.0)
     assert feasible_on_object(far, ok, mask, cfg).startswith("off the object")
     wide = Grasp2D(320.0, 240.0, math.pi / 2, 120.0 + cfg.margin_px, cfg.jaw_px, 1.0)
-    assert feasible_on_object(ok, wide, mask, cfg).startswith("wider than the reach (120 > 83 px)")
+    assert feasible_on_object(ok, wide, mask, cfg) == "wider than the reach (span 120 + margin 13 > 83 px)"
+    # contacts within the reach whose opening, with the margin, is not: the base's own test
+    tight = Grasp2D(320.0, 240.0, math.pi / 2, 75.0 + cfg.margin_px, cfg.jaw_px, 1.0)
+    assert feasible_on_object(ok, tight, mask, cfg) == "wider than the reach (span 75 + margin 13 > 83 px)"
+    fits = Grasp2D(320.0, 240.0, math.pi / 2, 65.0 + cfg.margin_px, cfg.jaw_px, 1.0)
+    assert feasible_on_object(ok, fits, mask, cfg) is None
     assert feasible_on_object(far, ok, None, cfg) is None  # nothing segmented: not checked
 
 

@@ -115,7 +115,8 @@ class SBConvNetConfig:
         base_top_k: base rectangles calibrated per scene (model source).
         model_check: a model's calibrated rectangles must be feasible (:func:`feasible_on_object`):
             the base's centre on the scene's segmented object (within half a jaw) and the
-            contact span within the hand's reach; those that are not are dropped, and when
+            opening it needs (the contact span plus the margin) within the hand's reach, as
+            for the geometric base; those that are not are dropped, and when
             none is left the geometric base on the scene segmentation stands in (its grasps
             flagged ``fallback: geometric``), so a weak model falls back to the training-free
             source. False: the network's rectangles as they come (the paper).
@@ -562,7 +563,8 @@ def feasible_on_object(base: Grasp2D, calibrated: Grasp2D | None, object_mask: n
 
     Returns:
         ``"off the object (N px)"`` when the base's centre lies more than half a jaw from the
-        object, ``"wider than the reach (S > R px)"`` when the contacts span more than the hand
+        object, ``"wider than the reach (span S + margin M > R px)"`` when the opening the grasp
+        needs (the contacts' span plus the margin: the calibrated width) is more than the hand
         opens, else None.
     """
     if object_mask is not None and object_mask.any():
@@ -574,9 +576,11 @@ def feasible_on_object(base: Grasp2D, calibrated: Grasp2D | None, object_mask: n
         d = float(np.min(np.hypot(xs + x0 + 0.5 - base.x, ys + y0 + 0.5 - base.y))) if len(xs) else math.inf
         if d > limit:
             return "off the object" + (f" ({d:.0f} px)" if math.isfinite(d) else "")
-    span = None if calibrated is None else calibrated.width - config.margin_px
-    if span is not None and span > config.max_opening_px:
-        return f"wider than the reach ({span:.0f} > {config.max_opening_px:.0f} px)"
+    # the opening the hand needs: the contacts' span plus the margin (the calibrated width), the
+    # same test as the training-free base's (common.local_width_grasp)
+    if calibrated is not None and calibrated.width > config.max_opening_px:
+        return (f"wider than the reach (span {calibrated.width - config.margin_px:.0f} + margin "
+                f"{config.margin_px:.0f} > {config.max_opening_px:.0f} px)")
     return None
 
 
