@@ -9,6 +9,7 @@ module and the model loader (so the planners import even while those modules are
 
 from __future__ import annotations
 
+import functools
 import importlib
 import math
 from dataclasses import dataclass
@@ -87,6 +88,14 @@ class MaskShape:
     perimeter_centroid: np.ndarray
     bbox_xyxy: np.ndarray
     cov: np.ndarray
+
+    @functools.cached_property
+    def max_inscribed_radius_px(self) -> float:
+        """The largest disc inside the mask, its radius in pixels (the maximum of the mask's
+        distance transform), computed once per shape."""
+        from scipy import ndimage
+
+        return float(ndimage.distance_transform_edt(_padded_crop(self)[0]).max())
 
 
 def _bbox(mask_u8: np.ndarray) -> tuple[int, int, int, int]:
@@ -269,10 +278,8 @@ def _padded_crop(shape: MaskShape, pad: int = 2) -> tuple[np.ndarray, int, int]:
 
 def thickness_px(shape: MaskShape) -> float:
     """The object's thickest part in pixels: twice its largest inscribed radius (the maximum
-    of the mask's distance transform)."""
-    from scipy import ndimage
-
-    return 2.0 * float(ndimage.distance_transform_edt(_padded_crop(shape)[0]).max())
+    of the mask's distance transform, :attr:`MaskShape.max_inscribed_radius_px`)."""
+    return 2.0 * shape.max_inscribed_radius_px
 
 
 def thick_core(shape: MaskShape, frac: float = 0.5) -> np.ndarray:

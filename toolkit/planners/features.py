@@ -57,7 +57,6 @@ then the next suitable ones of the same branch in search order.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -513,13 +512,11 @@ def _wide_enough(shape, config: FeaturesConfig, info: dict) -> Callable[[tuple],
     """``test(pair) -> bool``: the pair's contacts are at least ``config.min_width_frac`` of the
     object's thickest part apart (:func:`toolkit.planners.common.thickness_px`), not a strap or
     a cord beside a body. Counts the pairs it refuses in ``info["thin_pairs"]``."""
-    thickness = functools.cache(lambda: common.thickness_px(shape))  # measured on the first pair
-
     def test(pair) -> bool:
         if config.min_width_frac <= 0:
             return True
         opening = float(np.linalg.norm(np.asarray(pair[1], float) - np.asarray(pair[0], float)))
-        ok = opening >= config.min_width_frac * thickness()
+        ok = opening >= config.min_width_frac * common.thickness_px(shape)  # measured once per shape
         if not ok:
             info["thin_pairs"] = info.get("thin_pairs", 0) + 1
         return ok
