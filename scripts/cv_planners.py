@@ -15,7 +15,8 @@ With ``--mask-jitter`` every scene is scored over its object mask as segmented, 
 eroded by one pixel (``MASK_OPS``; the mean of the three), for the choice as for the figures:
 a rule is then chosen because it holds under the segmentation's own uncertainty, not because of
 the one mask the sample's light gave. The held-out figures are given both on the mask as
-segmented (``cv_mean``) and over the three (``cv_mean_ops``). It takes 3x the time.
+segmented (``cv_mean``) and over the three (``cv_mean_ops``); with ``--defaults-only``, the
+default rows are scored over the three. It takes 3x the time.
 
 Usage::
 
@@ -238,19 +239,21 @@ def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: 
     return out
 
 
-def defaults_figures(planner: str, sample: Path, report_sets: dict[str, Path]) -> dict:
-    """The shipped defaults only: per-fold accuracy on the sample and the synthetic report."""
+def defaults_figures(planner: str, sample: Path, report_sets: dict[str, Path],
+                     ops: tuple[str, ...] = ("id",)) -> dict:
+    """The shipped defaults only: per-fold accuracy on the sample and the synthetic report, each
+    scene scored over the mask changes ``ops`` (``mask_ops`` in the result)."""
     from toolkit.cornell import CornellDataset, splits
 
     split = splits.make_object_split(CornellDataset(sample), folds=5, seed=0, val_fraction=0.0)
-    c = _correct(planner, {}, sample)
+    c = _correct(planner, {}, sample, ops)
     folds = [_acc(c, f.test) for f in split.folds]
-    return {"planner": planner, "protocol": "full image, exact IoU, top-1",
+    return {"planner": planner, "protocol": "full image, exact IoU, top-1", "mask_ops": list(ops),
             "split": "object-wise 5-fold (seed 0)", "group_rule": getattr(split, "group_rule", None),
             "fold_accuracies": folds, "fold_mean": statistics.mean(folds), "fold_std": statistics.pstdev(folds),
-            "sample_accuracy": _acc(c), "wrong": [i for i, v in c.items() if not v],
+            "sample_accuracy": _acc(c), "wrong": [i for i, v in c.items() if v < 1.0],
             "synthetic_report_seed": REPORT_SEED,
-            "synthetic_report": {k: _acc(_correct(planner, {}, r)) for k, r in report_sets.items()}}
+            "synthetic_report": {k: _acc(_correct(planner, {}, r, ops)) for k, r in report_sets.items()}}
 
 
 def _settings_default(planner: str) -> dict:
@@ -289,10 +292,11 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="grasptk-cv-") as tmp:
         tmp = args.synth_dir or tmp
         report = _synthetic_sets(Path(tmp) / "report", REPORT_SEED, args.per_class)
+        ops = MASK_OPS if args.mask_jitter else ("id",)
         if args.defaults_only:
-            results = [defaults_figures(p, Path(args.cornell), report) for p in planners]
+            results = [defaults_figures(p, Path(args.cornell), report, ops) for p in planners]
             for r in results:
-                print(f"{r['planner']} defaults: object-wise 5-fold {100 * r['fold_mean']:.1f} +- "
+                print(f"{r['planner']} defaults (masks {','.join(ops)}): object-wise 5-fold {100 * r['fold_mean']:.1f} +- "
                       f"{100 * r['fold_std']:.1f} % (folds {[round(100 * a, 1) for a in r['fold_accuracies']]}), "
                       f"sample {100 * r['sample_accuracy']:.1f} %; synthetic seed {REPORT_SEED}: "
                       + ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["synthetic_report"].items()))
@@ -300,7 +304,6 @@ def main() -> int:
             print(f"wrote {args.out}")
             return 0
         tune = _synthetic_sets(Path(tmp) / "tune", TUNE_SEED, args.per_class)
-        ops = MASK_OPS if args.mask_jitter else ("id",)
         results = [run_cv(p, Path(args.cornell), tune, report, ops) for p in planners]
     for r in results:
         if "cv_mean_ops" in r:
