@@ -37,7 +37,7 @@ max_grasps: 5
 min_mask_area_px: 50.0
 square_max_deg: 30.0        # edge branches: contacts turned (<= this) to the shortest chord through their midpoint
 square_rotational: false    # ... and the rotational search's chords
-jaw_m: 0.024                # gripper jaw (finger) width, metres -> px at the object's distance
-margin_m: 0.008             # clearance added to the contact distance, metres -> px likewise (object-wise CV)
+jaw_m: 0.024                # gripper jaw (finger) width, metres -> px at the object's distance (object-wise CV; over 1-px mask changes 28 mm wins 4 training folds and ties their held-out ones)
+margin_m: 0.008             # clearance added to the contact distance, metres -> px likewise (object-wise CV, also over 1-px mask changes)
 opening_fits_gripper: true  # contacts at most d_max less the margin apart: the opening (contacts + margin) fits the gripper
 distance_from_depth: true   # d (eqs. 9, 15) = camera_distance_m - object height from depth

@@ -33,7 +33,7 @@ max_shift_px: 30.0
 pivot_step_deg: 10.0        # pivot search 0..90 deg in 10 deg steps (eqs. 2-3)
 pivot_max_deg: 90.0
 normal_half_window: 4
-margin_m: 0.016             # calibrated rectangle's opening margin, metres -> px at the object's distance (object-wise CV: 5 of 5 folds)
+margin_m: 0.016             # calibrated rectangle's opening margin, metres -> px at the object's distance (object-wise CV: 5 of 5 folds; over 1-px mask changes 12 mm ties on 3)
 jaw_m: 0.024                # its jaw size (height), the features planner's 24 mm jaw (object-wise CV: 4 of 5 folds)
 margin_px: null             # the margin in px, overriding margin_m (null: from metres)
 jaw_px: null                # the jaw in px, overriding jaw_m (null: from metres)
