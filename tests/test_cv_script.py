@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
+from helpers_scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def cvp():
-    spec = importlib.util.spec_from_file_location("cv_planners", REPO / "scripts" / "cv_planners.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("cv_planners")
 
 
 def test_object_masks_take_the_segment_settings_and_restore_the_original(cvp, synth_root):

@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 import tifffile
+from helpers_scripts import load_script
 from PIL import Image
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("perturb_sample", REPO / "scripts" / "perturb_sample.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("perturb_sample")
 
 
 def _rgb(root: Path, image_id: str) -> np.ndarray:
