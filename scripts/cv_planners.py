@@ -166,20 +166,19 @@ def _correct_by_op(planner: str, settings: dict, root: Path, ops: tuple[str, ...
     return out
 
 
+def _mean_over(by_op: dict) -> dict[str, float]:
+    """Per scene, the mean of ``{op: {id: score}}`` over its ops."""
+    return {i: statistics.mean(c[i] for c in by_op.values()) for i in next(iter(by_op.values()))}
+
+
 def _correct(planner: str, settings: dict, root: Path, ops: tuple[str, ...] = ("id",)) -> dict[str, float]:
     """Top-1 correctness per scene id, the mean over the mask changes ``ops``."""
-    by_op = _correct_by_op(planner, settings, root, ops)
-    return {i: statistics.mean(by_op[op][i] for op in ops) for i in by_op[ops[0]]}
+    return _mean_over(_correct_by_op(planner, settings, root, ops))
 
 
 def _acc(correct: dict[str, bool], ids=None) -> float:
     ids = list(correct) if ids is None else list(ids)
     return sum(correct[i] for i in ids) / max(len(ids), 1)
-
-
-def _mean_over(by_op: dict) -> dict[str, float]:
-    """Per scene, the mean of ``{op: {id: score}}`` over its ops."""
-    return {i: statistics.mean(c[i] for c in by_op.values()) for i in next(iter(by_op.values()))}
 
 
 def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: dict[str, Path],
@@ -214,9 +213,11 @@ def run_cv(planner: str, sample: Path, tune_sets: dict[str, Path], report_sets: 
         folds.append(row)
     default: dict = {}
     dflt = next((t for t in table if t["settings"] == default), None)
-    rep = {k: _acc(_correct(planner, default, r)) for k, r in report_sets.items()}
-    if len(ops) > 1:
-        rep_ops = {k: _acc(_correct(planner, default, r, ops)) for k, r in report_sets.items()}
+    # the report sets scored once over the ops (and the mask as segmented, for its own figure)
+    rep_by_op = {k: _correct_by_op(planner, default, r, ops if "id" in ops else ("id", *ops))
+                 for k, r in report_sets.items()}
+    rep = {k: _acc(c["id"]) for k, c in rep_by_op.items()}
+    rep_ops = {k: _acc(_mean_over({op: c[op] for op in ops})) for k, c in rep_by_op.items()}
     out = {"planner": planner, "protocol": "full image, exact IoU, top-1", "split": "object-wise 5-fold (seed 0)",
            "group_rule": getattr(split, "group_rule", None), "mask_ops": list(ops), "folds": folds,
            "default": default, "synthetic_report_seed": REPORT_SEED, "synthetic_report": rep,
