@@ -891,12 +891,12 @@ def test_sbconvnet_on_a_mug_closes_across_its_body_not_onto_its_handle(monkeypat
 
 
 def test_a_shapes_thickness_is_its_widest_inscribed_disc_measured_once(monkeypatch):
-    from scipy import ndimage
+    import cv2
 
     shape = common.mask_shape(rect_mask(300, 200, 340, 300), 1.0)  # a bar 40 px wide
     calls = []
-    edt = ndimage.distance_transform_edt
-    monkeypatch.setattr(ndimage, "distance_transform_edt", lambda *a, **k: calls.append(1) or edt(*a, **k))
+    dt = cv2.distanceTransform
+    monkeypatch.setattr(cv2, "distanceTransform", lambda *a, **k: calls.append(1) or dt(*a, **k))
     assert common.thickness_px(shape) == pytest.approx(40.0, abs=1.0)
     assert common.thickness_px(shape) == common.thickness_px(shape)
     common.thick_core(shape)

@@ -135,6 +135,15 @@ def rect_to_corners(x, y, angle_rad, width, height) -> np.ndarray:
     return out[0] if scalar else out
 
 
+def boxes_corners(boxes) -> np.ndarray:
+    """``(N, 4, 2)`` corners of a sequence of :class:`OrientedBox` (``N`` may be 0), in one
+    vectorised :func:`rect_to_corners`."""
+    if not len(boxes):
+        return np.zeros((0, 4, 2))
+    params = np.array([[b.cx, b.cy, b.angle_rad, b.w, b.h] for b in boxes], dtype=np.float64)
+    return rect_to_corners(*params.T)
+
+
 def corners_to_rect(corners) -> np.ndarray:
     """Rectangle parameters from corners whose first edge runs along the closing direction.
 

@@ -31,6 +31,8 @@ __all__ = [
     "nearest_inside",
     "piece_middle",
     "thickness_px",
+    "thickness_bound_px",
+    "at_least_thickness_share",
     "thick_core",
     "ray_first_exit",
     "segments_hit_boxes",
@@ -39,7 +41,6 @@ __all__ = [
     "minor_axis_grasp",
     "local_width_grasp",
     "square_to_sides",
-    "boundary_points",
     "hole_area_px",
     "crosses_hole",
     "line_runs",
@@ -90,12 +91,29 @@ class MaskShape:
     cov: np.ndarray
 
     @functools.cached_property
+    def boundary_xy(self) -> np.ndarray:
+        """``(N, 2)`` centres (x, y) of the mask's boundary pixels, row by row: the mask pixels
+        with a 4-neighbour off it (the outer outline and the holes'), found once per shape."""
+        crop, x0, y0 = _padded_crop(self, 1)
+        core = crop[1:-1, 1:-1]
+        inner = core & crop[:-2, 1:-1] & crop[2:, 1:-1] & crop[1:-1, :-2] & crop[1:-1, 2:]
+        ys, xs = np.nonzero(core & ~inner)
+        return np.column_stack([xs + x0 + 0.5, ys + y0 + 0.5]).astype(np.float64)
+
+    @functools.cached_property
     def max_inscribed_radius_px(self) -> float:
         """The largest disc inside the mask, its radius in pixels (the maximum of the mask's
-        distance transform), computed once per shape."""
-        from scipy import ndimage
+        distance transform), computed once per shape.
 
-        return float(ndimage.distance_transform_edt(_padded_crop(self)[0]).max())
+        OpenCV's exact Euclidean transform (``DIST_MASK_PRECISE``, float32) is read back as the
+        square root of the integer squared distance it stands for, so the value is the float64
+        one of an exact transform (``scipy.ndimage.distance_transform_edt``), at a third of
+        its cost."""
+        import cv2
+
+        crop = _padded_crop(self)[0]
+        d32 = float(cv2.distanceTransform(crop.view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE).max())
+        return math.sqrt(round(d32 * d32))
 
 
 def _bbox(mask_u8: np.ndarray) -> tuple[int, int, int, int]:
@@ -105,41 +123,55 @@ def _bbox(mask_u8: np.ndarray) -> tuple[int, int, int, int]:
     return cv2.boundingRect(mask_u8)
 
 
-def largest_component(mask: np.ndarray) -> np.ndarray:
-    """The largest 8-connected component of a boolean mask ``(H, W)`` (all False if empty)."""
+def _largest_component_crop(mask: np.ndarray) -> tuple[np.ndarray, int, int] | None:
+    """The largest 8-connected component of a boolean mask ``(H, W)`` on its own bounding box:
+    ``(crop (h, w) uint8 0/1, x, y)`` with ``crop[r, c]`` the image's ``(y + r, x + c)``; None
+    if the mask is empty."""
     import cv2
 
-    m = np.ascontiguousarray(mask, dtype=bool)
-    m8 = m.view(np.uint8)
+    m8 = np.ascontiguousarray(mask, dtype=bool).view(np.uint8)
     x, y, w, h = _bbox(m8)
     if w == 0:
-        return m.copy()
+        return None
     crop = m8[y:y + h, x:x + w]
     n, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
-    out = np.zeros_like(m)
     if n <= 2:
-        out[y:y + h, x:x + w] = crop.astype(bool)
-        return out
+        return crop.copy(), x, y
     best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    out[y:y + h, x:x + w] = labels == best
+    bx, by, bw, bh = (int(v) for v in stats[best, :4])
+    return (labels[by:by + bh, bx:bx + bw] == best).view(np.uint8), x + bx, y + by
+
+
+def largest_component(mask: np.ndarray) -> np.ndarray:
+    """The largest 8-connected component of a boolean mask ``(H, W)`` (all False if empty)."""
+    out = np.zeros(np.shape(mask), dtype=bool)
+    found = _largest_component_crop(mask)
+    if found is not None:
+        crop, x, y = found
+        out[y:y + crop.shape[0], x:x + crop.shape[1]] = crop.view(bool)
     return out
+
+
+def _crop_contour(crop_u8: np.ndarray, x: int, y: int) -> np.ndarray:
+    """``(N, 2)`` float64 outer contour of the largest blob of a crop whose pixel ``(0, 0)`` is
+    the image's ``(x, y)``: the image coordinates of its boundary pixels' centres, in order."""
+    import cv2
+
+    contours, _ = cv2.findContours(np.ascontiguousarray(crop_u8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros((0, 2))
+    c = max(contours, key=cv2.contourArea)
+    return c.reshape(-1, 2).astype(np.float64) + (x + 0.5, y + 0.5)  # pixel centres
 
 
 def outer_contour(mask: np.ndarray) -> np.ndarray:
     """``(N, 2)`` float64 outer contour of the largest blob: the centres ``(col + 0.5, row + 0.5)``
     of every boundary pixel, in order."""
-    import cv2
-
     m = np.ascontiguousarray(mask, dtype=bool).view(np.uint8)
     x, y, w, h = _bbox(m)
     if w == 0:
         return np.zeros((0, 2))
-    contours, _ = cv2.findContours(np.ascontiguousarray(m[y:y + h, x:x + w]), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        return np.zeros((0, 2))
-    c = max(contours, key=cv2.contourArea)
-    return c.reshape(-1, 2).astype(np.float64) + (x + 0.5, y + 0.5)  # pixel centres
+    return _crop_contour(m[y:y + h, x:x + w], x, y)
 
 
 def mask_shape(mask: np.ndarray | None, min_area_px: float = 20.0) -> MaskShape | None:
@@ -155,18 +187,20 @@ def mask_shape(mask: np.ndarray | None, min_area_px: float = 20.0) -> MaskShape 
 
     if mask is None:
         return None
-    m = largest_component(mask)
-    m8 = m.view(np.uint8)
-    x, y, w, h = _bbox(m8)
-    if w == 0:
+    found = _largest_component_crop(mask)  # the bounding box of the component itself
+    if found is None:
         return None
-    mom = cv2.moments(m8[y:y + h, x:x + w], binaryImage=True)
+    crop, x, y = found
+    h, w = crop.shape
+    mom = cv2.moments(crop, binaryImage=True)
     area = float(mom["m00"])
     if area < min_area_px:
         return None
+    m = np.zeros(np.shape(mask), dtype=bool)
+    m[y:y + h, x:x + w] = crop.view(bool)
     centroid = np.array([mom["m10"] / area + x, mom["m01"] / area + y]) + 0.5
     cov = np.array([[mom["mu20"], mom["mu11"]], [mom["mu11"], mom["mu02"]]]) / area
-    contour = outer_contour(m)
+    contour = _crop_contour(crop, x, y)
     pc = contour.mean(axis=0) if len(contour) else centroid
     bbox = np.array([x, y, x + w - 1, y + h - 1], dtype=np.float64)
     return MaskShape(m, contour, area, centroid, pc, bbox, cov)
@@ -198,13 +232,17 @@ def contour_normals(contour: np.ndarray, half_window: int = 3) -> np.ndarray:
 
 def inside(mask: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Mask lookup of float points ``(..., 2)`` (x, y); outside the image is False."""
+    return _inside_xy(mask, pts[..., 0], pts[..., 1])
+
+
+def _inside_xy(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """:func:`inside` of the points ``(xs[i], ys[i])`` (two arrays of one shape)."""
     h, w = mask.shape
-    xi = np.floor(pts[..., 0]).astype(np.int64)
-    yi = np.floor(pts[..., 1]).astype(np.int64)
+    xi = np.floor(xs).astype(np.intp)
+    yi = np.floor(ys).astype(np.intp)
     ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    out = np.zeros(pts.shape[:-1], dtype=bool)
-    out[ok] = mask[yi[ok], xi[ok]]
-    return out
+    flat = np.where(ok, yi * w + xi, 0)  # one gather on the flat mask (points off it read pixel 0)
+    return np.ascontiguousarray(mask, dtype=bool).reshape(-1)[flat] & ok
 
 
 def _reach_px(mask_shape_: MaskShape, point: np.ndarray) -> float:
@@ -280,6 +318,23 @@ def thickness_px(shape: MaskShape) -> float:
     """The object's thickest part in pixels: twice its largest inscribed radius (the maximum
     of the mask's distance transform, :attr:`MaskShape.max_inscribed_radius_px`)."""
     return 2.0 * shape.max_inscribed_radius_px
+
+
+def thickness_bound_px(shape: MaskShape) -> float:
+    """An upper bound on :func:`thickness_px` that needs no distance transform: a pixel at
+    distance ``r`` from the background has an unbroken row and column of ``2 ceil(r) - 1``
+    object pixels through it (so ``2 r <= min(w, h) + 1`` of the bounding box) and every pixel
+    centre within ``r`` of it on the object (so ``area >= pi (r - sqrt(2) / 2)^2``)."""
+    x0, y0, x1, y1 = shape.bbox_xyxy
+    box = min(x1 - x0, y1 - y0) + 2.0  # (w, h) = (x1 - x0 + 1, y1 - y0 + 1)
+    disc = 2.0 * math.sqrt(shape.area_px / math.pi) + math.sqrt(2.0)
+    return float(min(box, disc)) + 1e-9
+
+
+def at_least_thickness_share(shape: MaskShape, width_px: float, frac: float) -> bool:
+    """``width_px >= frac * thickness_px(shape)``, measuring the thickness only when
+    :func:`thickness_bound_px` does not already decide it."""
+    return width_px >= frac * thickness_bound_px(shape) or width_px >= frac * thickness_px(shape)
 
 
 def thick_core(shape: MaskShape, frac: float = 0.5) -> np.ndarray:
@@ -434,13 +489,18 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     u = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
     n = int(math.ceil(reach_px / _SAMPLE_STEP_PX))
     t = np.arange(-n, n + 1) * _SAMPLE_STEP_PX
-    hit = inside(shape.mask, p[:, None, :] + t[None, :, None] * u[:, None, :])
-    right, left = ~hit[:, n:], ~hit[:, n::-1]
-    hi = np.where(right.any(axis=1), n + np.argmax(right, axis=1) - 1, 2 * n)
-    lo = np.where(left.any(axis=1), n - np.argmax(left, axis=1) + 1, 0)
+    hit = _inside_xy(shape.mask, p[:, :1] + t * u[:, :1], p[:, 1:] + t * u[:, 1:])  # (N, 2n + 1)
+    # off the object, with an off sample past each end: the first off sample from the point
+    # outwards is always found (at the pad: the run reaches the end of the line)
+    off = np.ones((len(p), 2 * n + 3), dtype=bool)
+    np.logical_not(hit, out=off[:, 1:-1])
+    hi = n - 1 + np.argmax(off[:, n + 1:], axis=1)
+    lo = n + 1 - np.argmax(off[:, n + 1::-1], axis=1)
     half = _SAMPLE_STEP_PX / 2.0
-    out = np.column_stack([t[lo] - half, t[hi] + half])
-    out[~hit[:, n]] = np.nan
+    out = np.empty((len(p), 2))
+    out[:, 0] = t[lo] - half
+    out[:, 1] = t[hi] + half
+    out[off[:, n + 1]] = np.nan
     return out
 
 
@@ -600,8 +660,7 @@ def square_to_sides(shape: MaskShape, p0, p1, max_turn_rad: float, jaw_px: float
     cand = np.flatnonzero(w <= w.min() + 0.5)
     j = int(cand[np.argmin(np.abs(turns[cand]))])
     mid = centre + u[j] * (ext[j, 0] + ext[j, 1]) / 2.0
-    outline = boundary_points(shape, mid, float(width[j]) / 2.0 + jaw_px + 4.0)
-    uk = _across_sides(shape, mid, u[j], float(width[j]), jaw_px, outline)
+    uk = _across_sides(shape, mid, u[j], float(width[j]), jaw_px, shape.boundary_xy)
     turn = math.remainder(math.atan2(uk[1], uk[0]) - a0, math.pi)
     if abs(turn) > max_turn_rad + 1e-9:
         uk, turn = u[j], float(turns[j])
@@ -613,22 +672,6 @@ def square_to_sides(shape: MaskShape, p0, p1, max_turn_rad: float, jaw_px: float
     return mid + ek[0] * uk, mid + ek[1] * uk, float(turn)
 
 
-def boundary_points(shape: MaskShape, centre, radius_px: float) -> np.ndarray:
-    """``(N, 2)`` centres of the mask's boundary pixels (outer and holes' outlines: a mask pixel
-    with a 4-neighbour off the mask) within a square of half-side ``radius_px`` about ``centre``."""
-    h, w = shape.mask.shape
-    cx, cy = float(centre[0]), float(centre[1])
-    x0, x1 = max(int(cx - radius_px) - 1, 0), min(int(cx + radius_px) + 2, w)
-    y0, y1 = max(int(cy - radius_px) - 1, 0), min(int(cy + radius_px) + 2, h)
-    if x1 <= x0 or y1 <= y0:
-        return np.zeros((0, 2))
-    pad = np.pad(shape.mask[y0:y1, x0:x1], 1)
-    core = pad[1:-1, 1:-1]
-    inner = core & pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
-    ys, xs = np.nonzero(core & ~inner)
-    return np.column_stack([xs + x0 + 0.5, ys + y0 + 0.5]).astype(np.float64)
-
-
 def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float,
                   outline: np.ndarray | None = None) -> np.ndarray:
     """The closing direction ``(2,)`` perpendicular to the outline where the jaws meet it.
@@ -637,7 +680,7 @@ def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float,
     width / 2``) are fitted with one direction (PCA of both sides, each centred on its own
     mean); the closing direction is its normal, signed like ``u``. Keeps ``u`` when a side has
     fewer than 3 outline points. ``outline``: ``(N, 2)`` points to use instead of the outer
-    contour (:func:`boundary_points`, which has the holes' outlines too).
+    contour (:attr:`MaskShape.boundary_xy`, which has the holes' outlines too).
     """
     c = shape.contour if outline is None else outline
     v = np.array([-u[1], u[0]])

@@ -57,6 +57,7 @@ then the next suitable ones of the same branch in search order.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -67,7 +68,7 @@ import numpy as np
 
 from toolkit.config import num
 from toolkit.errors import UserError
-from toolkit.geometry import Grasp2D, OrientedBox, angle_diff
+from toolkit.geometry import Grasp2D, OrientedBox, angle_diff, boxes_corners
 from toolkit.planners import common
 from toolkit.planners.base import PlanResult
 
@@ -516,7 +517,7 @@ def _wide_enough(shape, config: FeaturesConfig, info: dict) -> Callable[[tuple],
         if config.min_width_frac <= 0:
             return True
         opening = float(np.linalg.norm(np.asarray(pair[1], float) - np.asarray(pair[0], float)))
-        ok = opening >= config.min_width_frac * common.thickness_px(shape)  # measured once per shape
+        ok = common.at_least_thickness_share(shape, opening, config.min_width_frac)
         if not ok:
             info["thin_pairs"] = info.get("thin_pairs", 0) + 1
         return ok
@@ -622,7 +623,7 @@ def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float
 
 def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
     """``(M, 4, 2)`` corners of the corner features' boxes, or None without any."""
-    return np.stack([c.corners() for c in corners]) if len(corners) else None
+    return boxes_corners(corners) if len(corners) else None
 
 
 def _chord_tests(corner_boxes: np.ndarray | None, obstacle_boxes: np.ndarray | None, jaw_px: float,
@@ -759,17 +760,18 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     holed = common.hole_area_px(shape) >= cfg.hole_min_px
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
-    obstacle_boxes = np.stack([o.corners() for o in obstacles]) if len(obstacles) else None
+    obstacle_boxes = boxes_corners(obstacles) if len(obstacles) else None
     if obstacle_boxes is not None:
         info["face_obstacles"] = len(obstacles)
     # what the rotational search's chords keep clear of, and its squared chords too
-    tests = _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"], gpx["margin_px"],
-                         appendages)
+    # (built when first needed: most scenes never search)
+    tests = functools.cache(lambda: _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"],
+                                                 gpx["margin_px"], appendages))
     if appendages is not None:
         info["appendages_px"] = int(np.count_nonzero(appendages))
 
     def rotational_search():
-        return _rotational_search(shape, centroid, tests, cfg, dmax, holed, gpx["margin_px"], gpx["jaw_px"])
+        return _rotational_search(shape, centroid, tests(), cfg, dmax, holed, gpx["margin_px"], gpx["jaw_px"])
 
     # (branch, contacts) candidates, best first
     ranked: list[tuple[str, tuple]] = []
@@ -827,7 +829,8 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
                     return PlanResult([], [], reason="no one-piece grasp on the holed object", info=info)
                 ranked, exceeds = [("rotational_search", chord)], True
                 info["exceeds_reach"] = True
-    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed, tests))
+    ranked = [(br, _square(shape, pair, br, cfg, dmax, gpx["jaw_px"], holed,
+                           tests() if br == "rotational_search" else None))
               for br, pair in ranked[: cfg.max_grasps]]
     grasps, extras = [], []
     for rank, (br, (p1, p2)) in enumerate(ranked[: cfg.max_grasps]):

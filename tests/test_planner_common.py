@@ -1,0 +1,161 @@
+"""The planners' shared mask geometry against slow, obvious references: the fast forms
+(OpenCV's exact distance transform, one gather per lookup, the runs read off a padded row, the
+boundary found once per shape, the thickness bound) give the same values."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from toolkit.geometry import OrientedBox, boxes_corners
+from toolkit.planners import common
+
+
+def _blobs(seed: int, n: int = 12) -> list[np.ndarray]:
+    """Masks ``(120, 160)``: unions of random discs and bars, some touching the image border,
+    some with holes and several components."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        m = np.zeros((120, 160), np.uint8)
+        for _ in range(int(rng.integers(1, 5))):
+            cx, cy = (int(v) for v in rng.integers([-10, -10], [170, 130]))
+            if rng.random() < 0.5:
+                cv2.circle(m, (cx, cy), int(rng.integers(3, 40)), 1, -1)
+            else:
+                pts = cv2.boxPoints(((cx, cy), tuple(float(v) for v in rng.integers([5, 2], [120, 30])),
+                                     float(rng.uniform(0, 180))))
+                cv2.fillPoly(m, [np.round(pts).astype(np.int32)], 1)
+        if rng.random() < 0.4:
+            cv2.circle(m, tuple(int(v) for v in rng.integers([20, 20], [140, 100])), int(rng.integers(2, 8)), 0, -1)
+        out.append(m.astype(bool))
+    return out
+
+
+MASKS = _blobs(0) + _blobs(1)
+
+
+def _largest_8(mask: np.ndarray) -> np.ndarray:
+    lab, n = ndimage.label(mask, structure=np.ones((3, 3)))
+    if n == 0:
+        return np.zeros_like(mask)
+    sizes = ndimage.sum(mask, lab, range(1, n + 1))
+    return lab == 1 + int(np.argmax(sizes))
+
+
+@pytest.mark.parametrize("k", range(len(MASKS)))
+def test_the_largest_component_and_the_shape_taken_on_its_own_box(k):
+    mask = MASKS[k]
+    ref = _largest_8(mask)
+    assert np.array_equal(common.largest_component(mask), ref)
+    shape = common.mask_shape(mask, 1.0)
+    if not ref.any():
+        assert shape is None
+        return
+    assert np.array_equal(shape.mask, ref)
+    ys, xs = np.nonzero(ref)
+    assert shape.area_px == len(xs)
+    assert shape.centroid == pytest.approx([xs.mean() + 0.5, ys.mean() + 0.5], abs=1e-9)
+    assert shape.bbox_xyxy.tolist() == [xs.min(), ys.min(), xs.max(), ys.max()]
+    assert np.array_equal(shape.contour, common.outer_contour(ref))
+
+
+@pytest.mark.parametrize("k", range(len(MASKS)))
+def test_the_thickness_is_the_exact_distance_transforms_and_the_bound_holds(k):
+    shape = common.mask_shape(MASKS[k], 1.0)
+    if shape is None:
+        pytest.skip("empty draw")
+    padded = np.pad(shape.mask, 2)  # the image's border is background, as for the crop
+    ref = float(ndimage.distance_transform_edt(padded).max())
+    assert shape.max_inscribed_radius_px == ref  # exactly, not approximately
+    assert common.thickness_bound_px(shape) >= common.thickness_px(shape)
+    for frac in (0.1, 0.25, 0.5, 1.0):
+        for width in (1.0, 5.0, 12.5, 30.0, 80.0):
+            assert common.at_least_thickness_share(shape, width, frac) == (width >= frac * 2.0 * ref)
+
+
+def test_the_thickness_bound_is_tight_on_a_square_and_a_disc():
+    sq = np.zeros((60, 60), bool)
+    sq[10:21, 10:21] = True  # 11 x 11: the centre pixel is 6 px from the background
+    shape = common.mask_shape(sq, 1.0)
+    assert common.thickness_px(shape) == 12.0
+    assert common.thickness_bound_px(shape) == pytest.approx(12.0, abs=1e-6)  # min(w, h) + 1
+    disc = np.zeros((200, 200), np.uint8)
+    cv2.circle(disc, (100, 100), 60, 1, -1)
+    shape = common.mask_shape(disc.astype(bool), 1.0)
+    assert common.thickness_px(shape) <= common.thickness_bound_px(shape) <= common.thickness_px(shape) + 3.0
+
+
+def test_inside_reads_any_mask_type_and_is_false_off_the_image_and_at_nan():
+    rng = np.random.default_rng(3)
+    mask = (rng.random((30, 40)) > 0.5).astype(np.uint8) * 255  # not bool, not 0/1
+    pts = rng.uniform(-5, 45, (7, 11, 2))
+    pts[0, 0] = np.nan
+    with np.errstate(invalid="ignore"):
+        got = common.inside(mask, pts)
+    assert got.dtype == bool and got.shape == (7, 11)
+    want = np.zeros((7, 11), bool)
+    for i in range(7):
+        for j in range(11):
+            x, y = pts[i, j]
+            if np.isfinite(x) and 0 <= x < 40 and 0 <= y < 30:
+                want[i, j] = mask[int(math.floor(y)), int(math.floor(x))] != 0
+    assert np.array_equal(got, want)
+    assert not common.inside(mask[:, ::2], np.array([[39.5, 0.5]]))[0]  # a strided view: off it
+
+
+def _runs_by_walking(shape, p, u, reach_px):
+    """line_runs for one point, one sample at a time."""
+    n = int(math.ceil(reach_px))
+    if not common.inside(shape.mask, p[None])[0]:
+        return [np.nan, np.nan]
+    hi = 0
+    while hi < n and common.inside(shape.mask, (p + (hi + 1) * u)[None])[0]:
+        hi += 1
+    lo = 0
+    while lo < n and common.inside(shape.mask, (p - (lo + 1) * u)[None])[0]:
+        lo += 1
+    return [-lo - 0.5, hi + 0.5]
+
+
+@pytest.mark.parametrize("k", range(0, len(MASKS), 3))
+def test_line_runs_match_a_walk_along_each_line(k):
+    shape = common.mask_shape(MASKS[k], 1.0)
+    if shape is None:
+        pytest.skip("empty draw")
+    rng = np.random.default_rng(k)
+    ys, xs = np.nonzero(shape.mask)
+    pick = rng.integers(0, len(xs), 15)
+    pts = np.column_stack([xs[pick] + rng.random(15), ys[pick] + rng.random(15)])
+    pts[0] = [-3.0, -3.0]  # off the mask: NaN
+    ang = rng.uniform(0, 2 * np.pi, 15)
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+    for reach in (4.0, 25.0, 200.0):
+        got = common.line_runs(shape, pts, u, reach)
+        want = np.array([_runs_by_walking(shape, pts[i], u[i], reach) for i in range(15)])
+        assert np.array_equal(np.isnan(got), np.isnan(want))
+        assert np.allclose(got[~np.isnan(got)], want[~np.isnan(want)], atol=1e-9)
+
+
+@pytest.mark.parametrize("k", range(len(MASKS)))
+def test_the_boundary_is_every_mask_pixel_with_a_4_neighbour_off_it(k):
+    shape = common.mask_shape(MASKS[k], 1.0)
+    if shape is None:
+        pytest.skip("empty draw")
+    m = shape.mask
+    inner = ndimage.binary_erosion(m, structure=ndimage.generate_binary_structure(2, 1), border_value=0)
+    ys, xs = np.nonzero(m & ~inner)
+    assert np.array_equal(shape.boundary_xy, np.column_stack([xs + 0.5, ys + 0.5]))
+
+
+def test_the_corners_of_many_boxes_at_once_are_each_boxs():
+    rng = np.random.default_rng(5)
+    boxes = [OrientedBox(*rng.uniform([0, 0, 1, 1, -3], [600, 400, 90, 30, 3])) for _ in range(9)]
+    got = boxes_corners(boxes)
+    assert got.shape == (9, 4, 2)
+    assert np.allclose(got, np.stack([b.corners() for b in boxes]), atol=1e-12)
+    assert boxes_corners([]).shape == (0, 4, 2)
