@@ -30,8 +30,10 @@ def _blobs(seed: int, n: int = 12) -> list[np.ndarray]:
                 pts = cv2.boxPoints(((cx, cy), tuple(float(v) for v in rng.integers([5, 2], [120, 30])),
                                      float(rng.uniform(0, 180))))
                 cv2.fillPoly(m, [np.round(pts).astype(np.int32)], 1)
-        if rng.random() < 0.4:
-            cv2.circle(m, tuple(int(v) for v in rng.integers([20, 20], [140, 100])), int(rng.integers(2, 8)), 0, -1)
+        ys, xs = np.nonzero(m)
+        for _ in range(int(rng.integers(0, 3)) if len(xs) else 0):  # holes punched in the object
+            i = int(rng.integers(0, len(xs)))
+            cv2.circle(m, (int(xs[i]), int(ys[i])), int(rng.integers(1, 6)), 0, -1)
         out.append(m.astype(bool))
     return out
 
@@ -159,3 +161,18 @@ def test_the_corners_of_many_boxes_at_once_are_each_boxs():
     assert got.shape == (9, 4, 2)
     assert np.allclose(got, np.stack([b.corners() for b in boxes]), atol=1e-12)
     assert boxes_corners([]).shape == (0, 4, 2)
+
+
+@pytest.mark.parametrize("k", range(len(MASKS)))
+def test_the_hole_area_is_the_filled_outline_less_the_mask(k):
+    shape = common.mask_shape(MASKS[k], 1.0)
+    if shape is None:
+        pytest.skip("empty draw")
+    filled = ndimage.binary_fill_holes(shape.mask)  # background 4-connected to the outside stays
+    assert common.hole_area_px(shape) == float(filled.sum() - shape.mask.sum())
+
+
+def test_some_drawn_masks_have_holes_and_several_components():
+    shapes = [common.mask_shape(m, 1.0) for m in MASKS]
+    assert sum(common.hole_area_px(s) > 0 for s in shapes if s is not None) >= 5
+    assert sum(ndimage.label(m, structure=np.ones((3, 3)))[1] > 1 for m in MASKS) >= 5

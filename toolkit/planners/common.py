@@ -488,20 +488,35 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     u = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
     n = int(math.ceil(reach_px / _SAMPLE_STEP_PX))
-    t = np.arange(-n, n + 1) * _SAMPLE_STEP_PX
-    hit = _inside_xy(shape.mask, p[:, :1] + t * u[:, :1], p[:, 1:] + t * u[:, 1:])  # (N, 2n + 1)
-    # off the object, with an off sample past each end: the first off sample from the point
-    # outwards is always found (at the pad: the run reaches the end of the line)
-    off = np.ones((len(p), 2 * n + 3), dtype=bool)
-    np.logical_not(hit, out=off[:, 1:-1])
-    hi = n - 1 + np.argmax(off[:, n + 1:], axis=1)
-    lo = n + 1 - np.argmax(off[:, n + 1::-1], axis=1)
+    # long lines are sampled near the points first; only the runs that reach that far are
+    # sampled again to the full reach (the samples are the same, so are the runs)
+    n0 = _RUN_FIRST_SAMPLES if n > 2 * _RUN_FIRST_SAMPLES else n
+    left, right, on = _run_samples(shape.mask, p, u, n0)
+    longer = on & ((left == n0) | (right == n0)) if n0 < n else np.zeros(len(p), dtype=bool)
+    if longer.any():
+        left[longer], right[longer], _ = _run_samples(shape.mask, p[longer], u[longer], n)
     half = _SAMPLE_STEP_PX / 2.0
     out = np.empty((len(p), 2))
-    out[:, 0] = t[lo] - half
-    out[:, 1] = t[hi] + half
-    out[off[:, n + 1]] = np.nan
+    out[:, 0] = -left * _SAMPLE_STEP_PX - half
+    out[:, 1] = right * _SAMPLE_STEP_PX + half
+    out[~on] = np.nan
     return out
+
+
+_RUN_FIRST_SAMPLES = 24  # line_runs' first pass on lines over twice as long, samples each way (speed only)
+
+
+def _run_samples(mask: np.ndarray, p: np.ndarray, u: np.ndarray, n: int):
+    """Along ``p[i] + k u[i] step`` for ``k = -n .. n``: ``(left (N,), right (N,), on (N,))``,
+    the numbers of consecutive object samples each side of ``k = 0`` (``n`` when the run reaches
+    the end) and whether sample 0 is on the object."""
+    t = np.arange(-n, n + 1) * _SAMPLE_STEP_PX
+    hit = _inside_xy(mask, p[:, :1] + t * u[:, :1], p[:, 1:] + t * u[:, 1:])  # (N, 2n + 1)
+    # off the object, with an off sample past each end: the first off sample from sample 0
+    # outwards is always found
+    off = np.ones((len(p), 2 * n + 3), dtype=bool)
+    np.logical_not(hit, out=off[:, 1:-1])
+    return np.argmax(off[:, n::-1], axis=1), np.argmax(off[:, n + 2:], axis=1), hit[:, n].copy()
 
 
 def jaw_plates_hit(a, b, u, boxes_corners, jaw_px: float, margin_px: float) -> np.ndarray:
@@ -587,11 +602,12 @@ def hole_area_px(shape: MaskShape) -> float:
     import cv2
 
     x0, y0, x1, y1 = (int(v) for v in shape.bbox_xyxy)
-    crop = np.ascontiguousarray(shape.mask[y0:y1 + 1, x0:x1 + 1], dtype=np.uint8)
-    contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    filled = np.zeros_like(crop)
-    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
-    return float(filled.sum() - crop.sum())
+    if len(shape.contour) == 0:
+        return 0.0
+    outline = (shape.contour - (x0 + 0.5, y0 + 0.5)).astype(np.int32)  # the crop's pixels, exactly
+    filled = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
+    cv2.drawContours(filled, [outline[:, None, :]], -1, 1, thickness=cv2.FILLED)
+    return float(np.count_nonzero(filled)) - shape.area_px
 
 
 def crosses_hole(shape: MaskShape, p0, p1, min_gap_px: float = 3.0) -> bool:
