@@ -134,12 +134,13 @@ def _largest_component_crop(mask: np.ndarray) -> tuple[np.ndarray, int, int] | N
     if w == 0:
         return None
     crop = m8[y:y + h, x:x + w]
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    n, labels = cv2.connectedComponents(crop, connectivity=8)  # (its stats cost 3x the labels)
     if n <= 2:
         return crop.copy(), x, y
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    bx, by, bw, bh = (int(v) for v in stats[best, :4])
-    return (labels[by:by + bh, bx:bx + bw] == best).view(np.uint8), x + bx, y + by
+    best = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
+    comp = (labels == best).view(np.uint8)
+    bx, by, bw, bh = _bbox(comp)
+    return comp[by:by + bh, bx:bx + bw].copy(), x + bx, y + by
 
 
 def largest_component(mask: np.ndarray) -> np.ndarray:
