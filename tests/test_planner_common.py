@@ -176,3 +176,25 @@ def test_some_drawn_masks_have_holes_and_several_components():
     shapes = [common.mask_shape(m, 1.0) for m in MASKS]
     assert sum(common.hole_area_px(s) > 0 for s in shapes if s is not None) >= 5
     assert sum(ndimage.label(m, structure=np.ones((3, 3)))[1] > 1 for m in MASKS) >= 5
+
+
+def test_one_line_walked_gives_the_vectorised_run_exactly():
+    rng = np.random.default_rng(11)
+    for k in range(0, len(MASKS), 2):
+        shape = common.mask_shape(MASKS[k], 1.0)
+        if shape is None:
+            continue
+        ys, xs = np.nonzero(shape.mask)
+        for _ in range(25):
+            i = int(rng.integers(0, len(xs)))
+            p = np.array([xs[i] + rng.random(), ys[i] + rng.random()])
+            a = rng.uniform(0, 2 * np.pi)
+            u = np.array([np.cos(a), np.sin(a)])
+            for reach in (3.0, 30.0, 90.0):
+                many = common.line_runs(shape, np.stack([p, p + 0.25]), np.stack([u, u]), reach)[0]
+                one = common.line_runs(shape, p[None], u[None], reach)[0]
+                assert np.array_equal(one, many)
+    shape = common.mask_shape(MASKS[0], 1.0)
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(common.line_runs(shape, np.array([[np.nan, 5.0]]), np.array([[1.0, 0.0]]), 10.0)).all()
+        assert np.isnan(common.line_runs(shape, np.array([[-50.0, 5.0]]), np.array([[1.0, 0.0]]), 10.0)).all()

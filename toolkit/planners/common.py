@@ -94,11 +94,13 @@ class MaskShape:
     def boundary_xy(self) -> np.ndarray:
         """``(N, 2)`` centres (x, y) of the mask's boundary pixels, row by row: the mask pixels
         with a 4-neighbour off it (the outer outline and the holes'), found once per shape."""
-        crop, x0, y0 = _padded_crop(self, 1)
-        core = crop[1:-1, 1:-1]
-        inner = core & crop[:-2, 1:-1] & crop[2:, 1:-1] & crop[1:-1, :-2] & crop[1:-1, 2:]
-        ys, xs = np.nonzero(core & ~inner)
-        return np.column_stack([xs + x0 + 0.5, ys + y0 + 0.5]).astype(np.float64)
+        import cv2
+
+        crop, x0, y0 = _padded_crop(self, 1)  # the ring of background makes every border exact
+        c8 = crop.view(np.uint8)
+        inner = cv2.erode(c8, cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)))
+        ys, xs = np.nonzero(c8 > inner)
+        return np.column_stack([xs + (x0 - 0.5), ys + (y0 - 0.5)]).astype(np.float64)
 
     @functools.cached_property
     def max_inscribed_radius_px(self) -> float:
@@ -489,6 +491,8 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     u = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
     n = int(math.ceil(reach_px / _SAMPLE_STEP_PX))
+    if len(p) == 1:  # one line: walked sample by sample (the same samples, a tenth of the cost)
+        return np.array([_walked_run(shape.mask, p[0], u[0], n)])
     # long lines are sampled near the points first; only the runs that reach that far are
     # sampled again to the full reach (the samples are the same, so are the runs)
     n0 = _RUN_FIRST_SAMPLES if n > 2 * _RUN_FIRST_SAMPLES else n
@@ -502,6 +506,33 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     out[:, 1] = right * _SAMPLE_STEP_PX + half
     out[~on] = np.nan
     return out
+
+
+def _walked_run(mask: np.ndarray, p: np.ndarray, u: np.ndarray, n: int) -> tuple[float, float]:
+    """:func:`line_runs` of the one line ``p + k u step`` (``k = -n .. n``), walked outwards from
+    ``k = 0`` in scalars: each sample's coordinates are the same float64 operations as the
+    vectorised form's, so the run is the same."""
+    h, w = mask.shape
+    px, py, ux, uy = float(p[0]), float(p[1]), float(u[0]), float(u[1])
+
+    def on(k: int) -> bool:
+        t = k * _SAMPLE_STEP_PX
+        x, y = px + t * ux, py + t * uy
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return False
+        xi, yi = math.floor(x), math.floor(y)
+        return 0 <= xi < w and 0 <= yi < h and bool(mask[yi, xi])
+
+    if not on(0):
+        return math.nan, math.nan
+    right = 0
+    while right < n and on(right + 1):
+        right += 1
+    left = 0
+    while left < n and on(-(left + 1)):
+        left += 1
+    half = _SAMPLE_STEP_PX / 2.0
+    return -left * _SAMPLE_STEP_PX - half, right * _SAMPLE_STEP_PX + half
 
 
 _RUN_FIRST_SAMPLES = 24  # line_runs' first pass on lines over twice as long, samples each way (speed only)
@@ -707,10 +738,10 @@ def _across_sides(shape: MaskShape, centre, u, width: float, jaw_px: float,
         contact = centre + sgn * u * (width / 2.0)
         rel = c - contact
         sel = (np.abs(rel @ v) <= half) & (np.abs(rel @ u) <= 3.0)
-        if sel.sum() < 3:
+        if np.count_nonzero(sel) < 3:
             return np.asarray(u, dtype=np.float64)
         pts = c[sel]
-        sides.append(pts - pts.mean(axis=0))
+        sides.append(pts - pts.sum(axis=0) / len(pts))  # (the mean)
     allp = np.concatenate(sides)
     _, vecs = np.linalg.eigh(allp.T @ allp)
     t = vecs[:, 1]
