@@ -75,7 +75,12 @@ def main() -> int:
     args = ap.parse_args()
     if not args.cornell.is_dir():
         raise SystemExit(f"{args.cornell}: no Cornell scenes there (--cornell ROOT)")
-    (other, n_o), (this, n_t) = _start(args.other.resolve(), args.cornell), _start(here, args.cornell)
+    other, n_o = _start(args.other.resolve(), args.cornell)
+    try:
+        this, n_t = _start(here, args.cornell)
+    except BaseException:
+        other.kill()
+        raise
     try:
         if n_o != n_t:
             raise SystemExit(f"the checkouts found {n_o} and {n_t} scenes with an object mask")

@@ -80,6 +80,29 @@ def test_the_thickness_is_the_exact_distance_transforms_and_the_bound_holds(k):
             assert common.at_least_thickness_share(shape, width, frac) == (width >= frac * 2.0 * ref)
 
 
+def test_past_float32s_exact_radii_scipys_transform_gives_the_thickness(monkeypatch):
+    disc = np.zeros((200, 200), np.uint8)
+    cv2.circle(disc, (100, 100), 60, 1, -1)
+    want = float(ndimage.distance_transform_edt(np.pad(disc, 2)).max())
+    monkeypatch.setattr(common, "_EXACT_DT_MAX_PX", 10.0)  # as if the radius were past 2,000 px
+    calls = []
+    edt = ndimage.distance_transform_edt
+    monkeypatch.setattr(ndimage, "distance_transform_edt", lambda *a, **k: calls.append(1) or edt(*a, **k))
+    assert common.mask_shape(disc.astype(bool), 1.0).max_inscribed_radius_px == want
+    assert calls == [1]
+
+
+def test_line_runs_of_no_reach_are_the_point_itself():
+    shape = common.mask_shape(MASKS[0], 1.0)
+    ys, xs = np.nonzero(shape.mask)
+    p = np.array([[xs[0] + 0.5, ys[0] + 0.5], [xs[0] + 0.5, ys[0] + 0.5], [-4.0, -4.0]])
+    u = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    for reach in (0.0, -3.0):
+        got = common.line_runs(shape, p, u, reach)
+        assert np.array_equal(got, [[-0.5, 0.5], [-0.5, 0.5], [np.nan, np.nan]], equal_nan=True)
+        assert np.array_equal(common.line_runs(shape, p[:1], u[:1], reach), got[:1])
+
+
 def test_the_thickness_bound_is_tight_on_a_square_and_a_disc():
     sq = np.zeros((60, 60), bool)
     sq[10:21, 10:21] = True  # 11 x 11: the centre pixel is 6 px from the background
@@ -107,19 +130,31 @@ def test_inside_reads_any_mask_type_and_is_false_off_the_image_and_at_nan():
             if np.isfinite(x) and 0 <= x < 40 and 0 <= y < 30:
                 want[i, j] = mask[int(math.floor(y)), int(math.floor(x))] != 0
     assert np.array_equal(got, want)
-    assert not common.inside(mask[:, ::2], np.array([[39.5, 0.5]]))[0]  # a strided view: off it
+    view = mask[:, ::2]  # a strided view, 20 columns wide
+    q = rng.uniform(-2, 22, (50, 2))
+    want = [0 <= x < 20 and 0 <= y < 30 and view[int(y), int(x)] != 0 for x, y in q]
+    assert common.inside(view, q).tolist() == want and any(want)
+    assert common.inside(np.zeros((0, 0), bool), np.array([[0.5, 0.5]])).tolist() == [False]
+    assert common.inside(mask, np.array([np.inf, 3.0])).shape == ()  # one point: a 0-d array
+    assert common.inside(mask, np.array([[1e300, 3.0], [-np.inf, 3.0]])).tolist() == [False, False]
 
 
 def _runs_by_walking(shape, p, u, reach_px):
-    """line_runs for one point, one sample at a time."""
+    """line_runs for one point, one sample at a time, read off the mask pixel by pixel."""
     n = int(math.ceil(reach_px))
-    if not common.inside(shape.mask, p[None])[0]:
+    h, w = shape.mask.shape
+
+    def on(k):
+        x, y = p[0] + k * u[0], p[1] + k * u[1]
+        return 0 <= x < w and 0 <= y < h and bool(shape.mask[int(math.floor(y)), int(math.floor(x))])
+
+    if not on(0):
         return [np.nan, np.nan]
     hi = 0
-    while hi < n and common.inside(shape.mask, (p + (hi + 1) * u)[None])[0]:
+    while hi < n and on(hi + 1):
         hi += 1
     lo = 0
-    while lo < n and common.inside(shape.mask, (p - (lo + 1) * u)[None])[0]:
+    while lo < n and on(-(lo + 1)):
         lo += 1
     return [-lo - 0.5, hi + 0.5]
 
@@ -139,8 +174,7 @@ def test_line_runs_match_a_walk_along_each_line(k):
     for reach in (4.0, 25.0, 200.0):
         got = common.line_runs(shape, pts, u, reach)
         want = np.array([_runs_by_walking(shape, pts[i], u[i], reach) for i in range(15)])
-        assert np.array_equal(np.isnan(got), np.isnan(want))
-        assert np.allclose(got[~np.isnan(got)], want[~np.isnan(want)], atol=1e-9)
+        assert np.array_equal(got, want, equal_nan=True)
 
 
 @pytest.mark.parametrize("k", range(len(MASKS)))
@@ -159,7 +193,7 @@ def test_the_corners_of_many_boxes_at_once_are_each_boxs():
     boxes = [OrientedBox(*rng.uniform([0, 0, 1, 1, -3], [600, 400, 90, 30, 3])) for _ in range(9)]
     got = boxes_corners(boxes)
     assert got.shape == (9, 4, 2)
-    assert np.allclose(got, np.stack([b.corners() for b in boxes]), atol=1e-12)
+    assert np.array_equal(got, np.stack([b.corners() for b in boxes]))
     assert boxes_corners([]).shape == (0, 4, 2)
 
 

@@ -110,12 +110,21 @@ class MaskShape:
         OpenCV's exact Euclidean transform (``DIST_MASK_PRECISE``, float32) is read back as the
         square root of the integer squared distance it stands for, so the value is the float64
         one of an exact transform (``scipy.ndimage.distance_transform_edt``), at a third of
-        its cost."""
+        its cost. Past :data:`_EXACT_DT_MAX_PX` (float32 no longer tells the squared distance's
+        integer) scipy's transform gives it."""
         import cv2
 
         crop = _padded_crop(self)[0]
         d32 = float(cv2.distanceTransform(crop.view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE).max())
-        return math.sqrt(round(d32 * d32))
+        if d32 <= _EXACT_DT_MAX_PX:
+            return math.sqrt(round(d32 * d32))
+        from scipy import ndimage
+
+        return float(ndimage.distance_transform_edt(crop).max())
+
+
+# float32 tells every integer squared distance apart below 2^22 (a radius of 2048 px)
+_EXACT_DT_MAX_PX = 2000.0
 
 
 def _bbox(mask_u8: np.ndarray) -> tuple[int, int, int, int]:
@@ -241,11 +250,14 @@ def inside(mask: np.ndarray, pts: np.ndarray) -> np.ndarray:
 def _inside_xy(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """:func:`inside` of the points ``(xs[i], ys[i])`` (two arrays of one shape)."""
     h, w = mask.shape
-    xi = np.floor(xs).astype(np.intp)
-    yi = np.floor(ys).astype(np.intp)
-    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    flat = np.where(ok, yi * w + xi, 0)  # one gather on the flat mask (points off it read pixel 0)
-    return np.ascontiguousarray(mask, dtype=bool).reshape(-1)[flat] & ok
+    xf, yf = np.floor(xs), np.floor(ys)
+    ok = (xf >= 0) & (xf < w) & (yf >= 0) & (yf < h)  # on the floats: NaN and inf are off
+    if h == 0 or w == 0:
+        return np.asarray(ok)  # all off
+    # one gather on the flat mask; the points off it read pixel 0, then count as off
+    with np.errstate(invalid="ignore"):  # (NaN's cast: the point is off already)
+        flat = np.where(ok, yf.astype(np.intp) * w + xf.astype(np.intp), 0)
+    return np.asarray(np.ascontiguousarray(mask, dtype=bool).reshape(-1)[flat] & ok)
 
 
 def _reach_px(mask_shape_: MaskShape, point: np.ndarray) -> float:
@@ -473,6 +485,9 @@ def minor_axis_grasp(shape: MaskShape, jaw_px: float, margin_px: float = 0.0, sc
     return Grasp2D.from_contacts(p0, p1, height=jaw_px, margin_px=margin_px, score=score), np.stack([p0, p1])
 
 
+_RUN_FIRST_SAMPLES = 24  # line_runs' first pass on lines over twice as long, samples each way (speed only)
+
+
 def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarray:
     """Unbroken run of object along ``points[i] + t directions[i]`` through each point.
 
@@ -490,7 +505,7 @@ def line_runs(shape: MaskShape, points, directions, reach_px: float) -> np.ndarr
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     u = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
-    n = int(math.ceil(reach_px / _SAMPLE_STEP_PX))
+    n = max(int(math.ceil(reach_px / _SAMPLE_STEP_PX)), 0)
     if len(p) == 1:  # one line: walked sample by sample (the same samples, a tenth of the cost)
         return np.array([_walked_run(shape.mask, p[0], u[0], n)])
     # long lines are sampled near the points first; only the runs that reach that far are
@@ -533,9 +548,6 @@ def _walked_run(mask: np.ndarray, p: np.ndarray, u: np.ndarray, n: int) -> tuple
         left += 1
     half = _SAMPLE_STEP_PX / 2.0
     return -left * _SAMPLE_STEP_PX - half, right * _SAMPLE_STEP_PX + half
-
-
-_RUN_FIRST_SAMPLES = 24  # line_runs' first pass on lines over twice as long, samples each way (speed only)
 
 
 def _run_samples(mask: np.ndarray, p: np.ndarray, u: np.ndarray, n: int):
