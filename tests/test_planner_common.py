@@ -148,14 +148,11 @@ def _runs_by_walking(shape, p, u, reach_px):
         x, y = p[0] + k * u[0], p[1] + k * u[1]
         return 0 <= x < w and 0 <= y < h and bool(shape.mask[int(math.floor(y)), int(math.floor(x))])
 
-    if not on(0):
+    hits = [on(k) for k in range(-n, n + 1)]  # every sample of the line, index n the point's
+    if not hits[n]:
         return [np.nan, np.nan]
-    hi = 0
-    while hi < n and on(hi + 1):
-        hi += 1
-    lo = 0
-    while lo < n and on(-(lo + 1)):
-        lo += 1
+    hi = next((k for k in range(1, n + 1) if not hits[n + k]), n + 1) - 1
+    lo = next((k for k in range(1, n + 1) if not hits[n - k]), n + 1) - 1
     return [-lo - 0.5, hi + 0.5]
 
 
