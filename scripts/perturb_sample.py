@@ -69,12 +69,6 @@ MASK_JITTERS = {"mask_dil1": ("object mask dilated 1 px", "dilate"),
                 "mask_ero1": ("object mask eroded 1 px", "erode")}
 
 
-def jittered_masks(op: str):
-    """A context: within it the planners' segmented object mask is ``cv2.<op>``-ed with a 3 x 3
-    square (:func:`cv_planners.object_masks`)."""
-    return cv.object_masks(op=op)
-
-
 def perturb_root(src: Path, dst: Path, name: str) -> Path:
     """Copy the Cornell root ``src`` to ``dst`` with perturbation ``name`` applied (seeded)."""
     import tifffile
@@ -133,7 +127,7 @@ def main(argv=None) -> int:
         work = args.work or Path(tmp)
         for name in ["none", *names]:
             if name in MASK_JITTERS:
-                with jittered_masks(MASK_JITTERS[name][1]):
+                with cv.object_masks(op=MASK_JITTERS[name][1]):
                     acc = {p: cv._acc(cv._correct(p, {}, args.cornell)) for p in ("features", "sbconvnet")}
                 rows[name] = {"what": MASK_JITTERS[name][0], **{f"{p}_top1": a for p, a in acc.items()}}
                 print(f"{name:9s} {rows[name]['what']:34s} features {100 * acc['features']:5.1f} %  "

@@ -47,12 +47,12 @@ def test_jittered_masks_grow_the_planning_mask_and_restore_it(study, synth_root)
     scene = CornellDataset(synth_root).scene("pcd0100")
     orig = common.planner_object_mask
     mask = orig(scene)[0]
-    with pytest.raises(RuntimeError), study.jittered_masks("dilate"):
+    with pytest.raises(RuntimeError), study.cv.object_masks(op="dilate"):
         grown = common.planner_object_mask(scene)[0]
         assert grown.sum() > mask.sum() and np.all(grown[mask])
         raise RuntimeError("the block fails")
     assert common.planner_object_mask is orig
-    with study.jittered_masks("erode"):
+    with study.cv.object_masks(op="erode"):
         shrunk = common.planner_object_mask(scene)[0]
     assert 0 < shrunk.sum() < mask.sum() and np.all(mask[shrunk])
     assert common.planner_object_mask is orig

@@ -621,11 +621,6 @@ def _through_halves(shape, centroid, u, tests: dict, d_max: float, jaw_px: float
     return [(p0, p1) for _, p0, p1 in out]
 
 
-def _corner_boxes(corners: Sequence[OrientedBox]) -> np.ndarray | None:
-    """``(M, 4, 2)`` corners of the corner features' boxes, or None without any."""
-    return boxes_corners(corners) if len(corners) else None
-
-
 def _chord_tests(corner_boxes: np.ndarray | None, obstacle_boxes: np.ndarray | None, jaw_px: float,
                  margin_px: float, appendages: np.ndarray | None = None,
                  on_max: float = common.APPENDAGE_PLATE_MAX) -> dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]:
@@ -760,13 +755,12 @@ def plan_features(mask: np.ndarray | None, features: list[OrientedBox],
     holed = common.hole_area_px(shape) >= cfg.hole_min_px
     info["centroid"] = [float(centroid[0]), float(centroid[1])]
     info["perimeter_centroid"] = [float(v) for v in shape.perimeter_centroid]
-    obstacle_boxes = boxes_corners(obstacles) if len(obstacles) else None
-    if obstacle_boxes is not None:
+    if len(obstacles):
         info["face_obstacles"] = len(obstacles)
     # what the rotational search's chords keep clear of, and its squared chords too
     # (built when first needed: most scenes never search)
-    tests = functools.cache(lambda: _chord_tests(_corner_boxes(corners), obstacle_boxes, gpx["jaw_px"],
-                                                 gpx["margin_px"], appendages))
+    tests = functools.cache(lambda: _chord_tests(boxes_corners(corners), boxes_corners(obstacles),
+                                                 gpx["jaw_px"], gpx["margin_px"], appendages))
     if appendages is not None:
         info["appendages_px"] = int(np.count_nonzero(appendages))
 
